@@ -1,0 +1,83 @@
+"""The seam between the valve-controller node and whatever drives the pump.
+
+A backend owns the link to the plant (the twin, or the pump-driver board). The node owns the
+safety policy (pressure limit, command watchdog, e-stop latch) and calls the backend only
+through this interface, from its own executor thread. Units are SI: pressure in Pa gauge, duty
+in [0, 1], valve as ``worm_msgs/ActuatorCommand`` constants (0 = closed, 1 = vent).
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+from rclpy.node import Node
+
+
+@dataclass(frozen=True)
+class BackendReading:
+    """The latest state the backend knows of the plant.
+
+    ``fault`` carries ``worm_msgs/PumpStatus`` FAULT_* bits raised by the backend itself (for
+    example a fault the board latched, or FAULT_LINK); the node ORs in its own.
+    ``stamp_s`` is the monotonic time (s) the reading arrived, None before the first one.
+    """
+
+    pressure_pa: float
+    pump_duty: float
+    valve: int
+    link_ok: bool
+    fault: int = 0
+    fault_text: str = ''
+    stamp_s: float | None = None
+
+
+@dataclass(frozen=True)
+class BackendDiagnostics:
+    """Key/value link statistics for ``/diagnostics``; ``level`` is a DiagnosticStatus level."""
+
+    level: int
+    message: str
+    values: dict[str, str] = field(default_factory=dict)
+
+
+class PumpBackend(ABC):
+    """What the valve controller needs of a pump driver."""
+
+    #: Name reported in ``PumpStatus.backend``.
+    name: str = ''
+
+    @classmethod
+    def declare_parameters(cls, node: Node) -> None:
+        """Declare this backend's own ROS parameters on ``node`` (with descriptors and ranges)."""
+
+    @classmethod
+    @abstractmethod
+    def from_node(cls, node: Node) -> PumpBackend:
+        """Build the backend from ``node``'s parameters; may create subscriptions on ``node``."""
+
+    @abstractmethod
+    def apply(self, pump_duty: float, valve: int) -> None:
+        """Command the pump duty (0..1) and valve; must not block for long."""
+
+    @abstractmethod
+    def reading(self) -> BackendReading:
+        """Return the latest known plant state without blocking."""
+
+    @abstractmethod
+    def estop(self) -> None:
+        """Forward an emergency stop: pump off and vent, latched on the plant where it can be."""
+
+    @abstractmethod
+    def reset(self) -> None:
+        """Clear an emergency stop or latched fault on the plant, where there is one."""
+
+    @abstractmethod
+    def safe_stop(self) -> None:
+        """Bring the plant to its safe state (pump off, vent) as fast as possible."""
+
+    def diagnostics(self) -> BackendDiagnostics | None:
+        """Return link statistics for ``/diagnostics``, or None if the backend has none."""
+        return None
+
+    def close(self) -> None:
+        """Release resources after ``safe_stop``; the default has nothing to release."""
