@@ -8,6 +8,7 @@ in [0, 1], valve as ``worm_msgs/ActuatorCommand`` constants (0 = closed, 1 = ven
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from rclpy.node import Node
@@ -45,6 +46,15 @@ class PumpBackend(ABC):
 
     #: Name reported in ``PumpStatus.backend``.
     name: str = ''
+
+    #: Set by the node: called (from any thread) when a fresh reading arrives, so the node
+    #: runs its safety checks at once instead of at its next control period.
+    on_reading: Callable[[], None] | None = None
+
+    def notify_reading(self) -> None:
+        """Tell the node a fresh reading arrived (backends call this; optional)."""
+        if self.on_reading is not None:
+            self.on_reading()
 
     @classmethod
     def declare_parameters(cls, node: Node) -> None:

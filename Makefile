@@ -1,0 +1,54 @@
+# Two set-up commands: `make demo` and `make test`. Each builds what is missing, and only that:
+# a second run with nothing changed downloads and rebuilds nothing (every step is a file target).
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+BUILD := build
+CYCLES ?= 5
+PRESSURE_KPA ?= 3.0
+PYTEST_ARGS ?=
+
+MSG_SOURCES := $(shell find msg_defs -type f)
+PROJECT_SOURCES := setup.py package.xml
+
+.PHONY: env demo test firmware clean
+.DELETE_ON_ERROR:
+
+env: $(VENV)/.project-installed
+
+$(PY):
+	python312=$$(scripts/find-python312) && "$$python312" -m venv $(VENV)
+
+# Runtime and build requirements; the ROS wheels' CMake exports are repointed right after.
+$(VENV)/.requirements-installed: requirements/runtime.txt requirements/build.txt | $(PY)
+	$(PY) -m pip install --disable-pip-version-check -q -r requirements/runtime.txt -r requirements/build.txt
+	$(PY) scripts/fix-ros-cmake-exports.py $(VENV)
+	touch $@
+
+# worm_msgs, built with ament_cmake + rosidl and installed into the venv prefix.
+$(VENV)/.worm-msgs-installed: $(MSG_SOURCES) $(VENV)/.requirements-installed
+	mkdir -p $(BUILD)
+	cmake -S msg_defs -B $(BUILD)/msg_defs -DCMAKE_INSTALL_PREFIX=$(abspath $(VENV)) \
+	  -DCMAKE_PREFIX_PATH=$(abspath $(VENV)) -DPython3_EXECUTABLE=$(abspath $(PY)) \
+	  -DBUILD_TESTING=OFF > $(BUILD)/msg_defs-configure.log 2>&1 \
+	  || { cat $(BUILD)/msg_defs-configure.log; exit 1; }
+	cmake --build $(BUILD)/msg_defs -j2 > $(BUILD)/msg_defs-build.log 2>&1 \
+	  || { tail -50 $(BUILD)/msg_defs-build.log; exit 1; }
+	cmake --install $(BUILD)/msg_defs > $(BUILD)/msg_defs-install.log 2>&1 \
+	  || { cat $(BUILD)/msg_defs-install.log; exit 1; }
+	$(PY) -c "import worm_msgs.msg, worm_msgs.action"
+	touch $@
+
+# This project, editable, so source edits need no reinstall.
+$(VENV)/.project-installed: $(PROJECT_SOURCES) $(VENV)/.worm-msgs-installed
+	$(PY) -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e .
+	touch $@
+
+demo: env
+	$(VENV)/bin/worm_bringup --cycles $(CYCLES) --pressure-kpa $(PRESSURE_KPA) --real-time-factor 5
+
+test: env
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+clean:
+	rm -rf $(BUILD) $(VENV) runs results

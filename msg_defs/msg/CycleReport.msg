@@ -1,0 +1,8 @@
+# One completed crawl cycle, published by the gait manager when phase 4 ends.
+
+std_msgs/Header header
+uint32 cycle              # 1-based number of the cycle within its goal
+float64 elongation        # m, largest elongation reached in the cycle
+float64 displacement      # m, front displacement over the cycle
+float64 peak_pressure     # Pa gauge, highest pressure in the cycle
+float64 duration          # s (ROS time), from the start of inflation to the end of phase 4

@@ -1,0 +1,20 @@
+# The valve controller's view of the pump: what it commands, what it measures, what is wrong.
+
+uint8 FAULT_NONE=0
+uint8 FAULT_OVERPRESSURE=1    # pressure above max_pressure: pump stopped
+uint8 FAULT_WATCHDOG=2        # no valve command within command_timeout: vented
+uint8 FAULT_ESTOP=4           # emergency stop latched until /worm/reset
+uint8 FAULT_LINK=8            # no fresh reading from the backend (lost link or stale twin)
+uint8 FAULT_SENSOR=16         # implausible pressure reading
+uint8 FAULT_PUMP_ON_TIME=32   # the pump ran longer than its on-time limit
+uint8 FAULT_BOARD=64          # the pump-driver board reports a fault of its own (see fault_text)
+
+std_msgs/Header header
+float64 pressure       # Pa, gauge, measured (serial) or simulated (sim)
+float32 pump_duty      # 1, duty in [0, 1] currently applied
+uint8 valve            # worm_msgs/ActuatorCommand VALVE_*
+uint8 action           # worm_msgs/ValveCommand action in force after the safety checks
+string backend         # "sim" or "serial"
+bool link_ok           # the backend delivers fresh readings
+uint8 fault            # FAULT_* bit flags, 0 = none
+string fault_text      # human-readable description of the active faults

@@ -1,0 +1,8 @@
+# What the gait asks of the single pump and valve. Only the valve controller acts on it.
+
+uint8 HOLD=0      # pump off, valve closed: the chamber keeps its air
+uint8 INFLATE=1   # pump on at the controller's inflate duty, valve closed
+uint8 DEFLATE=2   # pump off, valve open to atmosphere
+
+std_msgs/Header header
+uint8 action

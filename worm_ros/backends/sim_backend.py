@@ -1,0 +1,76 @@
+"""The simulated plant: pressure comes from the digital twin's ``/worm/state``.
+
+The twin integrates whatever the valve controller publishes on ``/worm/actuator``, so this
+backend has nothing to send: ``apply`` only records the command, and the readings are the
+twin's. A twin that stops publishing (for longer than ``sim_state_timeout``) is a lost link; a
+twin that reports itself unstable is an implausible sensor.
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+from rclpy.node import Node
+from worm_msgs.msg import ActuatorCommand, PumpStatus, WormState
+
+from worm_ros.backends.base import BackendReading, PumpBackend
+from worm_ros.params import declare_float
+from worm_ros.qos import STATE_QOS
+
+
+class SimBackend(PumpBackend):
+    """Reads the twin's pressure; commands reach the twin through ``/worm/actuator``."""
+
+    name = 'sim'
+
+    def __init__(self, node: Node, state_timeout_s: float) -> None:
+        self._state_timeout_s = state_timeout_s
+        self._lock = threading.Lock()
+        self._state: WormState | None = None
+        self._stamp_s: float | None = None
+        self._duty = 0.0
+        self._valve = ActuatorCommand.VALVE_VENT
+        node.create_subscription(WormState, '/worm/state', self._on_state, STATE_QOS)
+
+    @classmethod
+    def declare_parameters(cls, node: Node) -> None:
+        declare_float(node, 'sim_state_timeout', 0.5,
+                      's (steady clock): a twin silent for longer is a lost link', 0.01, 60.0)
+
+    @classmethod
+    def from_node(cls, node: Node) -> SimBackend:
+        return cls(node, node.get_parameter('sim_state_timeout').value)
+
+    def _on_state(self, msg: WormState) -> None:
+        with self._lock:
+            self._state = msg
+            self._stamp_s = time.monotonic()
+        self.notify_reading()
+
+    def apply(self, pump_duty: float, valve: int) -> None:
+        with self._lock:
+            self._duty, self._valve = pump_duty, valve
+
+    def reading(self) -> BackendReading:
+        with self._lock:
+            state, stamp_s, duty, valve = self._state, self._stamp_s, self._duty, self._valve
+        if state is None:
+            return BackendReading(0.0, duty, valve, link_ok=False, fault=PumpStatus.FAULT_LINK,
+                                  fault_text='no state from the twin yet')
+        fresh = time.monotonic() - stamp_s <= self._state_timeout_s
+        fault, text = 0, ''
+        if not fresh:
+            fault, text = PumpStatus.FAULT_LINK, 'twin state is stale'
+        elif not state.stable:
+            fault, text = PumpStatus.FAULT_SENSOR, f'twin unstable: {state.unstable_reason}'
+        return BackendReading(state.pressure, duty, valve, link_ok=fresh, fault=fault,
+                              fault_text=text, stamp_s=stamp_s)
+
+    def estop(self) -> None:
+        """Nothing to forward: the node commands the safe state on ``/worm/actuator``."""
+
+    def reset(self) -> None:
+        """The twin latches nothing."""
+
+    def safe_stop(self) -> None:
+        self.apply(0.0, ActuatorCommand.VALVE_VENT)

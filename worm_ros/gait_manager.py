@@ -1,0 +1,214 @@
+"""worm_gait_manager: runs N four-phase crawl cycles as the ``/worm/crawl`` action.
+
+The phase logic is ``worm_sim.gait.GaitSequencer`` (pure, shared with the offline CLI); this
+node feeds it the pressure from ``/worm/pump_status`` and the elongation and front position
+from ``/worm/state``, on ROS time (so it runs under sim time), and turns its decisions into
+``/worm/valve_command``. It publishes ``/worm/gait`` (GaitStatus) and one ``/worm/cycle``
+(CycleReport) per completed cycle. Valve commands are renewed on the steady clock every
+``command_period`` so the valve controller's watchdog sees a live commander.
+"""
+from __future__ import annotations
+
+import dataclasses
+import threading
+
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from worm_msgs.action import Crawl
+from worm_msgs.msg import CycleReport, GaitStatus, PumpStatus, ValveCommand, WormState
+
+from worm_sim.gait import GaitConfig, GaitSequencer, Phase, ValveAction
+from worm_ros.params import ParameterError, declare_float
+from worm_ros.qos import REPORT_QOS, STATE_QOS
+from worm_ros.runtime import run_node
+
+
+def declare_gait_config(node: Node) -> GaitConfig:
+    """Declare one float parameter per ``GaitConfig`` field (same name, SI units)."""
+    values = {}
+    for field in dataclasses.fields(GaitConfig):
+        default = getattr(GaitConfig(), field.name)
+        low, high = field.metadata.get('range', (0.0, 1e9))
+        description = field.metadata.get('doc', field.name)
+        values[field.name] = declare_float(node, field.name, default, description, low, high)
+    try:
+        return GaitConfig(**values)
+    except ValueError as error:
+        raise ParameterError(str(error)) from None
+
+
+class _Run:
+    """One accepted goal in progress."""
+
+    def __init__(self, goal_handle, config: GaitConfig) -> None:
+        self.goal_handle = goal_handle
+        self.target_pressure_pa = config.target_pressure_pa
+        self.sequencer = GaitSequencer(config, cycles=goal_handle.request.cycles)
+        self.done = threading.Event()
+        self.result = Crawl.Result()
+        self.last_feedback: tuple[int, int] | None = None
+        self.started = False
+
+
+class GaitManagerNode(Node):
+    """Action server that sequences the inflate / hold / deflate / rest phases."""
+
+    def __init__(self) -> None:
+        super().__init__('worm_gait_manager')
+        self._config = declare_gait_config(self)
+        self._max_goal_pressure_pa = declare_float(
+            self, 'max_goal_pressure', 12000.0, 'Pa gauge: goals asking for more are rejected',
+            100.0, 150000.0)
+        command_period_s = declare_float(
+            self, 'command_period', 0.1, 's (steady clock) between renewals of the valve command',
+            0.005, 10.0, read_only=True)
+        self._lock = threading.Lock()
+        self._run: _Run | None = None
+        self._state: WormState | None = None
+        self._action = ValveAction.DEFLATE
+        self._phase = Phase.IDLE
+
+        self._valve_pub = self.create_publisher(ValveCommand, '/worm/valve_command', STATE_QOS)
+        self._gait_pub = self.create_publisher(GaitStatus, '/worm/gait', STATE_QOS)
+        self._cycle_pub = self.create_publisher(CycleReport, '/worm/cycle', REPORT_QOS)
+        feedback_group = MutuallyExclusiveCallbackGroup()
+        self.create_subscription(WormState, '/worm/state', self._on_state, STATE_QOS,
+                                 callback_group=feedback_group)
+        self.create_subscription(PumpStatus, '/worm/pump_status', self._on_pump_status,
+                                 STATE_QOS, callback_group=feedback_group)
+        self.create_timer(command_period_s, self._renew_command,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME),
+                          callback_group=feedback_group)
+        self._action_server = ActionServer(
+            self, Crawl, '/worm/crawl', execute_callback=self._execute,
+            goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
+            callback_group=ReentrantCallbackGroup())
+
+    # Action server ---------------------------------------------------------------------------
+    def _on_goal(self, goal: Crawl.Goal) -> GoalResponse:
+        pressure = goal.pressure or self._config.target_pressure_pa
+        reason = ''
+        if goal.cycles < 1:
+            reason = 'cycles must be at least 1'
+        elif not 0.0 < pressure <= self._max_goal_pressure_pa:
+            reason = f'pressure {pressure:g} Pa outside (0, {self._max_goal_pressure_pa:g}] Pa'
+        with self._lock:
+            if self._run is not None:
+                reason = 'a crawl is already running'
+        if reason:
+            self.get_logger().error(f'crawl goal rejected: {reason}')
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def _execute(self, goal_handle) -> Crawl.Result:
+        goal = goal_handle.request
+        config = dataclasses.replace(
+            self._config, target_pressure_pa=goal.pressure or self._config.target_pressure_pa)
+        run = _Run(goal_handle, config)
+        with self._lock:
+            if self._run is not None:
+                goal_handle.abort()
+                return Crawl.Result(success=False, message='a crawl is already running')
+            self._run = run
+        self.get_logger().info(f'crawl: {goal.cycles} cycle(s) at '
+                               f'{config.target_pressure_pa:g} Pa')
+        while not run.done.wait(timeout=0.1):
+            if not self.context.ok():
+                break
+        return run.result
+
+    # Feedback from the plant -----------------------------------------------------------------
+    def _on_state(self, msg: WormState) -> None:
+        self._state = msg
+
+    def _on_pump_status(self, msg: PumpStatus) -> None:
+        state = self._state
+        run = self._run
+        if run is None or state is None:
+            return
+        now_s = self.get_clock().now().nanoseconds * 1e-9
+        if not run.started:
+            run.sequencer.start(now_s, state.front_position)
+            run.started = True
+        if run.goal_handle.is_cancel_requested:
+            self._finish(run, 'canceled', 'cancelled by the client')
+            return
+        step = run.sequencer.update(now_s, msg.pressure, state.elongation, state.front_position)
+        self._phase = step.phase
+        self._command(step.action)
+        run.result.cycles_completed = step.cycle
+        run.result.distance = step.distance_m
+        self._publish_gait(run)
+        if step.cycle_record is not None:
+            self._publish_cycle(step.cycle_record)
+        if (step.cycle, int(step.phase)) != run.last_feedback:
+            run.last_feedback = (step.cycle, int(step.phase))
+            run.goal_handle.publish_feedback(Crawl.Feedback(
+                cycle=step.cycle, phase=int(step.phase), distance=step.distance_m))
+        if step.fault:
+            self._finish(run, 'abort', step.fault)
+        elif step.done:
+            self._finish(run, 'succeed', '')
+
+    def _finish(self, run: _Run, outcome: str, message: str) -> None:
+        self._command(ValveAction.DEFLATE)
+        self._phase = Phase.IDLE
+        run.result.success = outcome == 'succeed'
+        run.result.message = message
+        getattr(run.goal_handle, outcome)()
+        if message:
+            self.get_logger().warning(f'crawl ended: {message}')
+        with self._lock:
+            self._run = None
+        self._publish_gait(None)
+        run.done.set()
+
+    # Outputs ---------------------------------------------------------------------------------
+    def _command(self, action: ValveAction) -> None:
+        changed = action != self._action
+        self._action = action
+        if changed:
+            self._send(action)
+
+    def _renew_command(self) -> None:
+        if self._run is not None:
+            self._send(self._action)
+        else:
+            self._publish_gait(None)
+
+    def _send(self, action: ValveAction) -> None:
+        msg = ValveCommand(action=int(action))
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._valve_pub.publish(msg)
+
+    def _publish_gait(self, run: _Run | None) -> None:
+        msg = GaitStatus(phase=int(self._phase))
+        if run is not None:
+            msg.cycle = run.result.cycles_completed
+            msg.cycles_goal = run.goal_handle.request.cycles
+            msg.distance = run.result.distance
+            msg.target_pressure = run.target_pressure_pa
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._gait_pub.publish(msg)
+
+    def _publish_cycle(self, record) -> None:
+        msg = CycleReport(cycle=record.cycle, elongation=record.elongation_m,
+                          displacement=record.displacement_m,
+                          peak_pressure=record.peak_pressure_pa, duration=record.duration_s)
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._cycle_pub.publish(msg)
+
+    def destroy_node(self) -> None:
+        self._send(ValveAction.DEFLATE)
+        self._action_server.destroy()
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    return run_node(GaitManagerNode, args, threads=4)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

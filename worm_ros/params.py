@@ -1,0 +1,84 @@
+"""Parameter declaration with descriptors, ranges and errors that name the parameter.
+
+Every node declares its parameters through these helpers so that a value outside its range, of
+the wrong type or not among its choices stops the node with ``ParameterError`` saying which
+parameter and why. Units are SI and are part of each description.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+
+class ParameterError(ValueError):
+    """A parameter value was refused; the message starts with the parameter's name."""
+
+
+def _declare(node: Node, name: str, default, descriptor: ParameterDescriptor):
+    try:
+        return node.declare_parameter(name, default, descriptor).value
+    except ParameterException as error:
+        raise ParameterError(f'{name}: {error}') from None
+    except TypeError as error:
+        raise ParameterError(f'{name}: wrong type ({error})') from None
+
+
+def declare_float(node: Node, name: str, default: float, description: str,
+                  low: float, high: float, read_only: bool = False) -> float:
+    """Declare a float parameter constrained to [low, high]; return its value."""
+    descriptor = ParameterDescriptor(
+        description=description, read_only=read_only,
+        floating_point_range=[FloatingPointRange(from_value=float(low), to_value=float(high))])
+    value = _declare(node, name, float(default), descriptor)
+    # rclpy accepts an integer override for a float parameter; normalise it.
+    return float(value)
+
+
+def declare_int(node: Node, name: str, default: int, description: str,
+                low: int, high: int, read_only: bool = False) -> int:
+    """Declare an integer parameter constrained to [low, high]; return its value."""
+    descriptor = ParameterDescriptor(
+        description=description, read_only=read_only,
+        integer_range=[IntegerRange(from_value=int(low), to_value=int(high), step=1)])
+    return int(_declare(node, name, int(default), descriptor))
+
+
+def declare_bool(node: Node, name: str, default: bool, description: str,
+                 read_only: bool = False) -> bool:
+    """Declare a boolean parameter; return its value."""
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    return bool(_declare(node, name, bool(default), descriptor))
+
+
+def declare_choice(node: Node, name: str, default: str, description: str,
+                   choices: Sequence[str]) -> str:
+    """Declare a read-only string parameter that must be one of ``choices``; return it."""
+    descriptor = ParameterDescriptor(
+        description=f'{description} (one of: {", ".join(choices)})', read_only=True,
+        additional_constraints=f'one of: {", ".join(choices)}')
+    value = _declare(node, name, default, descriptor)
+    if value not in choices:
+        raise ParameterError(f'{name}: {value!r} is not one of {", ".join(choices)}')
+    return value
+
+
+def declare_string(node: Node, name: str, default: str, description: str) -> str:
+    """Declare a read-only string parameter; return it."""
+    descriptor = ParameterDescriptor(description=description, read_only=True)
+    return str(_declare(node, name, default, descriptor))
+
+
+def declare_string_list(node: Node, name: str, default: Sequence[str],
+                        description: str) -> list[str]:
+    """Declare a read-only string-array parameter; return it as a list."""
+    descriptor = ParameterDescriptor(description=description, read_only=True)
+    try:
+        value = node.declare_parameter(
+            name, Parameter.Type.STRING_ARRAY if not default else list(default), descriptor).value
+    except ParameterException as error:
+        raise ParameterError(f'{name}: {error}') from None
+    return list(value or [])

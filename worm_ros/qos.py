@@ -1,0 +1,12 @@
+"""QoS profiles shared by every publisher and subscriber of the worm's topics."""
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+#: High-rate streams (state, actuator, pump status, gait): keep the latest few, reliably.
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+
+#: Per-cycle reports: few and precious, kept for late joiners such as a recorder.
+REPORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)

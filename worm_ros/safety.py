@@ -1,0 +1,145 @@
+"""The valve controller's safety policy, as plain logic with no ROS in it.
+
+Given the gait's requested action and what the backend reads, decide the pump duty and valve
+that are actually commanded, and which faults are active. Rules, in priority order:
+
+1. e-stop latched (until ``reset``): pump off, vent.
+2. no fresh reading from the backend: pump off, vent (FAULT_LINK).
+3. implausible reading or a fault the board latched: pump off, vent.
+4. over-pressure (``pressure > max_pressure_pa``): pump off, and vent (or hold, as configured)
+   until the pressure is below ``max_pressure_pa * rearm_fraction``.
+5. command watchdog: INFLATE or HOLD not renewed within ``command_timeout_s``: vent
+   (FAULT_WATCHDOG). DEFLATE is already the safe state and needs no renewal.
+Before the first command the controller vents, with no fault.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+# Mirrors of the worm_msgs constants, so this module stays free of ROS imports.
+VALVE_CLOSED, VALVE_VENT = 0, 1
+
+
+class Action(IntEnum):
+    """worm_msgs/ValveCommand actions."""
+
+    HOLD = 0
+    INFLATE = 1
+    DEFLATE = 2
+
+
+class Fault(IntEnum):
+    """worm_msgs/PumpStatus FAULT_* bits."""
+
+    OVERPRESSURE = 1
+    WATCHDOG = 2
+    ESTOP = 4
+    LINK = 8
+    SENSOR = 16
+    PUMP_ON_TIME = 32
+    BOARD = 64
+
+
+SAFE_FAULTS = Fault.LINK | Fault.SENSOR | Fault.PUMP_ON_TIME | Fault.BOARD
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Limits of the policy; pressures in Pa gauge, times in s, duty in [0, 1]."""
+
+    max_pressure_pa: float
+    command_timeout_s: float
+    inflate_duty: float
+    vent_on_overpressure: bool = True
+    rearm_fraction: float = 0.9
+
+    def __post_init__(self) -> None:
+        if not self.max_pressure_pa > 0.0:
+            raise ValueError(f'max_pressure: must be > 0 Pa, got {self.max_pressure_pa}')
+        if not self.command_timeout_s > 0.0:
+            raise ValueError(f'command_timeout: must be > 0 s, got {self.command_timeout_s}')
+        if not 0.0 <= self.inflate_duty <= 1.0:
+            raise ValueError(f'inflate_duty: must be in [0, 1], got {self.inflate_duty}')
+        if not 0.0 < self.rearm_fraction < 1.0:
+            raise ValueError(f'rearm_fraction: must be in (0, 1), got {self.rearm_fraction}')
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What to command now: duty in [0, 1], valve, the action in force, FAULT_* bits, why."""
+
+    pump_duty: float
+    valve: int
+    action: Action
+    fault: int
+    fault_text: str
+
+
+class SafetySupervisor:
+    """Stateful policy: remembers the e-stop latch, the over-pressure latch and the watchdog."""
+
+    def __init__(self, limits: SafetyLimits) -> None:
+        self.limits = limits
+        self._requested: Action | None = None
+        self._requested_at_s = 0.0
+        self._estop = False
+        self._overpressure = False
+
+    @property
+    def estopped(self) -> bool:
+        return self._estop
+
+    def command(self, action: Action, now_s: float) -> None:
+        """Record a valve command received at monotonic time ``now_s`` (s)."""
+        self._requested, self._requested_at_s = Action(action), now_s
+
+    def estop(self) -> None:
+        """Latch the emergency stop."""
+        self._estop = True
+
+    def reset(self) -> None:
+        """Clear the e-stop latch; the gait must command again before anything moves."""
+        self._estop = False
+        self._requested = None
+
+    def decide(self, now_s: float, pressure_pa: float, link_ok: bool,
+               backend_fault: int = 0, backend_fault_text: str = '') -> Decision:
+        """Apply the rules above at monotonic time ``now_s`` (s) to the latest reading."""
+        limits = self.limits
+        if pressure_pa > limits.max_pressure_pa:
+            self._overpressure = True
+        elif pressure_pa < limits.max_pressure_pa * limits.rearm_fraction:
+            self._overpressure = False
+
+        if self._estop:
+            return self._vent(Fault.ESTOP | backend_fault, 'e-stop latched', backend_fault_text)
+        if not link_ok:
+            return self._vent(Fault.LINK | backend_fault, 'no fresh reading', backend_fault_text)
+        if backend_fault & SAFE_FAULTS:
+            return self._vent(backend_fault, '', backend_fault_text)
+        if self._requested is None:
+            return Decision(0.0, VALVE_VENT, Action.DEFLATE, backend_fault, backend_fault_text)
+
+        action = self._requested
+        fault, texts = backend_fault, [backend_fault_text] if backend_fault_text else []
+        watched = action in (Action.INFLATE, Action.HOLD)
+        if watched and now_s - self._requested_at_s > limits.command_timeout_s:
+            fault |= Fault.WATCHDOG
+            texts.append(f'no valve command for {limits.command_timeout_s:g} s')
+            action = Action.DEFLATE
+        if self._overpressure:
+            fault |= Fault.OVERPRESSURE
+            texts.append(f'pressure above {limits.max_pressure_pa:g} Pa')
+            if limits.vent_on_overpressure:
+                action = Action.DEFLATE
+            elif action == Action.INFLATE:
+                action = Action.HOLD
+        duty = limits.inflate_duty if action == Action.INFLATE else 0.0
+        valve = VALVE_VENT if action == Action.DEFLATE else VALVE_CLOSED
+        return Decision(duty, valve, action, fault, '; '.join(texts))
+
+    @staticmethod
+    def _vent(fault: int, text: str, backend_text: str) -> Decision:
+        joined = '; '.join(t for t in (text, backend_text) if t)
+        return Decision(0.0, VALVE_VENT, Action.DEFLATE, int(fault), joined)
