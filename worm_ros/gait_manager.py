@@ -55,8 +55,8 @@ class _Run:
 class GaitManagerNode(Node):
     """Action server that sequences the inflate / hold / deflate / rest phases."""
 
-    def __init__(self) -> None:
-        super().__init__('worm_gait_manager')
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__('worm_gait_manager', **node_kwargs)
         self._config = declare_gait_config(self)
         self._max_goal_pressure_pa = declare_float(
             self, 'max_goal_pressure', 12000.0, 'Pa gauge: goals asking for more are rejected',

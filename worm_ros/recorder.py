@@ -29,8 +29,8 @@ def message_class(msgtype: str):
 class RecorderNode(Node):
     """Writes every message of the chosen topics to one bag."""
 
-    def __init__(self) -> None:
-        super().__init__('worm_recorder')
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__('worm_recorder', **node_kwargs)
         output = declare_string(self, 'output', '',
                                 'bag folder to create; empty = runs/<UTC time>/bag')
         storage = declare_choice(self, 'storage', 'mcap', 'rosbag2 storage plugin',

@@ -40,8 +40,8 @@ def parse_overrides(items: list[str]) -> dict[str, str]:
 class WormSimNode(Node):
     """Integrates the twin under the latest actuator command and publishes its state."""
 
-    def __init__(self) -> None:
-        super().__init__('worm_sim_node')
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__('worm_sim_node', **node_kwargs)
         scene_name = declare_string(self, 'scene', 'flat', 'scene name or path of a YAML file')
         overrides = parse_overrides(declare_string_list(
             self, 'scene_overrides', [], 'scene parameters to override, as key=value'))

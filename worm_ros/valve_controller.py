@@ -29,8 +29,8 @@ VALID_ACTIONS = {int(a) for a in Action}
 class ValveControllerNode(Node):
     """Turns valve commands into pump duty and valve state, under the safety policy."""
 
-    def __init__(self) -> None:
-        super().__init__('worm_valve_controller')
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__('worm_valve_controller', **node_kwargs)
         backend_name = declare_choice(self, 'backend', 'sim', 'pump driver', BACKEND_NAMES)
         limits = SafetyLimits(
             max_pressure_pa=declare_float(

@@ -1,0 +1,85 @@
+"""The valve controller's safety policy, rule by rule (no ROS needed)."""
+import pytest
+
+from worm_ros.safety import (VALVE_CLOSED, VALVE_VENT, Action, Fault, SafetyLimits,
+                             SafetySupervisor)
+
+LIMITS = SafetyLimits(max_pressure_pa=10000.0, command_timeout_s=1.0, inflate_duty=0.8)
+
+
+def supervisor(**changes) -> SafetySupervisor:
+    return SafetySupervisor(SafetyLimits(**{**LIMITS.__dict__, **changes}))
+
+
+def test_vents_without_fault_before_the_first_command():
+    d = supervisor().decide(0.0, 0.0, link_ok=True)
+    assert (d.pump_duty, d.valve, d.action, d.fault) == (0.0, VALVE_VENT, Action.DEFLATE, 0)
+
+
+@pytest.mark.parametrize('action, duty, valve', [
+    (Action.INFLATE, 0.8, VALVE_CLOSED), (Action.HOLD, 0.0, VALVE_CLOSED),
+    (Action.DEFLATE, 0.0, VALVE_VENT)])
+def test_actions_map_to_pump_and_valve(action, duty, valve):
+    s = supervisor()
+    s.command(action, 0.0)
+    d = s.decide(0.5, 1000.0, link_ok=True)
+    assert (d.pump_duty, d.valve, d.action, d.fault) == (duty, valve, action, 0)
+
+
+@pytest.mark.parametrize('action', [Action.INFLATE, Action.HOLD])
+def test_watchdog_vents_a_stale_inflate_or_hold(action):
+    s = supervisor()
+    s.command(action, 0.0)
+    assert s.decide(0.99, 0.0, link_ok=True).fault == 0
+    d = s.decide(1.01, 0.0, link_ok=True)
+    assert d.fault & Fault.WATCHDOG and d.valve == VALVE_VENT and d.pump_duty == 0.0
+    s.command(action, 1.02)
+    assert s.decide(1.03, 0.0, link_ok=True).fault == 0
+
+
+def test_watchdog_leaves_deflate_alone():
+    s = supervisor()
+    s.command(Action.DEFLATE, 0.0)
+    assert s.decide(100.0, 0.0, link_ok=True).fault == 0
+
+
+@pytest.mark.parametrize('vent, expected_valve', [(True, VALVE_VENT), (False, VALVE_CLOSED)])
+def test_overpressure_stops_the_pump_until_pressure_falls_below_rearm(vent, expected_valve):
+    s = supervisor(vent_on_overpressure=vent)
+    s.command(Action.INFLATE, 0.0)
+    d = s.decide(0.1, 10001.0, link_ok=True)
+    assert d.fault & Fault.OVERPRESSURE and d.pump_duty == 0.0 and d.valve == expected_valve
+    # Between the rearm level (9 kPa) and the limit the latch holds.
+    assert s.decide(0.2, 9500.0, link_ok=True).pump_duty == 0.0
+    d = s.decide(0.3, 8900.0, link_ok=True)
+    assert d.fault == 0 and d.pump_duty == 0.8
+
+
+def test_estop_latches_until_reset_and_reset_needs_a_new_command():
+    s = supervisor()
+    s.command(Action.INFLATE, 0.0)
+    s.estop()
+    s.command(Action.INFLATE, 0.1)
+    d = s.decide(0.2, 0.0, link_ok=True)
+    assert d.fault & Fault.ESTOP and d.pump_duty == 0.0 and d.valve == VALVE_VENT
+    s.reset()
+    d = s.decide(0.3, 0.0, link_ok=True)
+    assert d.fault == 0 and d.action == Action.DEFLATE
+    s.command(Action.INFLATE, 0.4)
+    assert s.decide(0.5, 0.0, link_ok=True).pump_duty == 0.8
+
+
+def test_lost_link_and_backend_faults_vent():
+    s = supervisor()
+    s.command(Action.INFLATE, 0.0)
+    assert s.decide(0.1, 0.0, link_ok=False).fault & Fault.LINK
+    d = s.decide(0.1, 0.0, link_ok=True, backend_fault=Fault.SENSOR, backend_fault_text='x')
+    assert d.valve == VALVE_VENT and d.fault_text == 'x'
+
+
+@pytest.mark.parametrize('key, value', [('max_pressure_pa', 0.0), ('command_timeout_s', -1.0),
+                                        ('inflate_duty', 1.5)])
+def test_bad_limits_name_the_parameter(key, value):
+    name = key.removesuffix('_pa').removesuffix('_s')
+    with pytest.raises(ValueError, match=name):
+        SafetyLimits(**{**LIMITS.__dict__, key: value})
