@@ -1,0 +1,80 @@
+#define _POSIX_C_SOURCE 200809L
+#include "hostctl.h"
+#include <fcntl.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+static char buf[256];
+static size_t len;
+static int eof;
+
+static enum hostctl_req parse(char *line, struct plant *pl)
+{
+    char *arg = strchr(line, ' ');
+    if (arg)
+        *arg++ = 0;
+    if (!strcmp(line, "unplug")) return HC_UNPLUG;
+    if (!strcmp(line, "replug")) return HC_REPLUG;
+    if (!strcmp(line, "reset")) return HC_RESET;
+    if (!strcmp(line, "hang")) return HC_HANG;
+    if (!strcmp(line, "status")) return HC_STATUS;
+    if (!strcmp(line, "sensor") && arg) {
+        pl->sensor_override = strcmp(arg, "auto") ? atoi(arg) : -1;
+    } else if (!strcmp(line, "pressure") && arg) {
+        pl->pressure_pa = atof(arg);
+    } else if (!strcmp(line, "leak") && arg) {
+        pl->leak_tau_s = atof(arg);
+    } else if (line[0]) {
+        printf("ERROR unknown control '%s'\n", line);
+        fflush(stdout);
+        return HC_NONE;
+    }
+    printf("DONE %s\n", line);
+    fflush(stdout);
+    return HC_NONE;
+}
+
+enum hostctl_req hostctl_poll(struct plant *pl)
+{
+    if (eof)
+        return HC_NONE;
+    fcntl(0, F_SETFL, fcntl(0, F_GETFL) | O_NONBLOCK);
+    for (;;) {
+        char *nl = memchr(buf, '\n', len);
+        if (nl) {
+            *nl = 0;
+            enum hostctl_req r = parse(buf, pl);
+            size_t used = (size_t)(nl - buf) + 1;
+            memmove(buf, nl + 1, len - used);
+            len -= used;
+            if (r != HC_NONE)
+                return r;
+            continue;
+        }
+        if (len == sizeof buf)
+            len = 0; /* an absurd line: drop it */
+        ssize_t r = read(0, buf + len, sizeof buf - len);
+        if (r == 0) {
+            eof = 1;
+            return HC_EOF;
+        }
+        if (r < 0)
+            return HC_NONE;
+        len += (size_t)r;
+    }
+}
+
+int hostctl_fd(void)
+{
+    return eof ? -1 : 0;
+}
+
+double host_now_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
+}
