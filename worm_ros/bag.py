@@ -7,7 +7,9 @@ message definitions and standard rosbag2 and MCAP tools can decode it.
 from __future__ import annotations
 
 import os
+import queue
 import sys
+import threading
 from pathlib import Path
 
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -48,17 +50,61 @@ def worm_typestore() -> Typestore:
     return typestore
 
 
-def open_writer(path: Path, storage: str) -> Writer:
-    """Open a new rosbag2 (version 9) bag at ``path``, which must not exist yet."""
-    try:
-        plugin = STORAGE_PLUGINS[storage]
-    except KeyError:
-        raise ValueError(f'storage: {storage!r} is not one of '
-                         f'{", ".join(STORAGE_PLUGINS)}') from None
-    if path.exists():
-        raise FileExistsError(f'output: {path} already exists; rosbag2 bags are never '
-                              'overwritten')
-    path.parent.mkdir(parents=True, exist_ok=True)
-    writer = Writer(path, version=9, storage_plugin=plugin)
-    writer.open()
-    return writer
+class BagWriter:
+    """A rosbag2 (version 9) bag written by a thread of its own.
+
+    rosbags' sqlite3 storage may only be used from the thread that opened it, and a recorder's
+    callbacks run on executor threads, so every write goes through a queue to one thread.
+    ``topics`` maps each topic to its ``pkg/msg/Name`` type. Opening errors (an existing
+    ``path``, an unknown storage) are raised here, in the caller's thread.
+    """
+
+    def __init__(self, path: Path, storage: str, topics: dict[str, str],
+                 typestore: Typestore) -> None:
+        if storage not in STORAGE_PLUGINS:
+            raise ValueError(f'storage: {storage!r} is not one of '
+                             f'{", ".join(STORAGE_PLUGINS)}')
+        if path.exists():
+            raise FileExistsError(f'output: {path} already exists; bags are never overwritten')
+        self.path = path
+        self.count = 0
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._opened = threading.Event()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(
+            target=self._run, args=(STORAGE_PLUGINS[storage], topics, typestore),
+            name=f'bag writer {path}', daemon=True)
+        self._thread.start()
+        self._opened.wait()
+        if self._error is not None:
+            raise self._error
+
+    def _run(self, plugin: StoragePlugin, topics: dict[str, str], typestore) -> None:
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            writer = Writer(self.path, version=9, storage_plugin=plugin)
+            writer.open()
+            connections = {topic: writer.add_connection(topic, msgtype, typestore=typestore)
+                           for topic, msgtype in topics.items()}
+        except BaseException as error:  # reported to the constructor's caller
+            self._error = error
+            self._opened.set()
+            return
+        self._opened.set()
+        try:
+            while (item := self._queue.get()) is not None:
+                topic, timestamp_ns, data = item
+                writer.write(connections[topic], timestamp_ns, data)
+                self.count += 1
+        finally:
+            writer.close()
+
+    def write(self, topic: str, timestamp_ns: int, data: bytes) -> None:
+        """Queue one serialized (CDR) message of ``topic`` received at ``timestamp_ns``."""
+        self._queue.put((topic, timestamp_ns, data))
+
+    def close(self) -> int:
+        """Write what is queued, close the bag, and return how many messages it holds."""
+        self._queue.put(None)
+        self._thread.join()
+        return self.count

@@ -6,17 +6,16 @@ made readable, when the node is destroyed, whatever stops it.
 """
 from __future__ import annotations
 
-import threading
 import time
 from importlib import import_module
 from pathlib import Path
 
 from rclpy.node import Node
 
-from worm_ros.bag import STORAGE_PLUGINS, WORM_TOPICS, open_writer, worm_typestore
+from worm_ros.bag import STORAGE_PLUGINS, WORM_TOPICS, BagWriter, worm_typestore
 from worm_ros.params import (ParameterError, declare_choice, declare_string,
                              declare_string_list)
-from worm_ros.qos import REPORT_QOS, STATE_QOS
+from worm_ros.qos import RECORD_QOS, REPORT_QOS
 from worm_ros.runtime import run_node
 
 
@@ -41,36 +40,30 @@ class RecorderNode(Node):
             raise ParameterError(f'topics: unknown topic(s) {", ".join(unknown)}; known: '
                                  f'{", ".join(WORM_TOPICS)}')
         path = Path(output or f'runs/{time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())}/bag')
-        typestore = worm_typestore()
         try:
-            self._writer = open_writer(path, storage)
+            self._bag = BagWriter(path, storage, {t: WORM_TOPICS[t] for t in topics},
+                                  worm_typestore())
         except (FileExistsError, ValueError) as error:
             raise ParameterError(str(error)) from None
-        self._lock = threading.Lock()
-        self.count = 0
+        self._closed = False
         for topic in topics:
-            msgtype = WORM_TOPICS[topic]
-            connection = self._writer.add_connection(topic, msgtype, typestore=typestore)
-            qos = REPORT_QOS if topic == '/worm/cycle' else STATE_QOS
+            qos = REPORT_QOS if topic == '/worm/cycle' else RECORD_QOS
             self.create_subscription(
-                message_class(msgtype), topic,
-                lambda data, c=connection: self._write(c, data), qos, raw=True)
-        self.path = path
+                message_class(WORM_TOPICS[topic]), topic,
+                lambda data, t=topic: self._bag.write(t, self.get_clock().now().nanoseconds,
+                                                      data), qos, raw=True)
         self.get_logger().info(f'recording {len(topics)} topic(s) to {path} ({storage})')
 
-    def _write(self, connection, data: bytes) -> None:
-        with self._lock:
-            if self._writer is None:
-                return
-            self._writer.write(connection, self.get_clock().now().nanoseconds, data)
-            self.count += 1
+    @property
+    def count(self) -> int:
+        """Messages written to the bag so far."""
+        return self._bag.count
 
     def destroy_node(self) -> None:
-        with self._lock:
-            writer, self._writer = self._writer, None
-        if writer is not None:
-            writer.close()
-            self.get_logger().info(f'closed {self.path} with {self.count} message(s)')
+        if not self._closed:
+            self._closed = True
+            count = self._bag.close()
+            self.get_logger().info(f'closed {self._bag.path} with {count} message(s)')
         super().destroy_node()
 
 
