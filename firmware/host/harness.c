@@ -1,0 +1,248 @@
+/* Runs the real firmware image (build/wormpump.hex) in simavr's ATmega328P, in real time:
+ * UART0 bridged to a pty, ADC0 fed from the simulated chamber, the pump (PB1, PWM) and
+ * valve (PD7) pins read back and driving the chamber.
+ *
+ *   wormpump-simavr --hex FILE --link PATH [--boot-ms N] [--no-reset-on-open]
+ *                   [--pump-rate PA_PER_S] [--vent-tau S] [--leak-tau S]
+ *
+ * Same stdin control and stdout events as the host emulator (hostctl.h), except that
+ * EXEC lines and "hang" are not available: the firmware's state is only seen through
+ * its pins and its serial output here. */
+#define _POSIX_C_SOURCE 200809L
+#include <poll.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include "avr_adc.h"
+#include "avr_ioport.h"
+#include "avr_uart.h"
+#include "sim_avr.h"
+#include "sim_hex.h"
+#include "hostctl.h"
+#include "plant.h"
+#include "pty_port.h"
+
+#define F_CPU 16000000u
+#define VCC_MV 5000.0
+#define MCUSR_ADDR 0x54 /* data-space address of MCUSR */
+#define PWM_STALE_CYCLES 4000u /* no PB1 edge for this long: the pin is static */
+
+static struct {
+    avr_t *avr;
+    struct pty_port port;
+    struct plant plant;
+    avr_irq_t *uart_in, *adc0;
+    int xon;
+    int powered, running;
+    double reset_at, boot_s;
+    uint8_t mcusr;
+    /* PB1 edge timing */
+    int pump_pin;
+    avr_cycle_count_t rise, fall, last_edge;
+    double pwm_duty;
+    int valve_pin;
+} h;
+
+static void on_uart_out(avr_irq_t *irq, uint32_t value, void *p)
+{
+    (void)irq, (void)p;
+    uint8_t c = (uint8_t)value;
+    pty_write(&h.port, &c, 1);
+}
+
+static void on_xon(avr_irq_t *irq, uint32_t value, void *p) { (void)irq, (void)value, (void)p; h.xon = 1; }
+static void on_xoff(avr_irq_t *irq, uint32_t value, void *p) { (void)irq, (void)value, (void)p; h.xon = 0; }
+
+static void on_pump_pin(avr_irq_t *irq, uint32_t value, void *p)
+{
+    (void)irq, (void)p;
+    avr_cycle_count_t now = h.avr->cycle;
+    if (value && !h.pump_pin) {
+        if (h.rise && h.fall > h.rise && now > h.rise)
+            h.pwm_duty = (double)(h.fall - h.rise) / (double)(now - h.rise);
+        h.rise = now;
+    } else if (!value && h.pump_pin) {
+        h.fall = now;
+    }
+    h.pump_pin = value != 0;
+    h.last_edge = now;
+}
+
+static void on_valve_pin(avr_irq_t *irq, uint32_t value, void *p)
+{
+    (void)irq, (void)p;
+    h.valve_pin = value != 0;
+}
+
+static double pump_duty(void)
+{
+    if (!h.running || h.avr->cycle - h.last_edge > PWM_STALE_CYCLES)
+        return h.running && h.pump_pin ? 1.0 : 0.0;
+    return h.pwm_duty;
+}
+
+static int vent(void)
+{
+    return !h.running || !h.valve_pin; /* normally-open valve: energized (high) = closed */
+}
+
+static void reset(uint8_t mcusr_bit, const char *name, double now)
+{
+    h.running = 0;
+    h.mcusr = mcusr_bit;
+    h.reset_at = now;
+    h.pump_pin = h.valve_pin = 0;
+    h.rise = h.fall = 0;
+    h.pwm_duty = 0;
+    printf("RESET %s\n", name);
+    fflush(stdout);
+}
+
+static void start(double now)
+{
+    avr_reset(h.avr);
+    h.avr->data[MCUSR_ADDR] = h.mcusr;
+    h.running = 1;
+    h.reset_at = now;
+    h.last_edge = h.avr->cycle;
+}
+
+static void plug(const char *link, double now)
+{
+    if (pty_plug(&h.port, link)) {
+        perror("pty");
+        exit(1);
+    }
+    h.powered = 1;
+    reset(0x01, "POR", now); /* PORF */
+    printf("READY %s\n", h.port.slave);
+    fflush(stdout);
+}
+
+static void no_sleep(avr_t *avr, avr_cycle_count_t how_long)
+{
+    (void)avr, (void)how_long; /* pacing is done against the wall clock in main() */
+}
+
+static void load_hex(const char *path)
+{
+    ihex_chunk_p chunks = NULL;
+    int n = read_ihex_chunks(path, &chunks);
+    if (n <= 0) {
+        fprintf(stderr, "cannot read %s\n", path);
+        exit(1);
+    }
+    for (int i = 0; i < n; i++)
+        if (chunks[i].baseaddr + chunks[i].size <= h.avr->flashend + 1u)
+            avr_loadcode(h.avr, chunks[i].data, chunks[i].size, chunks[i].baseaddr);
+    free_ihex_chunks(chunks);
+}
+
+int main(int argc, char **argv)
+{
+    const char *link = NULL, *hex = NULL;
+    int reset_on_open = 1;
+    h.boot_s = 0.2;
+    plant_init(&h.plant);
+    for (int i = 1; i < argc; i++) {
+        const char *o = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+        if (!strcmp(o, "--no-reset-on-open")) { reset_on_open = 0; continue; }
+        if (!v) { fprintf(stderr, "missing value for %s\n", o); return 2; }
+        if (!strcmp(o, "--link")) link = v;
+        else if (!strcmp(o, "--hex")) hex = v;
+        else if (!strcmp(o, "--boot-ms")) h.boot_s = atof(v) / 1000.0;
+        else if (!strcmp(o, "--pump-rate")) h.plant.pump_rate_pa_s = atof(v);
+        else if (!strcmp(o, "--vent-tau")) h.plant.vent_tau_s = atof(v);
+        else if (!strcmp(o, "--leak-tau")) h.plant.leak_tau_s = atof(v);
+        else { fprintf(stderr, "unknown option %s\n", o); return 2; }
+        i++;
+    }
+    if (!link || !hex) {
+        fprintf(stderr, "usage: %s --hex FILE --link PATH [options]\n", argv[0]);
+        return 2;
+    }
+    signal(SIGPIPE, SIG_IGN);
+    h.avr = avr_make_mcu_by_name("atmega328p");
+    if (!h.avr || avr_init(h.avr)) {
+        fprintf(stderr, "simavr: no atmega328p\n");
+        return 1;
+    }
+    h.avr->frequency = F_CPU;
+    h.avr->vcc = h.avr->avcc = h.avr->aref = (uint32_t)VCC_MV;
+    h.avr->sleep = no_sleep;
+    h.avr->log = 0;
+    load_hex(hex);
+    uint32_t flags = 0;
+    avr_ioctl(h.avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
+    flags &= ~(uint32_t)AVR_UART_FLAG_STDIO;
+    avr_ioctl(h.avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+    h.uart_in = avr_io_getirq(h.avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+    avr_irq_register_notify(avr_io_getirq(h.avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), on_uart_out, NULL);
+    avr_irq_register_notify(avr_io_getirq(h.avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON), on_xon, NULL);
+    avr_irq_register_notify(avr_io_getirq(h.avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF), on_xoff, NULL);
+    h.adc0 = avr_io_getirq(h.avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC0);
+    avr_irq_register_notify(avr_io_getirq(h.avr, AVR_IOCTL_IOPORT_GETIRQ('B'), 1), on_pump_pin, NULL);
+    avr_irq_register_notify(avr_io_getirq(h.avr, AVR_IOCTL_IOPORT_GETIRQ('D'), 7), on_valve_pin, NULL);
+    h.xon = 1;
+
+    double now = host_now_s(), next_ms = now;
+    plug(link, now);
+    for (;;) {
+        now = host_now_s();
+        switch (hostctl_poll(&h.plant)) {
+        case HC_UNPLUG:
+            pty_unplug(&h.port);
+            h.powered = h.running = 0;
+            printf("UNPLUGGED\n");
+            fflush(stdout);
+            break;
+        case HC_REPLUG:
+            if (!h.powered)
+                plug(link, now);
+            break;
+        case HC_RESET: reset(0x02, "EXT", now); break; /* EXTRF */
+        case HC_HANG:
+            printf("ERROR hang is not available on the simulated MCU\n");
+            fflush(stdout);
+            break;
+        case HC_STATUS:
+            printf("STATUS t=%u duty=%.3f vent=%d pressure=%.1f connected=%d running=%d\n",
+                   (unsigned)((now - h.reset_at) * 1000.0), pump_duty(), vent(), h.plant.pressure_pa,
+                   h.port.connected, h.running);
+            fflush(stdout);
+            break;
+        default: break;
+        }
+        if (pty_poll_change(&h.port) > 0 && reset_on_open && h.powered)
+            reset(0x02, "EXT", now);
+        if (h.powered && !h.running && now - h.reset_at >= h.boot_s)
+            start(now);
+        if (now - next_ms > 0.05)
+            next_ms = now - 0.05;
+        while (next_ms <= now) {
+            /* One millisecond of plant, ADC and MCU, then the UART bytes that arrived. */
+            plant_step(&h.plant, 0.001, pump_duty(), vent());
+            if (h.running) {
+                avr_raise_irq(h.adc0, (uint32_t)plant_adc_mv(&h.plant, VCC_MV));
+                avr_cycle_count_t end = h.avr->cycle + F_CPU / 1000u;
+                while (h.avr->cycle < end) {
+                    int st = avr_run(h.avr);
+                    if (st == cpu_Done || st == cpu_Crashed) {
+                        printf("CRASHED\n");
+                        fflush(stdout);
+                        return 1;
+                    }
+                }
+                uint8_t c;
+                while (h.xon && pty_read(&h.port, &c, 1) == 1)
+                    avr_raise_irq(h.uart_in, c);
+            }
+            next_ms += 0.001;
+        }
+        struct pollfd pf[1] = {{hostctl_fd(), POLLIN, 0}};
+        int wait_ms = (int)((next_ms - host_now_s()) * 1000.0);
+        poll(pf, 1, wait_ms < 0 ? 0 : wait_ms);
+    }
+}
