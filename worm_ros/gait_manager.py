@@ -19,20 +19,30 @@ from rclpy.node import Node
 from worm_msgs.action import Crawl
 from worm_msgs.msg import CycleReport, GaitStatus, PumpStatus, ValveCommand, WormState
 
+from worm_sim.gait import PARAMS as GAIT_PARAMS
 from worm_sim.gait import GaitConfig, GaitSequencer, Phase, ValveAction
 from worm_ros.params import ParameterError, declare_float
 from worm_ros.qos import REPORT_QOS, STATE_QOS
 from worm_ros.runtime import run_node
 
 
+# The valve controller owns the pump duty; the offline runner's inflate_duty is not a gait
+# manager parameter.
+NOT_NODE_PARAMETERS = {'inflate_duty'}
+
+
 def declare_gait_config(node: Node) -> GaitConfig:
-    """Declare one float parameter per ``GaitConfig`` field (same name, SI units)."""
+    """Declare one float parameter per ``GaitConfig`` field, with the unit and range of
+    ``worm_sim.gait.PARAMS``; a bad combination is refused with the field's name."""
     values = {}
     for field in dataclasses.fields(GaitConfig):
-        default = getattr(GaitConfig(), field.name)
-        low, high = field.metadata.get('range', (0.0, 1e9))
-        description = field.metadata.get('doc', field.name)
-        values[field.name] = declare_float(node, field.name, default, description, low, high)
+        if field.name in NOT_NODE_PARAMETERS:
+            continue
+        param = GAIT_PARAMS.by_name[field.name]
+        low = 0.0 if param.lo is None else param.lo
+        high = 1e9 if param.hi is None else param.hi
+        values[field.name] = declare_float(node, field.name, param.default,
+                                           f'{param.unit}: {param.doc}', low, high)
     try:
         return GaitConfig(**values)
     except ValueError as error:
