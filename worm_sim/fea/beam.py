@@ -103,6 +103,7 @@ class Frame:
         self._beta0 = np.arctan2(d[:, 1], d[:, 0])
         dofs = 3 * self.elements[:, :, None] + np.arange(3)[None, None, :]
         self._edofs = dofs.reshape(-1, 6)
+        self._kflat = (self._edofs[:, :, None] * self.ndof + self._edofs[:, None, :]).ravel()
 
     @property
     def ndof(self) -> int:
@@ -165,11 +166,8 @@ class Frame:
         ke += (fl[:, 0] / ln)[:, None, None] * np.einsum("ei,ej->eij", z, z)
         m = ((fl[:, 1] + fl[:, 2]) / ln**2)[:, None, None]
         ke += m * (np.einsum("ei,ej->eij", r, z) + np.einsum("ei,ej->eij", z, r))
-        kt = np.zeros((self.ndof, self.ndof))
-        rows = np.repeat(self._edofs, 6, axis=1)
-        cols = np.tile(self._edofs, (1, 6))
-        np.add.at(kt, (rows.ravel(), cols.ravel()), ke.reshape(len(l0), 36).ravel())
-        return f, kt
+        kt = np.bincount(self._kflat, weights=ke.ravel(), minlength=self.ndof**2)
+        return f, kt.reshape(self.ndof, self.ndof)
 
 
 @dataclass

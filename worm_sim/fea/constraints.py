@@ -51,8 +51,7 @@ class DofMap:
     def __post_init__(self) -> None:
         self.active = self.index >= 0
         self.idx = self.index[self.active]
-        self._t = np.zeros((self.n, len(self.idx)))
-        self._t[self.idx, np.arange(len(self.idx))] = 1.0
+        self._flat = (self.idx[:, None] * self.n + self.idx[None, :]).ravel()
 
     def reduce_vec(self, v: np.ndarray) -> np.ndarray:
         """Sum a full vector onto the unknowns (tied DOFs add up)."""
@@ -62,7 +61,8 @@ class DofMap:
 
     def reduce_mat(self, k: np.ndarray) -> np.ndarray:
         """Congruent reduction T^T K T of a full matrix onto the unknowns."""
-        return self._t @ k[np.ix_(self.active, self.active)] @ self._t.T
+        sub = k[np.ix_(self.active, self.active)].ravel()
+        return np.bincount(self._flat, weights=sub, minlength=self.n * self.n).reshape(self.n, self.n)
 
     def expand(self, q: np.ndarray, lam: float = 1.0) -> np.ndarray:
         """Full vector from unknowns ``q`` and the prescribed values times ``lam``."""

@@ -1,0 +1,22 @@
+"""Incline: the ground slopes by ``angle_deg``, positive uphill in the crawl direction.
+
+Gravity then has a component ``-m g sin(angle)`` along the crawl and the normal load is
+``m g cos(angle)``. The ground stays a plane (no curvature).
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..params import Param, ParamGroup
+
+PARAMS = ParamGroup("incline", (
+    Param("angle_deg", "deg", 0.0, "slope angle, uphill positive", lo=-60.0, hi=60.0),
+), doc="slope of the ground")
+
+
+class Incline:
+    """Slope angle [rad] of the ground."""
+
+    def __init__(self, params: dict, context) -> None:
+        self.angle_rad = math.radians(params["angle_deg"])

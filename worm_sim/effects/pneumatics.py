@@ -1,0 +1,117 @@
+"""Pneumatics: the chamber pressure under pump duty and valve.
+
+``ideal``: a regulated supply. Pumping with the valve closed drives the pressure to
+``ideal_pressure_pa`` through a first-order lag of time constant ``ideal_time_constant_s``;
+venting drives it to 0 the same way; holding keeps it. Integrated exactly (exponential).
+
+``dynamic``: isothermal air in a chamber whose volume grows with elongation. With gauge
+pressure ``p`` [Pa], atmosphere ``pa`` and flows in free-air volume [m^3/s]:
+
+    d[(p + pa) V]/dt = pa * (Q_pump - Q_valve - Q_leak)
+    Q_pump  = duty * Q0 * (1 - p / p_stall)        370-B: linear flow curve to its 150 kPa stall
+    Q_valve = open * Cd * A_orifice * sqrt(2 |p| / rho) * sign(p)   (sharp-edged orifice)
+    Q_leak  = g_leak * p                              (laminar leak)
+    V = V0 + A_eff * e
+
+Assumptions (not in the paper): Q0 = 1.0 L/min free flow, V0 = 60 mL (12 bellow units of
+pi*(15 mm)^2*6 mm plus tube), 1.0 mm orifice with Cd 0.6, leak 2e-11 m^3/(s*Pa) (a 30 s
+decay of the sealed chamber), incompressible orifice law (valid for p << pa; at 150 kPa it overestimates the flow,
+which only speeds venting). A check valve stops back-flow through a stalled pump.
+
+The step is backward Euler with the volume's compliance frozen over the step; in
+``s = sqrt(|p|)`` it is a quadratic solved in closed form, so it is unconditionally stable,
+never crosses vacuum and its steady states are exactly those of the ODE for every step size.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..params import Param, ParamGroup, SceneError
+
+PARAMS = ParamGroup("pneumatics", (
+    Param("model", "-", "dynamic", "ideal (regulated supply with a lag) or dynamic (pump/orifice ODE)",
+          kind=str, choices=("ideal", "dynamic")),
+    Param("ideal_pressure_pa", "Pa", 3000.0, "ideal supply pressure while pumping", lo=0.0),
+    Param("ideal_time_constant_s", "s", 0.05, "ideal supply lag; 0 = instantaneous", lo=0.0),
+    Param("pump_free_flow_m3_s", "m^3/s", 1.0e-3 / 60.0, "370-B free-air flow at duty 1 (assumption)",
+          lo=0.0),
+    Param("pump_stall_pa", "Pa", 150e3, "370-B stall pressure (paper: 150 kPa)", lo=0.0, lo_open=True),
+    Param("chamber_volume_m3", "m^3", 60e-6, "chamber + tube volume at rest (assumption)",
+          lo=0.0, lo_open=True),
+    Param("orifice_diameter_m", "m", 1.0e-3, "vent valve orifice (assumption)", lo=0.0),
+    Param("orifice_cd", "1", 0.6, "orifice discharge coefficient (assumption)", lo=0.0, hi=1.0),
+    Param("leak_m3_per_s_pa", "m^3/(s*Pa)", 2e-11, "laminar leak conductance (assumption)", lo=0.0),
+    Param("atmosphere_pa", "Pa", 101325.0, "ambient absolute pressure", lo=0.0, lo_open=True),
+    Param("air_density_kg_m3", "kg/m^3", 1.204, "ambient air density (20 C)", lo=0.0, lo_open=True),
+), doc="chamber pressure from pump duty and valve")
+
+VALVE_CLOSED = 0
+VALVE_VENT = 1
+
+
+class Pneumatics:
+    """Chamber pressure model; see the module doc. Pressures are gauge [Pa]."""
+
+    def __init__(self, params: dict, context) -> None:
+        self.ideal = params["model"] == "ideal"
+        self.stall = params["pump_stall_pa"]
+        if params["ideal_pressure_pa"] > self.stall:
+            raise SceneError(f"pneumatics.ideal_pressure_pa: {params['ideal_pressure_pa']} Pa is above "
+                             f"the pump's stall pressure pneumatics.pump_stall_pa = {self.stall} Pa")
+        self.ideal_pressure = params["ideal_pressure_pa"]
+        self.tau = params["ideal_time_constant_s"]
+        self.q0 = params["pump_free_flow_m3_s"]
+        self.v0 = params["chamber_volume_m3"]
+        self.pa = params["atmosphere_pa"]
+        area = math.pi * 0.25 * params["orifice_diameter_m"] ** 2
+        self.orifice = params["orifice_cd"] * area * math.sqrt(2.0 / params["air_density_kg_m3"])
+        self.leak = params["leak_m3_per_s_pa"]
+
+    def step(self, p: float, h: float, duty: float, valve: int, volume: float,
+             dvolume_dp: float = 0.0, volume_rate: float = 0.0) -> float:
+        """Pressure [Pa] after ``h`` [s] from ``p``.
+
+        ``volume`` [m^3] and ``dvolume_dp`` [m^3/Pa] describe the chamber at ``p`` (a
+        quasi-static elongation makes the volume a function of pressure); ``volume_rate``
+        [m^3/s] is any other volume change (elongation from the dynamics), taken explicit.
+        """
+        if self.ideal:
+            return self._ideal_step(p, h, duty, valve)
+        pa = self.pa
+        compliance = volume + (p + pa) * dvolume_dp
+        pump = self.q0 * duty
+        a = h * pa * self.orifice if valve == VALVE_VENT else 0.0
+        c0 = compliance * p + h * (pa * pump - (p + pa) * volume_rate)
+        p1 = self._solve(compliance, h * pa * (pump / self.stall + self.leak), a, c0)
+        if p1 > self.stall and pump > 0.0:       # check valve: a stalled pump adds nothing
+            p1 = self._solve(compliance, h * pa * self.leak, a, c0 - h * pa * pump)
+        return max(p1, -pa)
+
+    @staticmethod
+    def _solve(compliance: float, b: float, a: float, c0: float) -> float:
+        """Root of (C + b) p + a sqrt|p| sign(p) = c0 with the sign of c0."""
+        quad = compliance + b
+        s = 2.0 * abs(c0) / (a + math.sqrt(a * a + 4.0 * quad * abs(c0))) if c0 else 0.0
+        return s * s if c0 >= 0.0 else -s * s
+
+    def _ideal_step(self, p: float, h: float, duty: float, valve: int) -> float:
+        if valve == VALVE_VENT:
+            target = 0.0
+        elif duty > 0.0:
+            target = self.ideal_pressure
+        else:
+            return p
+        if self.tau == 0.0:
+            return target
+        return target + (p - target) * math.exp(-h / self.tau)
+
+    def fill_curve(self, t: float, duty: float, volume: float) -> float:
+        """Closed-form fill of a rigid chamber (no leak, valve closed): p(t) [Pa]."""
+        rate = self.pa * self.q0 * duty / (volume * self.stall)
+        return self.stall * (1.0 - math.exp(-rate * t))
+
+    def vent_curve(self, t: float, p0: float, volume: float) -> float:
+        """Closed-form vent of a rigid chamber (pump off, no leak) from ``p0``: p(t) [Pa]."""
+        s = math.sqrt(p0) - 0.5 * self.pa * self.orifice * t / volume
+        return s * s if s > 0.0 else 0.0

@@ -1,0 +1,190 @@
+"""The four-phase gait sequencer: pure logic, no ROS, no physics.
+
+Phases (the paper's 1 to 4): INFLATING until the pressure reaches the target, ELONGATED
+until the elongation stops growing, DEFLATING until the pressure is vented, CONTRACTED until
+the elongation settles again; then one cycle is complete. Every transition is driven by the
+feedback passed to :meth:`GaitSequencer.update`; every phase has a timeout that ends the
+gait with a fault naming the phase. Times in s, pressures in Pa (gauge), lengths in m.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, fields
+
+from .params import Param, ParamGroup
+
+
+class Phase(enum.IntEnum):
+    IDLE = 0
+    INFLATING = 1
+    ELONGATED = 2
+    DEFLATING = 3
+    CONTRACTED = 4
+
+
+class ValveAction(enum.IntEnum):
+    HOLD = 0
+    INFLATE = 1
+    DEFLATE = 2
+
+
+PARAMS = ParamGroup("gait", (
+    Param("target_pressure_pa", "Pa", 3000.0, "inflate until this gauge pressure (paper: 3 kPa)",
+          lo=0.0, lo_open=True),
+    Param("vent_pressure_pa", "Pa", 50.0, "deflation is done below this gauge pressure", lo=0.0,
+          lo_open=True),
+    Param("settle_rate_m_s", "m/s", 2e-3, "elongation counts as settled below this rate",
+          lo=0.0, lo_open=True),
+    Param("settle_time_s", "s", 0.1, "the rate must stay below settle_rate for this long", lo=0.0),
+    Param("inflate_duty", "1", 1.0, "pump duty the twin's runner uses for INFLATE", lo=0.0,
+          lo_open=True, hi=1.0),
+    Param("inflate_timeout_s", "s", 10.0, "fault if INFLATING lasts longer", lo=0.0, lo_open=True),
+    Param("elongated_timeout_s", "s", 5.0, "fault if ELONGATED lasts longer", lo=0.0, lo_open=True),
+    Param("deflate_timeout_s", "s", 10.0, "fault if DEFLATING lasts longer", lo=0.0, lo_open=True),
+    Param("contracted_timeout_s", "s", 5.0, "fault if CONTRACTED lasts longer", lo=0.0, lo_open=True),
+), doc="four-phase sequencer")
+
+
+@dataclass(frozen=True)
+class GaitConfig:
+    """Sequencer settings; each is checked against :data:`PARAMS` (SceneError names the key)."""
+
+    target_pressure_pa: float = 3000.0
+    vent_pressure_pa: float = 50.0
+    settle_rate_m_s: float = 2e-3
+    settle_time_s: float = 0.1
+    inflate_duty: float = 1.0
+    inflate_timeout_s: float = 10.0
+    elongated_timeout_s: float = 5.0
+    deflate_timeout_s: float = 10.0
+    contracted_timeout_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            param = PARAMS.by_name[f.name]
+            object.__setattr__(self, f.name, param.coerce(f"gait.{f.name}", getattr(self, f.name)))
+        if self.vent_pressure_pa >= self.target_pressure_pa:
+            raise ValueError("gait.vent_pressure_pa: must be below gait.target_pressure_pa")
+
+    def timeout(self, phase: Phase) -> float:
+        """Timeout [s] of ``phase``."""
+        return {Phase.INFLATING: self.inflate_timeout_s, Phase.ELONGATED: self.elongated_timeout_s,
+                Phase.DEFLATING: self.deflate_timeout_s,
+                Phase.CONTRACTED: self.contracted_timeout_s}[phase]
+
+
+@dataclass(frozen=True)
+class CycleRecord:
+    cycle: int                 # 1-based number of the completed cycle
+    elongation_m: float        # largest elongation during the cycle
+    displacement_m: float      # front displacement over the cycle
+    peak_pressure_pa: float
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class GaitStep:
+    phase: Phase
+    action: ValveAction
+    cycle: int                 # completed cycles
+    distance_m: float          # front displacement since start()
+    done: bool
+    fault: str = ""
+    cycle_record: CycleRecord | None = None
+
+
+_ACTION = {Phase.IDLE: ValveAction.DEFLATE, Phase.INFLATING: ValveAction.INFLATE,
+           Phase.ELONGATED: ValveAction.HOLD, Phase.DEFLATING: ValveAction.DEFLATE,
+           Phase.CONTRACTED: ValveAction.DEFLATE}
+
+
+class GaitSequencer:
+    """Runs ``cycles`` crawl cycles from feedback. ``IDLE`` means vent (the safe state)."""
+
+    def __init__(self, config: GaitConfig, cycles: int) -> None:
+        if not isinstance(cycles, int) or cycles < 1:
+            raise ValueError(f"cycles: must be an integer >= 1, got {cycles!r}")
+        self.config = config
+        self.cycles = cycles
+        self.phase = Phase.IDLE
+        self.completed = 0
+        self.fault = ""
+        self._done = False
+        self._origin = 0.0
+        self._distance = 0.0
+
+    @property
+    def done(self) -> bool:
+        return self._done
+
+    def start(self, t_s: float, front_position_m: float) -> GaitStep:
+        """Begin the first cycle at time ``t_s``."""
+        self.completed, self.fault, self._done = 0, "", False
+        self._origin = front_position_m
+        self._distance = 0.0
+        self._begin_cycle(t_s, front_position_m)
+        return self._step(None)
+
+    def _begin_cycle(self, t_s: float, front: float) -> None:
+        self._cycle_t0, self._cycle_front0 = t_s, front
+        self._peak_p, self._peak_e = 0.0, float("-inf")
+        self._enter(Phase.INFLATING, t_s)
+
+    def _enter(self, phase: Phase, t_s: float) -> None:
+        self.phase = phase
+        self._phase_t0 = t_s
+        self._last = None            # (t, elongation) of the previous update in this phase
+        self._calm_since = None      # time since which the elongation rate has been small
+
+    def _settled(self, t_s: float, elongation_m: float) -> bool:
+        last, self._last = self._last, (t_s, elongation_m)
+        if last is None or t_s <= last[0]:
+            return False
+        rate = abs(elongation_m - last[1]) / (t_s - last[0])
+        if rate >= self.config.settle_rate_m_s:
+            self._calm_since = None
+            return False
+        if self._calm_since is None:
+            self._calm_since = last[0]
+        return t_s - self._calm_since >= self.config.settle_time_s
+
+    def update(self, t_s: float, pressure_pa: float, elongation_m: float,
+               front_position_m: float) -> GaitStep:
+        """Advance the phase logic with the latest feedback; returns what to command."""
+        if self._done or self.phase == Phase.IDLE:
+            return self._step(None)
+        cfg = self.config
+        self._distance = front_position_m - self._origin
+        self._peak_p = max(self._peak_p, pressure_pa)
+        self._peak_e = max(self._peak_e, elongation_m)
+        if t_s - self._phase_t0 > cfg.timeout(self.phase):
+            self.fault = (f"timeout in phase {self.phase.name} after {cfg.timeout(self.phase):g} s "
+                          f"(pressure {pressure_pa:.0f} Pa, elongation {elongation_m * 1e3:.2f} mm)")
+            self._done = True
+            self.phase = Phase.IDLE
+            return self._step(None)
+        record = None
+        if self.phase == Phase.INFLATING:
+            if pressure_pa >= cfg.target_pressure_pa:
+                self._enter(Phase.ELONGATED, t_s)
+        elif self.phase == Phase.ELONGATED:
+            if self._settled(t_s, elongation_m):
+                self._enter(Phase.DEFLATING, t_s)
+        elif self.phase == Phase.DEFLATING:
+            if pressure_pa <= cfg.vent_pressure_pa:
+                self._enter(Phase.CONTRACTED, t_s)
+        elif self.phase == Phase.CONTRACTED and self._settled(t_s, elongation_m):
+            self.completed += 1
+            record = CycleRecord(self.completed, self._peak_e, front_position_m - self._cycle_front0,
+                                 self._peak_p, t_s - self._cycle_t0)
+            if self.completed >= self.cycles:
+                self._done = True
+                self.phase = Phase.IDLE
+            else:
+                self._begin_cycle(t_s, front_position_m)
+        return self._step(record)
+
+    def _step(self, record: CycleRecord | None) -> GaitStep:
+        return GaitStep(self.phase, _ACTION[self.phase], self.completed, self._distance,
+                        self._done, self.fault, record)
