@@ -206,7 +206,8 @@ def solve(frame: Frame, cons: Constraints, force: np.ndarray | None = None, *,
         cons: supports, prescribed displacements (full-load values) and ties.
         force: (ndof,) full-load nodal forces [N, N m]; dead loads.
         steps: initial number of equal increments.
-        tol: convergence on the residual norm relative to the reaction/load scale.
+        tol: convergence on the residual norm relative to the reaction/load scale
+            (or a Newton correction below 1e-3 tol of the displacement norm).
         max_iter: Newton iterations per increment before the increment is halved.
         max_cuts: halvings allowed per increment before giving up.
         check_stability: test the reduced tangent for positive definiteness
@@ -241,8 +242,9 @@ def solve(frame: Frame, cons: Constraints, force: np.ndarray | None = None, *,
             if not np.all(np.isfinite(res)):
                 reason = "non-finite residual"
                 break
-            if np.linalg.norm(res) <= tol * scale and it > 0:
-                ok = True
+            if it > 0 and (np.linalg.norm(res) <= tol * scale
+                           or np.linalg.norm(dq) <= 1e-3 * tol * np.linalg.norm(qt)):
+                ok = True  # residual small, or Newton has stalled at round-off
                 break
             kr = m.reduce_mat(k)
             try:

@@ -24,7 +24,9 @@ struts are the pads.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -244,9 +246,6 @@ def angle_study(base: CellDesign, angles_deg, strain: float = 0.15, n_per_strut:
 
     Non-converged angles are reported (converged=False) and left out of the fit.
     """
-    import dataclasses
-    import time
-
     t0 = time.perf_counter()
     angles = np.asarray(list(angles_deg), dtype=float)
     nus, ok = np.zeros(len(angles)), np.zeros(len(angles), dtype=bool)
