@@ -154,7 +154,7 @@ class Plant:
     cellular: object | None
     pneumatics: object | None
     friction: object | None
-    contact3d_params: dict | None
+    contact3d: object | None
     reduced_model: ReducedModel | None
     rest_length: float
     mass_front: float      # [kg] incl. payload
@@ -180,8 +180,7 @@ def build_plant(scene: Scene) -> Plant:
         rm_path = Path(scene.robot["reduced_model"])
         model = load_reduced_model(rm_path if rm_path.is_absolute() else scene.base_dir / rm_path)
     context = BuildContext(scene.robot, model)
-    built = {name: effect_class(name)(params, context)
-             for name, params in scene.effects.items() if name != "contact3d"}
+    built = {name: effect_class(name)(params, context) for name, params in scene.effects.items()}
     payload, incline = built.get("payload"), built.get("incline")
     angle = incline.angle_rad if incline else 0.0
     g = scene.robot["gravity_m_s2"]
@@ -189,6 +188,6 @@ def build_plant(scene: Scene) -> Plant:
     m_r = scene.robot["rear_mass_kg"] + (payload.rear_kg if payload else 0.0)
     cos_a, sin_a = math.cos(angle), math.sin(angle)
     return Plant(scene, built["bellows"], built.get("cellular"), built.get("pneumatics"),
-                 built.get("friction"), scene.effects.get("contact3d"), model,
+                 built.get("friction"), built.get("contact3d"), model,
                  scene.robot["rest_length_m"], m_f, m_r, m_f * g * cos_a, m_r * g * cos_a,
                  -m_f * g * sin_a, -m_r * g * sin_a)

@@ -36,7 +36,8 @@ class Twin:
     """``Twin(scene, tier="L2")``; ``scene`` is a :class:`Scene` or a scene name/path.
 
     ``max_step_s`` bounds the internal step (default: the tier's); :meth:`step` splits any
-    ``dt_s`` into equal internal steps no longer than that.
+    ``dt_s`` into equal internal steps no longer than that. A fixed-step tier (L3, MuJoCo)
+    steps exactly ``max_step_s`` and carries the remainder of ``dt_s`` to the next call.
     """
 
     def __init__(self, scene: Scene | str, tier: str = "L2", max_step_s: float | None = None) -> None:
@@ -52,7 +53,10 @@ class Twin:
         self.tier_name = tier
         self.plant = build_plant(scene)
         self.tier = cls(self.plant)
-        self.max_step_s = float(max_step_s or cls.default_step_s)
+        if max_step_s is not None:
+            self.tier.use_step(float(max_step_s))
+        self.max_step_s = self.tier.default_step_s
+        self._debt = 0.0          # time owed to a fixed-step tier [s]
 
     def step(self, dt_s: float, pump_duty: float, valve: int) -> TwinState:
         """Advance ``dt_s`` seconds under ``pump_duty`` in [0, 1] and ``valve`` (0 closed, 1 vent)."""
@@ -65,8 +69,14 @@ class Twin:
         tier = self.tier
         if dt_s == 0 or not tier.stable:
             return self.state
-        n = max(1, math.ceil(dt_s / self.max_step_s - 1e-9))
-        h = dt_s / n
+        if tier.fixed_step:
+            h = self.max_step_s
+            self._debt += dt_s
+            n = int(self._debt / h + 1e-9)
+            self._debt -= n * h
+        else:
+            n = max(1, math.ceil(dt_s / self.max_step_s - 1e-9))
+            h = dt_s / n
         duty, valve = float(pump_duty), int(valve)
         for _ in range(n):
             tier.advance(h, duty, valve)

@@ -22,8 +22,8 @@ from ..reduced_model import interpolate, slope
 
 PARAMS = ParamGroup("bellows", (
     Param("count", "1", 8, "normal bellows that make the elongation (paper: 8)", kind=int, lo=1, hi=64),
-    Param("compliance_m_per_pa", "m/Pa", 3.9793e-7,
-          "one bellow's elongation per pressure (paper: 1.19 mm at 3 kPa; 9.5504/(8*3000) derived)",
+    Param("compliance_m_per_pa", "m/Pa", 9.5504e-3 / (8 * 3000.0),
+          "one bellow's elongation per pressure (paper: 9.5504 mm for 8 at 3 kPa, 0.39793 mm/kPa)",
           lo=0.0, lo_open=True),
     Param("effective_area_m2", "m^2", math.pi * 0.015 ** 2,
           "pressure area of the end cap, pi*(15 mm)^2 from the 27/33 mm hoops (derived)",

@@ -128,12 +128,13 @@ class CellResult:
     """Outcome of a cellular-structure solve.
 
     Attributes:
-        converged, reason, stable, unstable_at: as in :class:`beam.SolveResult`.
+        converged, reason, stable, unstable_at: as in :class:`beam.SolveResult`;
+            ``converged`` is also False (with the reason) if struts cross.
         input_m: input displacements of the converged increments [m].
         outputs_m: (increments, pads) upward displacement of each pad / of the
             bottom edge [m] (one column for the unit cell).
-        poisson: -output / input at the final increment (unit cell), NaN-free:
-            None if not converged.
+        poisson: -output / input at the final increment (unit cell); None unless
+            converged (never NaN).
         self_contact: True if two non-adjacent struts cross (contact is not modelled).
         iterations: Newton iterations used.
     """
@@ -203,12 +204,15 @@ def solve_cells(d: CellDesign, input_m: float, *, nx: int = 1, ny: int = 1, n_pe
     hist = np.array(res.history)
     lam = np.array(res.load_factors)
     outs = np.stack([hist[:, 3 * p + 1].mean(axis=1) for p in pads], axis=1)
-    nu = None
-    if res.converged:
-        nu = float(-outs[-1].mean() / input_m) if input_m != 0 else None
-    contact = _crossing(frame, res.u)
-    return CellResult(res.converged, res.reason, res.stable, res.unstable_at, lam * input_m, outs,
-                      nu, contact, res.iterations, res)
+    converged, reason = res.converged, res.reason
+    contact = next((k for k, u in enumerate(res.history) if _crossing(frame, u)), None)
+    if contact is not None:
+        converged = False
+        reason = (f"struts cross from input {lam[contact] * input_m * 1e3:.3g} mm on: "
+                  "self-contact is not modelled, the answer is not physical")
+    nu = float(-outs[-1].mean() / input_m) if converged and input_m != 0 else None
+    return CellResult(converged, reason, res.stable, res.unstable_at, lam * input_m, outs,
+                      nu, contact is not None, res.iterations, res)
 
 
 def poisson_linear(d: CellDesign, n_per_strut: int = 1) -> float:

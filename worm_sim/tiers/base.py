@@ -23,6 +23,7 @@ class Tier:
 
     name = "?"
     default_step_s = 5e-3
+    fixed_step = False           # True: every internal step is exactly default_step_s
     ideal_anchoring = False      # L0: anchors are ideal whatever the scene's friction says
 
     def __init__(self, plant) -> None:
@@ -114,6 +115,10 @@ class Tier:
         if self.stable:
             self.stable, self.unstable_reason = False, f"{self.name} t={self.t:.4f} s: {reason}"
         return False
+
+    def use_step(self, h: float) -> None:
+        """Set the internal step [s] (variable-step tiers only bound it)."""
+        self.default_step_s = h
 
     def advance(self, h: float, duty: float, valve: int) -> None:   # pragma: no cover
         raise NotImplementedError

@@ -1,0 +1,126 @@
+"""Run a twin through the four-phase gait and report every cycle.
+
+Per cycle: displacement (front), elongation (largest), back-slip in extension (rear moving
+backward while INFLATING/ELONGATED) and in contraction (front moving backward while
+DEFLATING/CONTRACTED), peak pressure and duration. L2 and L3 are stepped in closed loop with
+the :class:`~worm_sim.gait.GaitSequencer` at ``control_dt_s``. L0 and L1 are quasi-static:
+their cycle depends only on the peak pressure, so they are evaluated per cycle in closed form
+(L0) or in ``increments`` pressure steps per ramp (L1); their sim time is the cycle period of
+one closed-loop cycle of the same tier.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+from .gait import GaitConfig, GaitSequencer, Phase, ValveAction
+from .scene import Scene
+from .twin import Twin
+
+#: (pump duty factor, valve) for each valve action; INFLATE uses the gait's inflate_duty
+COMMANDS = {ValveAction.INFLATE: (1.0, 0), ValveAction.HOLD: (0.0, 0), ValveAction.DEFLATE: (0.0, 1)}
+_EXTENDING = (Phase.INFLATING, Phase.ELONGATED)
+
+
+@dataclass(frozen=True)
+class CycleReport:
+    """One completed cycle, in the CLI's units (mm, kPa, s)."""
+
+    cycle: int
+    displacement_mm: float
+    elongation_mm: float
+    backslip_extension_mm: float
+    backslip_contraction_mm: float
+    lost_elongation_mm: float      # free elongation at the peak pressure minus the elongation reached
+    peak_pressure_kpa: float
+    duration_s: float
+
+
+def gait_config(scene: Scene) -> GaitConfig:
+    """The scene's gait section as a GaitConfig."""
+    return GaitConfig(**scene.gait)
+
+
+def run(scene: Scene, tier: str, cycles: int, control_dt_s: float = 0.01,
+        max_step_s: float | None = None, increments: int = 8, closed_loop: bool | None = None) -> dict:
+    """Run ``cycles`` cycles; returns the JSON-ready report (see the CLI's ``run``)."""
+    if not isinstance(cycles, int) or cycles < 1:
+        raise ValueError(f"cycles: must be an integer >= 1, got {cycles!r}")
+    if not control_dt_s > 0:
+        raise ValueError(f"control_dt_s: must be > 0, got {control_dt_s!r}")
+    twin = Twin(scene, tier, max_step_s)
+    if closed_loop is None:
+        closed_loop = tier not in ("L0", "L1")
+    start = time.perf_counter()
+    if closed_loop:
+        reports, fault = _closed_loop(twin, cycles, control_dt_s)
+        sim_time = twin.state.time_s
+    else:
+        period, fault = _period(scene, tier, control_dt_s, max_step_s)
+        reports = _quasi_static(twin, cycles, scene.gait["target_pressure_pa"], increments, period)
+        sim_time = period * len(reports)
+    wall = time.perf_counter() - start
+    state = twin.state
+    total = sum(r.displacement_mm for r in reports)
+    return {
+        "scene": scene.name, "tier": tier, "mode": "closed_loop" if closed_loop else "quasi_static",
+        "cycles": [asdict(r) for r in reports],
+        "totals": {"cycles": len(reports), "displacement_mm": total,
+                   "mean_displacement_mm": total / len(reports) if reports else 0.0,
+                   "backslip_extension_mm": sum(r.backslip_extension_mm for r in reports),
+                   "backslip_contraction_mm": sum(r.backslip_contraction_mm for r in reports),
+                   "final_elongation_mm": state.elongation_m * 1e3},
+        "wall_time_s": wall, "sim_time_s": sim_time,
+        "real_time_factor": sim_time / wall if wall > 0 else float("inf"),
+        "cycles_per_s": len(reports) / wall if wall > 0 else float("inf"),
+        "stable": state.stable, "unstable_reason": state.unstable_reason, "fault": fault,
+    }
+
+
+def _closed_loop(twin: Twin, cycles: int, dt: float) -> tuple[list[CycleReport], str]:
+    cfg = gait_config(twin.scene)
+    seq = GaitSequencer(cfg, cycles)
+    s = twin.state
+    step = seq.start(s.time_s, s.front_position_m)
+    reports: list[CycleReport] = []
+    back_ext = back_con = 0.0
+    while not step.done:
+        duty, valve = COMMANDS[step.action]
+        xf, xr = s.front_position_m, s.rear_position_m
+        s = twin.step(dt, duty * cfg.inflate_duty, valve)
+        if not s.stable:
+            return reports, ""
+        if step.phase in _EXTENDING:
+            back_ext += max(0.0, xr - s.rear_position_m)
+        else:
+            back_con += max(0.0, xf - s.front_position_m)
+        step = seq.update(s.time_s, s.pressure_pa, s.elongation_m, s.front_position_m)
+        rec = step.cycle_record
+        if rec is not None:
+            lost = twin.plant.bellows.free_elongation(rec.peak_pressure_pa) - rec.elongation_m
+            reports.append(CycleReport(rec.cycle, rec.displacement_m * 1e3, rec.elongation_m * 1e3,
+                                       back_ext * 1e3, back_con * 1e3, lost * 1e3,
+                                       rec.peak_pressure_pa * 1e-3, rec.duration_s))
+            back_ext = back_con = 0.0
+    return reports, step.fault
+
+
+def _period(scene: Scene, tier: str, dt: float, max_step_s: float | None) -> tuple[float, str]:
+    """Duration [s] of one closed-loop cycle of ``tier`` (the quasi-static tiers' clock)."""
+    reports, fault = _closed_loop(Twin(scene, tier, max_step_s), 1, dt)
+    return (reports[0].duration_s if reports else 0.0), fault
+
+
+def _quasi_static(twin: Twin, cycles: int, peak_pa: float, increments: int,
+                  period: float) -> list[CycleReport]:
+    cycle = twin.tier.cycle
+    free = twin.plant.bellows.free_elongation(peak_pa)
+    reports = []
+    for n in range(1, cycles + 1):
+        disp, elong, b_ext, b_con = cycle(peak_pa, increments)
+        reports.append(CycleReport(n, disp * 1e3, elong * 1e3, b_ext * 1e3, b_con * 1e3,
+                                   (free - elong) * 1e3, peak_pa * 1e-3, period))
+        if not twin.tier.stable:
+            break
+    return reports
