@@ -8,7 +8,7 @@ bellow:
   count: 8                       # normal middle bellows that make the elongation
   large_hoop_diameter_m: 0.033   # mid-surface diameter of the large hoop (paper: 33 mm)
   small_hoop_diameter_m: 0.027   # mid-surface diameter of the small hoop (paper: 27 mm)
-  pitch_m: 0.0060267             # 72.32 mm / 12 bellow units (derived)
+  pitch_m: 0.0060266667          # 72.32 mm / 12 bellow units (derived)
   wall_m: 0.001
   youngs_modulus_pa: 40.0e+6     # TPU (BCN3D)
   poisson_ratio: 0.34

@@ -5,7 +5,9 @@ so that tests and the bench can measure observed convergence orders.  SI units.
 
 Cases and expected orders (h = element size):
     cantilever / guided beam, linear, tip load   exact (Hermite beam is nodally exact)
-    cantilever under end moment (circle)         O(h^2) (co-rotational, large rotation)
+    cantilever under end moment                  closes exactly at one full turn (the
+                                                 elements form a regular polygon); O(h^2)
+                                                 for part of a turn
     cantilever elastica, tip load                O(h^2)
     pressurised thin sphere (membrane)           O(h^2) (faceted meridian)
     clamped circular plate under pressure        O(h^4) (cubic w, energy-consistent)
