@@ -6,7 +6,8 @@ DEFLATING/CONTRACTED), peak pressure and duration. L2 and L3 are stepped in clos
 the :class:`~worm_sim.gait.GaitSequencer` at ``control_dt_s``. L0 and L1 are quasi-static:
 their cycle depends only on the peak pressure, so they are evaluated per cycle in closed form
 (L0) or in ``increments`` pressure steps per ramp (L1); their sim time is the cycle period of
-one closed-loop cycle of the same tier.
+one closed-loop cycle of the same tier, and ``cycles_per_s`` counts the per-cycle evaluation
+only (the one closed-loop cycle that gives the period is in ``wall_time_s``).
 """
 
 from __future__ import annotations
@@ -56,9 +57,12 @@ def run(scene: Scene, tier: str, cycles: int, control_dt_s: float = 0.01,
     if closed_loop:
         reports, fault = _closed_loop(twin, cycles, control_dt_s)
         sim_time = twin.state.time_s
+        cycle_wall = time.perf_counter() - start
     else:
         period, fault = _period(scene, tier, control_dt_s, max_step_s)
+        cycles_start = time.perf_counter()
         reports = _quasi_static(twin, cycles, scene.gait["target_pressure_pa"], increments, period)
+        cycle_wall = time.perf_counter() - cycles_start
         sim_time = period * len(reports)
     wall = time.perf_counter() - start
     state = twin.state
@@ -73,7 +77,7 @@ def run(scene: Scene, tier: str, cycles: int, control_dt_s: float = 0.01,
                    "final_elongation_mm": state.elongation_m * 1e3},
         "wall_time_s": wall, "sim_time_s": sim_time,
         "real_time_factor": sim_time / wall if wall > 0 else float("inf"),
-        "cycles_per_s": len(reports) / wall if wall > 0 else float("inf"),
+        "cycles_per_s": len(reports) / cycle_wall if cycle_wall > 0 else float("inf"),
         "stable": state.stable, "unstable_reason": state.unstable_reason, "fault": fault,
     }
 

@@ -1,0 +1,140 @@
+"""Command line: ``python -m worm_sim {model,poisson,run,bench,params,fea} ... [--json]``.
+
+Every command prints a human-readable summary, or one JSON object with ``--json``. Errors in
+scenes and parameters exit with status 2 and a message naming the key.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from .params import SceneError
+from .scene import load_scene, parse_overrides
+
+
+def _scene_args(p: argparse.ArgumentParser, default: str | None) -> None:
+    p.add_argument("--scene", default=default, required=default is None,
+                   help="scene name (config/scenes/NAME.yaml) or path to a YAML file")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scene parameter, e.g. friction.mu_static_pad=0.8 (repeatable)")
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m worm_sim", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("model", help="the paper's static model at one pressure")
+    p.add_argument("--pressure-kpa", type=float, required=True, help="static gauge pressure [kPa]")
+    _scene_args(p, "flat")
+    p.add_argument("--json", action="store_true")
+    p = sub.add_parser("poisson", help="the paper's Poisson's-ratio fit and its inverse")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--angle-deg", type=float, help="unit-cell interior angle [deg]")
+    g.add_argument("--ratio", type=float, help="Poisson's ratio (gives the angle)")
+    p.add_argument("--json", action="store_true")
+    p = sub.add_parser("run", help="crawl N cycles on a scene with one tier")
+    _scene_args(p, None)
+    p.add_argument("--cycles", type=int, required=True)
+    p.add_argument("--tier", default="L2", choices=("L0", "L1", "L2", "L3"))
+    p.add_argument("--control-dt", type=float, default=0.01, help="gait control period [s]")
+    p.add_argument("--max-step", type=float, default=None, help="tier's internal step [s]")
+    p.add_argument("--increments", type=int, default=8, help="L1 pressure steps per ramp")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="step L0/L1 in time through the gait too (default: per-cycle quasi-static)")
+    p.add_argument("--json", action="store_true")
+    p = sub.add_parser("bench", help="accuracy against cost of every tier and step size")
+    p.add_argument("--out", default="results", help="folder for bench.csv and bench.png")
+    p.add_argument("--quick", action="store_true", help="fewer step sizes and cycles (for tests)")
+    p.add_argument("--json", action="store_true")
+    p = sub.add_parser("params", help="every scene parameter with unit, default and range")
+    p.add_argument("--json", action="store_true")
+    sub.add_parser("fea", help="finite-element tools (worm_sim.fea), arguments passed through",
+                   add_help=False)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "fea":
+        return _fea(argv[1:])
+    args = _parser().parse_args(argv)
+    try:
+        result, text = _COMMANDS[args.command](args)
+    except (SceneError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(result, indent=2) if args.json else text)
+    if args.command == "run" and not result["stable"]:
+        return 1
+    return 0
+
+
+def _fea(rest: list[str]) -> int:
+    try:
+        from .fea.cli import main as fea_main
+    except ImportError as exc:
+        print(f"error: the fea tools are not available (worm_sim.fea.cli: {exc})", file=sys.stderr)
+        return 2
+    return int(fea_main(rest) or 0)
+
+
+def _model(args) -> tuple[dict, str]:
+    from .static import static_model
+
+    res = static_model(load_scene(args.scene, parse_overrides(args.overrides)), args.pressure_kpa * 1e3)
+    text = "\n".join(f"{k:26s} {v}" for k, v in res.items())
+    return res, text
+
+
+def _poisson(args) -> tuple[dict, str]:
+    from .static import poisson_angle, poisson_ratio
+
+    if args.angle_deg is not None:
+        res = {"angle_deg": args.angle_deg, "poisson_ratio": poisson_ratio(args.angle_deg)}
+    else:
+        res = {"poisson_ratio": args.ratio, "angle_deg": poisson_angle(args.ratio)}
+    res["fit"] = "v = -0.028 * angle_deg + 5.16538"
+    return res, f"angle {res['angle_deg']:.3f} deg  <->  Poisson's ratio {res['poisson_ratio']:.5f}"
+
+
+def _run(args) -> tuple[dict, str]:
+    from .runner import run
+
+    scene = load_scene(args.scene, parse_overrides(args.overrides))
+    res = run(scene, args.tier, args.cycles, args.control_dt, args.max_step, args.increments,
+              True if args.closed_loop else None)
+    lines = [f"scene {res['scene']}  tier {res['tier']}  ({res['mode']})",
+             f"{'cycle':>5} {'disp mm':>8} {'elong mm':>8} {'slip ext':>8} {'slip con':>8} "
+             f"{'lost mm':>8} {'peak kPa':>8} {'dur s':>6}"]
+    shown = res["cycles"] if len(res["cycles"]) <= 20 else res["cycles"][:10] + res["cycles"][-5:]
+    for c in shown:
+        lines.append(f"{c['cycle']:5d} {c['displacement_mm']:8.3f} {c['elongation_mm']:8.3f} "
+                     f"{c['backslip_extension_mm']:8.3f} {c['backslip_contraction_mm']:8.3f} "
+                     f"{c['lost_elongation_mm']:8.3f} {c['peak_pressure_kpa']:8.3f} {c['duration_s']:6.2f}")
+    tot = res["totals"]
+    lines.append(f"total {tot['displacement_mm']:.3f} mm over {tot['cycles']} cycles; sim {res['sim_time_s']:.2f} s, "
+                 f"wall {res['wall_time_s']:.3f} s ({res['real_time_factor']:.0f}x real time, "
+                 f"{res['cycles_per_s']:.0f} cycles/s); stable {res['stable']} {res['unstable_reason']}"
+                 + (f"; fault: {res['fault']}" if res["fault"] else ""))
+    return res, "\n".join(lines)
+
+
+def _bench(args) -> tuple[dict, str]:
+    from .bench import format_table, run_bench
+
+    res = run_bench(out_dir=args.out, quick=args.quick)
+    return res, format_table(res)
+
+
+def _params(args) -> tuple[dict, str]:
+    from . import gait, robot
+    from .effects import REGISTRY, effect_params
+
+    groups = [robot.PARAMS, gait.PARAMS] + [effect_params(n) for n in REGISTRY]
+    rows = [row for g in groups for row in g.describe()]
+    text = "\n".join(f"{r['key']:38s} {str(r['default']):>12s} {r['unit']:12s} {r['doc']}" for r in rows)
+    return {"params": rows}, text
+
+
+_COMMANDS = {"model": _model, "poisson": _poisson, "run": _run, "bench": _bench, "params": _params}
