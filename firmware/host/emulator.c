@@ -157,8 +157,8 @@ int main(int argc, char **argv)
             reset(&b, RC_WDT, now);
         uint8_t rx[256];
         ssize_t n;
-        while (b.running && (n = pty_read(&b.port, rx, sizeof rx)) > 0)
-            for (ssize_t i = 0; i < n; i++)
+        while ((n = pty_read(&b.port, rx, sizeof rx)) > 0) /* the bootloader drops bytes */
+            for (ssize_t i = 0; b.running && i < n; i++)
                 app_rx(&b.app, rx[i], (uint32_t)board_ms(&b, now));
         if (now - next_tick > 0.05)
             next_tick = now - 0.05; /* descheduled for long: do not replay all of it */

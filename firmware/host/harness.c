@@ -27,7 +27,10 @@
 #define F_CPU 16000000u
 #define VCC_MV 5000.0
 #define MCUSR_ADDR 0x54 /* data-space address of MCUSR */
-#define PWM_STALE_CYCLES 4000u /* no PB1 edge for this long: the pin is static */
+#define TCCR1A_ADDR 0x80 /* Timer1 registers in data space */
+#define COM1A1_BIT 7
+#define ICR1_ADDR 0x86
+#define OCR1A_ADDR 0x88
 
 static struct {
     avr_t *avr;
@@ -38,10 +41,7 @@ static struct {
     int powered, running;
     double reset_at, boot_s;
     uint8_t mcusr;
-    /* PB1 edge timing */
-    int pump_pin;
-    avr_cycle_count_t rise, fall, last_edge;
-    double pwm_duty;
+    int pump_pin; /* PB1 as the port drives it */
     int valve_pin;
 } h;
 
@@ -58,16 +58,7 @@ static void on_xoff(avr_irq_t *irq, uint32_t value, void *p) { (void)irq, (void)
 static void on_pump_pin(avr_irq_t *irq, uint32_t value, void *p)
 {
     (void)irq, (void)p;
-    avr_cycle_count_t now = h.avr->cycle;
-    if (value && !h.pump_pin) {
-        if (h.rise && h.fall > h.rise && now > h.rise)
-            h.pwm_duty = (double)(h.fall - h.rise) / (double)(now - h.rise);
-        h.rise = now;
-    } else if (!value && h.pump_pin) {
-        h.fall = now;
-    }
     h.pump_pin = value != 0;
-    h.last_edge = now;
 }
 
 static void on_valve_pin(avr_irq_t *irq, uint32_t value, void *p)
@@ -78,9 +69,17 @@ static void on_valve_pin(avr_irq_t *irq, uint32_t value, void *p)
 
 static double pump_duty(void)
 {
-    if (!h.running || h.avr->cycle - h.last_edge > PWM_STALE_CYCLES)
-        return h.running && h.pump_pin ? 1.0 : 0.0;
-    return h.pwm_duty;
+    if (!h.running)
+        return 0.0;
+    if (!(h.avr->data[TCCR1A_ADDR] & (1u << COM1A1_BIT)))
+        return h.pump_pin ? 1.0 : 0.0; /* the port drives the pin */
+    /* Timer1 drives PB1 (fast PWM, TOP = ICR1, clear on compare): duty = OCR1A / (TOP + 1).
+     * simavr 1.6 does not toggle the pin for this mode, so the waveform is read from the
+     * timer's registers. */
+    const uint8_t *d = h.avr->data;
+    double top = (double)(d[ICR1_ADDR] | d[ICR1_ADDR + 1] << 8) + 1.0;
+    double duty = (double)(d[OCR1A_ADDR] | d[OCR1A_ADDR + 1] << 8) / top;
+    return duty > 1.0 ? 1.0 : duty;
 }
 
 static int vent(void)
@@ -94,8 +93,6 @@ static void reset(uint8_t mcusr_bit, const char *name, double now)
     h.mcusr = mcusr_bit;
     h.reset_at = now;
     h.pump_pin = h.valve_pin = 0;
-    h.rise = h.fall = 0;
-    h.pwm_duty = 0;
     printf("RESET %s\n", name);
     fflush(stdout);
 }
@@ -106,7 +103,6 @@ static void start(double now)
     h.avr->data[MCUSR_ADDR] = h.mcusr;
     h.running = 1;
     h.reset_at = now;
-    h.last_edge = h.avr->cycle;
 }
 
 static void plug(const char *link, double now)
@@ -238,6 +234,10 @@ int main(int argc, char **argv)
                 uint8_t c;
                 while (h.xon && pty_read(&h.port, &c, 1) == 1)
                     avr_raise_irq(h.uart_in, c);
+            } else {
+                uint8_t drop[256]; /* held in reset: received bytes are lost */
+                while (pty_read(&h.port, drop, sizeof drop) > 0)
+                    ;
             }
             next_ms += 0.001;
         }

@@ -120,10 +120,11 @@ uint8_t ctl_tick(struct control *c, uint32_t now, uint16_t adc_raw)
     /* Over-pressure vents in every state, armed or not. */
     if (c->have_pressure && c->pressure_pa > (int32_t)c->lim.max_pressure_pa)
         fresh |= latch(c, F_OVERPRESSURE);
+    /* Signed differences: a feed stamped just after this tick's time is not a timeout. */
     if (c->state == CS_ARMED) {
-        if ((uint32_t)(now - c->last_feed_ms) > c->arm_timeout_ms)
+        if ((int32_t)(now - c->last_feed_ms) > (int32_t)c->arm_timeout_ms)
             fresh |= latch(c, F_LINK);
-        else if (c->duty > 0 && (uint32_t)(now - c->pump_on_since_ms) > c->lim.max_on_ms)
+        else if (c->duty > 0 && (int32_t)(now - c->pump_on_since_ms) > (int32_t)c->lim.max_on_ms)
             fresh |= latch(c, F_ONTIME);
     }
     if (c->state != CS_ARMED)

@@ -32,6 +32,16 @@ static void test_watchdog_across_millis_wrap(void)
     CHECK(c.state == CS_FAULT && safe(&c));
 }
 
+static void test_feed_stamped_after_the_tick_is_no_timeout(void)
+{
+    struct control c;
+    ctl_init(&c);
+    CHECK(ctl_arm(&c, 1000, 100) == PROTO_OK);
+    ctl_feed(&c, 1001);
+    CHECK(ctl_tick(&c, 1000, ZERO_PA) == 0);
+    CHECK(c.state == CS_ARMED);
+}
+
 static void test_ontime_limit(void)
 {
     struct control c;
@@ -111,6 +121,7 @@ int main(void)
 {
     test_boot_is_safe();
     test_watchdog_across_millis_wrap();
+    test_feed_stamped_after_the_tick_is_no_timeout();
     test_ontime_limit();
     test_ontime_restarts_after_pump_off();
     test_limits_and_duty_cap();

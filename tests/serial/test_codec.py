@@ -1,0 +1,109 @@
+"""The host codec against the vectors the firmware's C codec is tested with."""
+from __future__ import annotations
+
+import pytest
+
+from worm_ros.pump_link import codec
+from tests.serial.vectors import records, unescape
+
+RECORDS = list(records())
+
+
+def describe(msg: codec.Message) -> str:
+    """The canonical text the vectors use for a decoded board line."""
+    if isinstance(msg, codec.Telemetry):
+        return (f'telemetry uptime_ms={msg.uptime_ms} pressure_pa={msg.pressure_pa} '
+                f'duty={msg.duty} valve={msg.valve} state={int(msg.state)} '
+                f'faults={int(msg.faults):02X} last_seq={msg.last_seq}')
+    if isinstance(msg, codec.Boot):
+        return (f'event BOOT proto={msg.proto} fw={msg.fw_name} version={msg.fw_version} '
+                f'cause={msg.reset_cause}')
+    if isinstance(msg, codec.FaultEvent):
+        return f'event FAULT faults={int(msg.faults):02X} name={msg.name}'
+    assert isinstance(msg, codec.Reply)
+    seq = '?' if msg.seq is None else msg.seq
+    text = f'reply seq={seq} ok={int(msg.ok)}'
+    if msg.error:
+        text += f' error={msg.error}'
+    if msg.args:
+        text += ' args=' + ','.join(msg.args)
+    return text
+
+
+def of_kind(*kinds):
+    return [pytest.param(r, id=f'line{r[0]}') for r in RECORDS if r[1] in kinds]
+
+
+def test_vectors_cover_every_kind():
+    kinds = {r[1] for r in RECORDS}
+    assert {'crc', 'frame', 'check', 'in', 'raw', 'out'} <= kinds
+    assert len(RECORDS) > 50
+
+
+@pytest.mark.parametrize('record', of_kind('crc'))
+def test_crc(record):
+    _, _, text, expect = record
+    assert f'{codec.crc16(text.encode()):04X}' == expect
+
+
+@pytest.mark.parametrize('record', of_kind('frame'))
+def test_assembler_events(record):
+    _, _, stream, expect = record
+    events = [ev.value for ev, _ in codec.FrameAssembler().push(unescape(stream))]
+    assert ' '.join(events) == expect
+
+
+def test_assembler_is_indifferent_to_how_bytes_are_split():
+    stream = b'xx$1 PI$1 PING*8C6F\n$2 PING*428F\r\n'
+    whole = list(codec.FrameAssembler().push(stream))
+    assembler = codec.FrameAssembler()
+    bytewise = [ev for i in range(len(stream)) for ev in assembler.push(stream[i:i + 1])]
+    assert bytewise == whole
+    assert [line for ev, line in whole if ev is codec.FrameEvent.LINE] == [
+        b'$1 PING*8C6F', b'$2 PING*428F']
+
+
+@pytest.mark.parametrize('record', of_kind('check'))
+def test_check_frame(record):
+    _, _, line, expect = record
+    try:
+        codec.check_frame(line.encode())
+        verdict = 'OK'
+    except codec.ProtocolError as error:
+        verdict = error.code
+    assert verdict == expect
+
+
+@pytest.mark.parametrize('record', of_kind('in'))
+def test_host_encoder_produces_the_vector_lines(record):
+    _, _, line, _ = record
+    body = line[1:line.index('*')]
+    assert codec.encode_frame(body) == line.encode() + b'\n'
+    seq, verb, *args = body.split(' ')
+    if body.count('  ') == 0 and seq.isdigit() and int(seq) > 0 and all(a.isdigit() for a in args):
+        assert codec.encode_command(int(seq), verb, *map(int, args)) == line.encode() + b'\n'
+
+
+@pytest.mark.parametrize('record', of_kind('out'))
+def test_host_decoder_reads_the_board_lines(record):
+    _, _, line, expect = record
+    assert describe(codec.decode_line(line.encode())) == expect
+
+
+def test_decoder_refuses_corruption_of_every_single_bit():
+    line = b'$T 20 4 500 0 1 00 4*' + b'%04X' % codec.crc16(b'T 20 4 500 0 1 00 4')
+    assert isinstance(codec.decode_line(line), codec.Telemetry)
+    for i in range(1, len(line)):
+        for bit in range(8):
+            bad = bytearray(line)
+            bad[i] ^= 1 << bit
+            with pytest.raises(codec.ProtocolError):
+                codec.decode_line(bytes(bad))
+
+
+def test_encoder_refuses_out_of_range_seq_and_long_frames():
+    with pytest.raises(ValueError):
+        codec.encode_command(0, 'PING')
+    with pytest.raises(ValueError):
+        codec.encode_frame('1 ' + 'X' * 80)
+    assert codec.next_seq(65535) == 1

@@ -1,0 +1,213 @@
+"""The one codec of the pump-driver protocol (docs/protocol.md), host side.
+
+Pure Python, no I/O and no ROS. Its twin on the board is ``firmware/src/proto.c`` + ``app.c``;
+both are tested against ``firmware/test/vectors.txt``.
+"""
+from __future__ import annotations
+
+import enum
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+PROTO_VERSION = 1
+MAX_LINE = 80  # '$' through the last CRC digit
+SEQ_MAX = 65535
+
+DUTY_FULL = 1000  # permille
+VALVE_CLOSED, VALVE_VENT = 0, 1
+
+
+class State(enum.IntEnum):
+    DISARMED = 0
+    ARMED = 1
+    FAULT = 2
+
+
+class Fault(enum.IntFlag):
+    LINK = 0x01
+    OVERPRESSURE = 0x02
+    ONTIME = 0x04
+    SENSOR = 0x08
+    ESTOP = 0x10
+
+
+ERROR_CODES = ('CRC', 'SYNTAX', 'UNKNOWN', 'RANGE', 'STATE', 'VERSION')
+
+
+class FrameEvent(enum.Enum):
+    LINE = 'LINE'
+    GARBAGE = 'GARBAGE'
+    RESYNC = 'RESYNC'
+    OVERLONG = 'OVERLONG'
+
+
+class ProtocolError(ValueError):
+    """A line that is not a valid frame; ``code`` is 'CRC' or 'SYNTAX'."""
+
+    def __init__(self, code: str, detail: str) -> None:
+        super().__init__(f'{code}: {detail}')
+        self.code = code
+
+
+def crc16(data: bytes) -> int:
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF)."""
+    crc = 0xFFFF
+    for byte in data:
+        crc ^= byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
+def encode_frame(body: str) -> bytes:
+    """'$<body>*<CRC>\\n' for an ASCII body."""
+    raw = body.encode('ascii')
+    line = b'$%s*%04X' % (raw, crc16(raw))
+    if len(line) > MAX_LINE:
+        raise ValueError(f'frame of {len(line)} characters exceeds {MAX_LINE}')
+    return line + b'\n'
+
+
+def encode_command(seq: int, verb: str, *args: int) -> bytes:
+    """A host command frame; arguments are unsigned integers."""
+    if not 1 <= seq <= SEQ_MAX:
+        raise ValueError(f'seq {seq} outside 1..{SEQ_MAX}')
+    return encode_frame(' '.join([str(seq), verb, *(str(int(a)) for a in args)]))
+
+
+def next_seq(seq: int) -> int:
+    return 1 if seq >= SEQ_MAX else seq + 1
+
+
+class FrameAssembler:
+    """Byte stream -> candidate lines, with the receiving rules of the protocol."""
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+        self._state = 'hunt'  # 'hunt' | 'frame' | 'skip'
+
+    def push(self, data: bytes) -> Iterator[tuple[FrameEvent, bytes]]:
+        for byte in data:
+            if byte == 0x0D:
+                continue
+            if byte == 0x24:  # '$'
+                resync = self._state != 'hunt'
+                self._buf = bytearray(b'$')
+                self._state = 'frame'
+                if resync:
+                    yield FrameEvent.RESYNC, b''
+            elif self._state == 'hunt':
+                if byte != 0x0A:
+                    yield FrameEvent.GARBAGE, b''
+            elif self._state == 'frame':
+                if byte == 0x0A:
+                    self._state = 'hunt'
+                    yield FrameEvent.LINE, bytes(self._buf)
+                elif len(self._buf) >= MAX_LINE:
+                    self._state = 'skip'
+                else:
+                    self._buf.append(byte)
+            elif byte == 0x0A:  # skip: the end of an over-long frame
+                self._state = 'hunt'
+                yield FrameEvent.OVERLONG, b''
+
+
+_HEX = frozenset(b'0123456789ABCDEF')
+
+
+def check_frame(line: bytes) -> str:
+    """Validate one complete line ('$'...CRC digits); return its body or raise ProtocolError."""
+    if len(line) < 7 or line[:1] != b'$' or line[-5:-4] != b'*' or not _HEX.issuperset(line[-4:]):
+        raise ProtocolError('SYNTAX', 'not a $...*XXXX frame')
+    body = line[1:-5]
+    if crc16(body) != int(line[-4:], 16):
+        raise ProtocolError('CRC', 'CRC mismatch')
+    if any(b < 0x20 or b > 0x7E or b == 0x2A for b in body):
+        raise ProtocolError('SYNTAX', 'non-printable byte in body')
+    text = body.decode('ascii')
+    tokens = text.split(' ')
+    if not text or any(t == '' for t in tokens):
+        raise ProtocolError('SYNTAX', 'empty field')
+    return text
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    uptime_ms: int
+    pressure_pa: int
+    duty: int  # permille
+    valve: int
+    state: State
+    faults: Fault
+    last_seq: int
+
+
+@dataclass(frozen=True)
+class Reply:
+    seq: int | None  # None: the board could not trust the seq ('$?')
+    ok: bool
+    error: str | None = None
+    args: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Event:
+    name: str  # BOOT, FAULT, or one this host does not know
+    args: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Boot:
+    proto: int
+    fw_name: str
+    fw_version: str
+    reset_cause: str
+
+
+@dataclass(frozen=True)
+class FaultEvent:
+    faults: Fault
+    name: str
+
+
+Message = Telemetry | Reply | Boot | FaultEvent | Event
+
+
+def _int(token: str) -> int:
+    if not token.lstrip('-').isdigit():
+        raise ProtocolError('SYNTAX', f'not a number: {token!r}')
+    return int(token)
+
+
+def decode_body(body: str) -> Message:
+    """Decode the body of a board line."""
+    kind, *fields = body.split(' ')
+    try:
+        if kind == 'T':
+            if len(fields) < 7:  # later versions may append fields
+                raise ProtocolError('SYNTAX', 'short telemetry')
+            up, p, duty, valve, state = (_int(f) for f in fields[:5])
+            return Telemetry(up, p, duty, valve, State(state), Fault(int(fields[5], 16)),
+                             _int(fields[6]))
+        if kind == 'E':
+            name, *args = fields or ['']
+            if name == 'BOOT' and len(args) >= 4:
+                return Boot(_int(args[0]), args[1], args[2], args[3])
+            if name == 'FAULT' and len(args) >= 2:
+                return FaultEvent(Fault(int(args[0], 16)), args[1])
+            return Event(name, tuple(args))
+        seq = None if kind == '?' else _int(kind)
+        if fields[:1] == ['OK']:
+            return Reply(seq, True, None, tuple(fields[1:]))
+        if fields[:1] == ['ERR'] and len(fields) >= 2:
+            return Reply(seq, False, fields[1], tuple(fields[2:]))
+    except ValueError as error:  # a bad hex field or an unknown state
+        if isinstance(error, ProtocolError):
+            raise
+        raise ProtocolError('SYNTAX', str(error)) from None
+    raise ProtocolError('SYNTAX', f'unknown board line {body!r}')
+
+
+def decode_line(line: bytes) -> Message:
+    """Validate and decode one complete board line ('$'...CRC digits)."""
+    return decode_body(check_frame(line))
