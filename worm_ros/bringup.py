@@ -25,6 +25,7 @@ from rclpy.signals import SignalHandlerOptions
 from worm_msgs.action import Crawl
 from worm_msgs.msg import CycleReport
 
+from worm_ros.bag import WORM_TOPICS
 from worm_ros.config import default_params_file
 from worm_ros.qos import REPORT_QOS
 
@@ -154,6 +155,12 @@ class CrawlClient:
         self._client = ActionClient(node, Crawl, '/worm/crawl')
         node.create_subscription(CycleReport, '/worm/cycle', self._on_cycle, REPORT_QOS)
 
+    def _recorder_subscribed(self) -> bool:
+        """Whether the recorder's subscriptions are discovered, so the bag misses nothing."""
+        return all(any(info.node_name == 'worm_recorder'
+                       for info in self.node.get_subscriptions_info_by_topic(topic))
+                   for topic in WORM_TOPICS)
+
     def _on_cycle(self, msg: CycleReport) -> None:
         row = CycleRow.from_report(msg)
         self.rows.append(row)
@@ -172,6 +179,7 @@ class CrawlClient:
                     raise RuntimeError(f'timed out {what}')
 
         spin_until(self._client.server_is_ready, 'waiting for the /worm/crawl server', 30.0)
+        spin_until(self._recorder_subscribed, 'waiting for the recorder to subscribe', 30.0)
         sent = self._client.send_goal_async(Crawl.Goal(cycles=cycles, pressure=pressure_pa))
         spin_until(sent.done, 'sending the goal', 30.0)
         goal = sent.result()
@@ -241,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     (run_dir / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
     if result is not None:
-        print(f'{result.cycles_completed} cycle(s), {result.distance * 1e3:.3f} mm in '
+        print(f'total: {result.cycles_completed} cycle(s), {result.distance * 1e3:.3f} mm in '
               f'{wall_s:.1f} s wall; bag and summary in {run_dir}')
     return status
 

@@ -3,26 +3,25 @@
 The phase logic is ``worm_sim.gait.GaitSequencer`` (pure, shared with the offline CLI); this
 node feeds it the pressure from ``/worm/pump_status`` and the elongation and front position
 from ``/worm/state``, on ROS time (so it runs under sim time), and turns its decisions into
-``/worm/valve_command``. It publishes ``/worm/gait`` (GaitStatus) and one ``/worm/cycle``
-(CycleReport) per completed cycle. Valve commands are renewed on the steady clock every
-``command_period`` so the valve controller's watchdog sees a live commander.
+``/worm/valve_command``. It publishes ``/worm/gait`` (GaitStatus) at every phase change and
+every ``command_period``, and one ``/worm/cycle`` (CycleReport) per completed cycle. Valve
+commands are renewed on the steady clock every ``command_period`` so the valve controller's
+watchdog sees a live commander.
 """
 from __future__ import annotations
 
 import dataclasses
-import threading
-
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.task import Future
 from worm_msgs.action import Crawl
 from worm_msgs.msg import CycleReport, GaitStatus, PumpStatus, ValveCommand, WormState
 
 from worm_sim.gait import PARAMS as GAIT_PARAMS
 from worm_sim.gait import GaitConfig, GaitSequencer, Phase, ValveAction
 from worm_ros.params import ParameterError, declare_float
-from worm_ros.qos import REPORT_QOS, STATE_QOS
+from worm_ros.qos import CONTROL_QOS, REPORT_QOS, STATE_QOS
 from worm_ros.runtime import run_node
 
 
@@ -56,7 +55,7 @@ class _Run:
         self.goal_handle = goal_handle
         self.target_pressure_pa = config.target_pressure_pa
         self.sequencer = GaitSequencer(config, cycles=goal_handle.request.cycles)
-        self.done = threading.Event()
+        self.done = Future()
         self.result = Crawl.Result()
         self.last_feedback: tuple[int, int] | None = None
         self.started = False
@@ -74,7 +73,6 @@ class GaitManagerNode(Node):
         command_period_s = declare_float(
             self, 'command_period', 0.1, 's (steady clock) between renewals of the valve command',
             0.005, 10.0, read_only=True)
-        self._lock = threading.Lock()
         self._run: _Run | None = None
         self._state: WormState | None = None
         self._action = ValveAction.DEFLATE
@@ -83,18 +81,14 @@ class GaitManagerNode(Node):
         self._valve_pub = self.create_publisher(ValveCommand, '/worm/valve_command', STATE_QOS)
         self._gait_pub = self.create_publisher(GaitStatus, '/worm/gait', STATE_QOS)
         self._cycle_pub = self.create_publisher(CycleReport, '/worm/cycle', REPORT_QOS)
-        feedback_group = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(WormState, '/worm/state', self._on_state, STATE_QOS,
-                                 callback_group=feedback_group)
+        self.create_subscription(WormState, '/worm/state', self._on_state, CONTROL_QOS)
         self.create_subscription(PumpStatus, '/worm/pump_status', self._on_pump_status,
-                                 STATE_QOS, callback_group=feedback_group)
+                                 CONTROL_QOS)
         self.create_timer(command_period_s, self._renew_command,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME),
-                          callback_group=feedback_group)
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._action_server = ActionServer(
             self, Crawl, '/worm/crawl', execute_callback=self._execute,
-            goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
-            callback_group=ReentrantCallbackGroup())
+            goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
 
     # Action server ---------------------------------------------------------------------------
     def _on_goal(self, goal: Crawl.Goal) -> GoalResponse:
@@ -104,29 +98,26 @@ class GaitManagerNode(Node):
             reason = 'cycles must be at least 1'
         elif not 0.0 < pressure <= self._max_goal_pressure_pa:
             reason = f'pressure {pressure:g} Pa outside (0, {self._max_goal_pressure_pa:g}] Pa'
-        with self._lock:
-            if self._run is not None:
-                reason = 'a crawl is already running'
+        if self._run is not None:
+            reason = 'a crawl is already running'
         if reason:
             self.get_logger().error(f'crawl goal rejected: {reason}')
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
-    def _execute(self, goal_handle) -> Crawl.Result:
+    async def _execute(self, goal_handle) -> Crawl.Result:
+        """Runs as a coroutine on the executor; the feedback callbacks drive the goal."""
         goal = goal_handle.request
         config = dataclasses.replace(
             self._config, target_pressure_pa=goal.pressure or self._config.target_pressure_pa)
         run = _Run(goal_handle, config)
-        with self._lock:
-            if self._run is not None:
-                goal_handle.abort()
-                return Crawl.Result(success=False, message='a crawl is already running')
-            self._run = run
+        if self._run is not None:
+            goal_handle.abort()
+            return Crawl.Result(success=False, message='a crawl is already running')
+        self._run = run
         self.get_logger().info(f'crawl: {goal.cycles} cycle(s) at '
                                f'{config.target_pressure_pa:g} Pa')
-        while not run.done.wait(timeout=0.1):
-            if not self.context.ok():
-                break
+        await run.done
         return run.result
 
     # Feedback from the plant -----------------------------------------------------------------
@@ -150,11 +141,11 @@ class GaitManagerNode(Node):
         self._command(step.action)
         run.result.cycles_completed = step.cycle
         run.result.distance = step.distance_m
-        self._publish_gait(run)
         if step.cycle_record is not None:
             self._publish_cycle(step.cycle_record)
         if (step.cycle, int(step.phase)) != run.last_feedback:
             run.last_feedback = (step.cycle, int(step.phase))
+            self._publish_gait(run)
             run.goal_handle.publish_feedback(Crawl.Feedback(
                 cycle=step.cycle, phase=int(step.phase), distance=step.distance_m))
         if step.fault:
@@ -170,10 +161,9 @@ class GaitManagerNode(Node):
         getattr(run.goal_handle, outcome)()
         if message:
             self.get_logger().warning(f'crawl ended: {message}')
-        with self._lock:
-            self._run = None
+        self._run = None
         self._publish_gait(None)
-        run.done.set()
+        run.done.set_result(True)
 
     # Outputs ---------------------------------------------------------------------------------
     def _command(self, action: ValveAction) -> None:
@@ -185,8 +175,7 @@ class GaitManagerNode(Node):
     def _renew_command(self) -> None:
         if self._run is not None:
             self._send(self._action)
-        else:
-            self._publish_gait(None)
+        self._publish_gait(self._run)
 
     def _send(self, action: ValveAction) -> None:
         msg = ValveCommand(action=int(action))
@@ -217,7 +206,7 @@ class GaitManagerNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(GaitManagerNode, args, threads=4)
+    return run_node(GaitManagerNode, args)
 
 
 if __name__ == '__main__':

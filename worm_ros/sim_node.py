@@ -19,7 +19,7 @@ from worm_msgs.msg import ActuatorCommand, WormState
 import worm_sim
 from worm_ros.params import (ParameterError, declare_bool, declare_choice, declare_float,
                              declare_string, declare_string_list)
-from worm_ros.qos import STATE_QOS
+from worm_ros.qos import CONTROL_QOS, STATE_QOS
 from worm_ros.runtime import run_node
 
 TIERS = ('L0', 'L1', 'L2', 'L3')
@@ -69,7 +69,7 @@ class WormSimNode(Node):
         self._clock_pub = (self.create_publisher(ClockMsg, '/clock', 10)
                            if self._publish_clock else None)
         self.create_subscription(ActuatorCommand, '/worm/actuator', self._on_actuator,
-                                 STATE_QOS)
+                                 CONTROL_QOS)
         self.create_timer(self._step_s / real_time_factor, self._tick,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'scene {scene_name}, tier {tier}, step {self._step_s:g} s, '

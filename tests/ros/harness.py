@@ -12,7 +12,7 @@ from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
-from worm_ros.qos import STATE_QOS
+from worm_ros.qos import RECORD_QOS
 
 
 class RosHarness:
@@ -43,7 +43,7 @@ class RosHarness:
         self._nodes.remove(node)
         node.destroy_node()
 
-    def record(self, msg_type, topic: str, qos=STATE_QOS) -> list:
+    def record(self, msg_type, topic: str, qos=RECORD_QOS) -> list:
         """Record every message on ``topic``; returns the (live) list."""
         def callback(msg) -> None:
             with self._condition:

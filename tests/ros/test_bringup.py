@@ -9,7 +9,7 @@ from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 from rosbags.highlevel import AnyReader
 from worm_msgs.action import Crawl
-from worm_msgs.msg import GaitStatus, PumpStatus, ValveCommand, WormState
+from worm_msgs.msg import GaitStatus, PumpStatus, ValveCommand
 
 from tests.ros.crawl_checks import assert_anchoring_and_progress, assert_phase_sequence
 
@@ -23,30 +23,37 @@ def bringup(tmp_path, *args, **popen):
             '--run-name', 'run', *args]
 
 
-def test_bringup_crawls_prints_the_table_and_records_the_bag(ros, tmp_path):
-    gait = ros.record(GaitStatus, '/worm/gait')
-    states = ros.record(WormState, '/worm/state')
+def read_bag(path):
+    """Every message of the bag, deserialized, by topic, in bag order."""
+    with AnyReader([path]) as reader:
+        by_topic = {}
+        for connection, _, raw in reader.messages():
+            by_topic.setdefault(connection.topic, []).append(
+                reader.deserialize(raw, connection.msgtype))
+    return by_topic
+
+
+def test_bringup_crawls_prints_the_table_and_records_the_bag(ros_domain, tmp_path):
     done = subprocess.run(bringup(tmp_path, '--cycles', str(CYCLES), '--real-time-factor', '4'),
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     table = [line.split() for line in done.stdout.splitlines()
              if line.strip() and line.split()[0].isdigit()]
     assert [int(row[0]) for row in table] == list(range(1, CYCLES + 1))
-    assert_phase_sequence(list(gait), CYCLES)
-    assert_anchoring_and_progress(list(states), list(gait), CYCLES)
 
     summary = json.loads((tmp_path / 'run' / 'summary.json').read_text())
     assert [c['cycle'] for c in summary['cycles']] == list(range(1, CYCLES + 1))
     assert all(set(c) == SUMMARY_KEYS for c in summary['cycles'])
-    assert all(c['displacement_mm'] > 5.0 for c in summary['cycles'])
+    assert [round(c['displacement_mm'], 3) for c in summary['cycles']] == \
+        [float(row[2]) for row in table]
     assert summary['settings']['pressure_kpa'] == 3.0 and summary['result']['success']
     assert all(code == 0 for code in summary['node_exit_codes'].values())
-    with AnyReader([tmp_path / 'run' / 'bag']) as reader:
-        topics = {c.topic for c in reader.connections}
-        cycle_reports = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(
-            connections=[c for c in reader.connections if c.topic == '/worm/cycle'])]
-    assert {'/worm/state', '/worm/pump_status', '/worm/gait', '/worm/cycle'} <= topics
-    assert [r.cycle for r in cycle_reports] == list(range(1, CYCLES + 1))
+
+    bag = read_bag(tmp_path / 'run' / 'bag')
+    assert_phase_sequence(bag['/worm/gait'], CYCLES)
+    assert_anchoring_and_progress(bag['/worm/state'], bag['/worm/gait'], CYCLES)
+    assert [r.cycle for r in bag['/worm/cycle']] == list(range(1, CYCLES + 1))
+    assert bag['/worm/pump_status'] and bag['/worm/actuator'] and bag['/worm/valve_command']
 
 
 def test_serving_bringup_gives_feedback_cancels_and_stops_on_sigint(ros, tmp_path):

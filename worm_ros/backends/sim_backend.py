@@ -15,7 +15,7 @@ from worm_msgs.msg import ActuatorCommand, PumpStatus, WormState
 
 from worm_ros.backends.base import BackendReading, PumpBackend
 from worm_ros.params import declare_float
-from worm_ros.qos import STATE_QOS
+from worm_ros.qos import CONTROL_QOS
 
 
 class SimBackend(PumpBackend):
@@ -30,7 +30,7 @@ class SimBackend(PumpBackend):
         self._stamp_s: float | None = None
         self._duty = 0.0
         self._valve = ActuatorCommand.VALVE_VENT
-        node.create_subscription(WormState, '/worm/state', self._on_state, STATE_QOS)
+        node.create_subscription(WormState, '/worm/state', self._on_state, CONTROL_QOS)
 
     @classmethod
     def declare_parameters(cls, node: Node) -> None:
