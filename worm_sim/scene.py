@@ -138,9 +138,11 @@ def _cross_check(scene: Scene) -> None:
         if target > pneu["pump_stall_pa"]:
             raise SceneError(f"gait.target_pressure_pa: {target} Pa is above the pump's stall "
                              f"pressure pneumatics.pump_stall_pa = {pneu['pump_stall_pa']} Pa")
-        if pneu["model"] == "ideal" and target > pneu["ideal_pressure_pa"]:
+        supply, lag = pneu["ideal_pressure_pa"], pneu["ideal_time_constant_s"]
+        if pneu["model"] == "ideal" and (target > supply or (target == supply and lag > 0)):
             raise SceneError(f"gait.target_pressure_pa: {target} Pa cannot be reached by the ideal "
-                             f"supply pneumatics.ideal_pressure_pa = {pneu['ideal_pressure_pa']} Pa")
+                             f"supply pneumatics.ideal_pressure_pa = {supply} Pa (a lag approaches "
+                             "its supply pressure only asymptotically)")
     if "contact3d" in scene.effects and scene.effects.get("friction", {}).get("model") != "coulomb":
         raise SceneError("effects.contact3d: needs the friction effect with model coulomb")
 

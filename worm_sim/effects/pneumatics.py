@@ -110,8 +110,3 @@ class Pneumatics:
         """Closed-form fill of a rigid chamber (no leak, valve closed): p(t) [Pa]."""
         rate = self.pa * self.q0 * duty / (volume * self.stall)
         return self.stall * (1.0 - math.exp(-rate * t))
-
-    def vent_curve(self, t: float, p0: float, volume: float) -> float:
-        """Closed-form vent of a rigid chamber (pump off, no leak) from ``p0``: p(t) [Pa]."""
-        s = math.sqrt(p0) - 0.5 * self.pa * self.orifice * t / volume
-        return s * s if s > 0.0 else 0.0
