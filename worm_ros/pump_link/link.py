@@ -102,7 +102,7 @@ class _Board:
 
 COUNTERS = ('frames_rx', 'frames_tx', 'crc_errors', 'syntax_errors', 'garbage_bytes', 'resyncs',
             'overlong', 'board_crc_errors', 'board_errors', 'retransmits', 'lost_commands',
-            'stray_replies', 'reconnects', 'handshakes', 'board_resets', 'link_faults_cleared',
+            'stray_replies', 'connect_failures', 'reconnects', 'handshakes', 'board_resets', 'link_faults_cleared',
             'telemetry')
 
 
@@ -185,6 +185,10 @@ class PumpLink:
                              self._board.state != State.ARMED, timeout_s)
 
     def close(self) -> None:
+        """Stop the I/O thread and close the port (idempotent). Sends nothing: an armed board
+        stops on its own watchdog; call ``safe_stop`` first to disarm it at once."""
+        if self._stop:
+            return
         self._stop = True
         self._wake()
         if self._thread.is_alive():
@@ -299,6 +303,9 @@ class PumpLink:
             ser.reset_input_buffer()
         except (OSError, serial.SerialException) as error:
             self._connect_failures += 1
+            with self._changed:
+                self._counts['connect_failures'] += 1
+                self._changed.notify_all()
             self._log('connect', 'warning',
                       f'pump link: cannot open {self.config.port} ({error}); retrying every '
                       f'{self.config.reconnect_s:g} s, attempt {self._connect_failures}')

@@ -1,0 +1,231 @@
+"""The host link against the firmware on a pty: the host-built emulator and the .hex in simavr.
+
+Both run in real time; every wait is on a condition with a timeout.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from tests.serial.board import ROOT
+from tests.serial.noise import NoisyProxy
+from worm_ros.pump_link import Fault, State, codec
+
+CLOSED, VENT = codec.VALVE_CLOSED, codec.VALVE_VENT
+
+
+def tlm(link):
+    return link.latest()[0]
+
+
+def wait_tlm(link, predicate, timeout_s=5.0):
+    """Wait for telemetry that satisfies predicate; fail with the last one seen."""
+    ok = link.wait_for(lambda: tlm(link) is not None and predicate(tlm(link)), timeout_s)
+    assert ok, f'telemetry never matched; last {tlm(link)}'
+    return tlm(link)
+
+
+def armed_with(link, duty_permille, valve):
+    return lambda t: (t.state == State.ARMED and t.duty == duty_permille and t.valve == valve
+                      and link.ready)
+
+
+def safe(st) -> bool:
+    return st['duty'] == 0 and st['vent'] == 1
+
+
+def test_arming_and_setpoints_reach_the_pins(board_kind, make_board, make_link):
+    board = make_board(board_kind)
+    link = make_link(board.link)
+    link.set_output(1.0, CLOSED)  # not armed: nothing may move
+    wait_tlm(link, lambda t: t.state == State.DISARMED and link.ready)
+    assert safe(board.status())
+    link.arm()
+    wait_tlm(link, armed_with(link, 1000, CLOSED))
+    st = board.wait_status(lambda s: s['duty'] == 1.0 and s['vent'] == 0, 2.0)
+    t = wait_tlm(link, lambda t: t.pressure_pa > 1500)              # inflate
+    link.set_output(0.0, CLOSED)                                       # hold
+    wait_tlm(link, armed_with(link, 0, CLOSED))
+    held = board.wait_status(lambda s: s['duty'] == 0 and s['vent'] == 0, 2.0)['pressure']
+    assert held > 1500
+    link.set_output(0.0, VENT)                                         # deflate
+    wait_tlm(link, lambda t: t.valve == VENT and t.pressure_pa < 300)
+    assert safe(board.wait_status(safe, 2.0))
+    assert link.stats()['telemetry_hz'] > 45
+
+
+def test_watchdog_vents_when_the_host_is_killed(board_kind, make_board):
+    board = make_board(board_kind)
+    host = subprocess.Popen([sys.executable, '-m', 'tests.serial.link_proc', str(board.link),
+                             '1.0'], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    try:
+        assert host.stdout.readline().strip() == 'ARMED'
+        board.wait_status(lambda s: s['duty'] == 1.0 and s['vent'] == 0, 2.0)
+        os.kill(host.pid, signal.SIGKILL)
+        killed = time.monotonic()
+        board.wait_status(safe, 2.0)
+        assert time.monotonic() - killed < 1.5  # ARM 500 ms, plus polling
+    finally:
+        host.kill()
+        host.wait()
+        host.stdout.close()
+    if board_kind == 'emu':
+        assert board.status()['faults'] == Fault.LINK
+
+
+def test_watchdog_vents_when_the_port_is_closed(board_kind, make_board, make_link):
+    board = make_board(board_kind)
+    link = make_link(board.link)
+    link.arm()
+    link.set_output(1.0, CLOSED)
+    wait_tlm(link, armed_with(link, 1000, CLOSED))
+    link.close()  # no DISARM: only the board's watchdog can stop the pump now
+    board.wait_status(lambda s: safe(s) and s['connected'] == 0, 2.0)
+
+
+def test_overpressure_vents_and_latches_until_cleared(board_kind, make_board, make_link):
+    board = make_board(board_kind)
+    link = make_link(board.link, max_pressure_pa=3000)
+    link.arm()
+    link.set_output(1.0, CLOSED)  # the host would inflate forever
+    t = wait_tlm(link, lambda t: t.state == State.FAULT)
+    assert t.faults == Fault.OVERPRESSURE and t.duty == 0 and t.valve == VENT
+    assert safe(board.status())
+    wait_tlm(link, lambda t: t.pressure_pa < 1000)
+    assert link.board_state == (State.FAULT, Fault.OVERPRESSURE)  # not cleared by the link
+    link.set_output(0.0, VENT)
+    link.clear()
+    wait_tlm(link, armed_with(link, 0, VENT))
+
+
+def test_noise_is_survived_and_no_wrong_command_runs(board_kind, make_board, make_link,
+                                                     tmp_path):
+    board = make_board(board_kind)
+    proxy = NoisyProxy(board.link, tmp_path / 'noisy', seed=4)
+    try:
+        link = make_link(proxy.link)
+        link.arm()
+        duties = [0, 370, 520, 810, 640]
+        rng = random.Random(7)
+        seen = set()
+        deadline = time.monotonic() + 6.0
+        step = 0
+        while time.monotonic() < deadline:
+            duty = rng.choice(duties)
+            link.set_output(duty / 1000, CLOSED if duty else VENT)
+            time.sleep(0.05)  # pacing the command stream, not waiting for anything
+            step += 1
+            if board_kind == 'simavr' and step % 5 == 0:
+                seen.add(round(board.status()['duty'] * 1000))
+        link.set_output(0.52, CLOSED)
+        wait_tlm(link, armed_with(link, 520, CLOSED), 5.0)
+        board.wait_status(lambda s: round(s['duty'] * 1000) == 520 and s['vent'] == 0, 2.0)
+    finally:
+        proxy.close()
+    stats = link.stats()
+    sent = set()
+    for line in proxy.host_lines:
+        sent.add(codec.check_frame(line))
+    if board_kind == 'emu':
+        executed = board.executed()
+        assert executed and set(executed) <= sent, set(executed) - sent
+        seqs = [e.split(' ')[0] for e in executed]
+        assert len(seqs) == len(set(seqs)), 'a retransmission was executed twice'
+    else:
+        assert seen <= set(duties), seen
+    for name in ('crc_errors', 'board_crc_errors', 'garbage_bytes', 'resyncs', 'overlong',
+                 'retransmits'):
+        assert stats[name] > 0, (name, stats, proxy.injected)
+
+
+def test_unplug_and_replug_recover_with_rate_limited_logs(make_board, make_link, caplog):
+    board = make_board('emu')
+    link = make_link(board.link)
+    link.arm()
+    link.set_output(0.7, CLOSED)
+    wait_tlm(link, armed_with(link, 700, CLOSED))
+    resets = link.stats()['board_resets']
+    with caplog.at_level(logging.INFO, logger='pump_link'):
+        board.control('unplug')
+        assert link.wait_for(lambda: not link.ready, 2.0)
+        # two reconnect attempts fail (about one per second)...
+        assert link.wait_for(lambda: link.stats()['connect_failures'] >= 2, 3.0)
+        board.control('replug')
+        wait_tlm(link, armed_with(link, 700, CLOSED), 5.0)
+    board.wait_status(lambda s: s['duty'] == 0.7 and s['vent'] == 0, 2.0)
+    stats = link.stats()
+    assert stats['reconnects'] >= 1 and stats['board_resets'] > resets
+    complaints = [r for r in caplog.records if 'cannot open' in r.getMessage()]
+    assert len(complaints) == 1, [r.getMessage() for r in complaints]
+
+
+def test_board_reset_is_detected_and_the_link_rearms(make_board, make_link):
+    board = make_board('emu')
+    link = make_link(board.link)
+    link.arm()
+    link.set_output(0.4, CLOSED)
+    wait_tlm(link, armed_with(link, 400, CLOSED))
+    board.control('reset')
+    assert link.wait_for(lambda: link.stats()['board_resets'] >= 2, 3.0)  # DTR on open + this
+    wait_tlm(link, armed_with(link, 400, CLOSED))
+    assert link.boot.reset_cause == 'EXT'
+
+
+def test_hardware_watchdog_resets_a_hung_firmware(make_board, make_link):
+    board = make_board('emu')
+    link = make_link(board.link)
+    link.arm()
+    link.set_output(1.0, CLOSED)
+    wait_tlm(link, armed_with(link, 1000, CLOSED))
+    board.control('hang')
+    board.wait_line(lambda l: l == 'RESET WDT', 2.0)
+    assert link.wait_for(lambda: link.boot is not None and link.boot.reset_cause == 'WDT', 3.0)
+    wait_tlm(link, armed_with(link, 1000, CLOSED))
+
+
+def test_implausible_sensor_latches_until_cleared(make_board, make_link):
+    board = make_board('emu')
+    link = make_link(board.link)
+    link.arm()
+    link.set_output(1.0, CLOSED)
+    wait_tlm(link, armed_with(link, 1000, CLOSED))
+    board.control('sensor 0')  # a broken wire
+    t = wait_tlm(link, lambda t: t.state == State.FAULT)
+    assert t.faults == Fault.SENSOR and safe(board.status())
+    link.clear()
+    assert link.wait_for(lambda: link.stats()['board_errors'] >= 1, 2.0)  # CLEAR refused
+    assert link.wait_for(lambda: link.board_state == (State.FAULT, Fault.SENSOR), 1.0)
+    board.control('sensor auto')
+    link.clear()
+    wait_tlm(link, armed_with(link, 1000, CLOSED))
+
+
+def test_estop_is_forwarded_and_latched(make_board, make_link):
+    board = make_board('emu')
+    link = make_link(board.link)
+    link.arm()
+    link.set_output(1.0, CLOSED)
+    wait_tlm(link, armed_with(link, 1000, CLOSED))
+    link.estop()
+    t = wait_tlm(link, lambda t: t.state == State.FAULT)
+    assert t.faults == Fault.ESTOP and safe(board.status())
+    link.clear()
+    wait_tlm(link, armed_with(link, 1000, CLOSED))
+
+
+def test_pump_on_time_limit(make_board, make_link):
+    board = make_board('emu', '--leak-tau', '0.5')
+    link = make_link(board.link, max_on_ms=400)
+    link.arm()
+    link.set_output(0.3, CLOSED)
+    start = time.monotonic()
+    t = wait_tlm(link, lambda t: t.state == State.FAULT, 3.0)
+    assert t.faults == Fault.ONTIME and time.monotonic() - start >= 0.4
+    assert safe(board.status())
