@@ -41,11 +41,11 @@ $(VENV)/.worm-msgs-installed: $(MSG_SOURCES) $(VENV)/.requirements-installed
 
 # This project, editable, so source edits need no reinstall.
 $(VENV)/.project-installed: $(PROJECT_SOURCES) $(VENV)/.worm-msgs-installed
-	$(PY) -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e .
+	$(PY) -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation --config-settings editable_mode=compat -e .
 	touch $@
 
 demo: env
-	$(VENV)/bin/worm_bringup --cycles $(CYCLES) --pressure-kpa $(PRESSURE_KPA) --real-time-factor 5
+	$(VENV)/bin/worm_bringup --cycles $(CYCLES) --pressure-kpa $(PRESSURE_KPA) --real-time-factor 2
 
 test: env
 	$(PY) -m pytest $(PYTEST_ARGS)
