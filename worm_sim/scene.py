@@ -173,6 +173,7 @@ class BuildContext:
 
     robot: dict
     reduced_model: ReducedModel | None
+    bellows_area: float        # [m^2] pressure area of the bellows (the chamber grows with it)
 
 
 def build_plant(scene: Scene) -> Plant:
@@ -181,7 +182,7 @@ def build_plant(scene: Scene) -> Plant:
     if scene.robot["reduced_model"]:
         rm_path = Path(scene.robot["reduced_model"])
         model = load_reduced_model(rm_path if rm_path.is_absolute() else scene.base_dir / rm_path)
-    context = BuildContext(scene.robot, model)
+    context = BuildContext(scene.robot, model, scene.effects["bellows"]["effective_area_m2"])
     built = {name: effect_class(name)(params, context) for name, params in scene.effects.items()}
     payload, incline = built.get("payload"), built.get("incline")
     angle = incline.angle_rad if incline else 0.0

@@ -59,3 +59,4 @@ class _NoModel:
     """Build context for a stand-alone cellular effect: no reduced model."""
 
     reduced_model = None
+    bellows_area = 0.0

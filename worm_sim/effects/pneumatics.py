@@ -63,10 +63,17 @@ class Pneumatics:
         self.tau = params["ideal_time_constant_s"]
         self.q0 = params["pump_free_flow_m3_s"]
         self.v0 = params["chamber_volume_m3"]
+        self.area = context.bellows_area
         self.pa = params["atmosphere_pa"]
         area = math.pi * 0.25 * params["orifice_diameter_m"] ** 2
         self.orifice = params["orifice_cd"] * area * math.sqrt(2.0 / params["air_density_kg_m3"])
         self.leak = params["leak_m3_per_s_pa"]
+
+    def volume(self, elongation: float) -> float:
+        """Chamber volume [m^3] at ``elongation`` [m]; never below a tenth of the rest volume
+        (a bellows compressed beyond its rest length closes its convolutions, not its air)."""
+        v = self.v0 + self.area * elongation
+        return v if v > 0.1 * self.v0 else 0.1 * self.v0
 
     def step(self, p: float, h: float, duty: float, valve: int, volume: float,
              dvolume_dp: float = 0.0, volume_rate: float = 0.0) -> float:

@@ -45,7 +45,7 @@ class DynamicTier(Tier):
         p0 = self.p
         self.note_command(duty, valve)
         if pneu is not None and not pneu.ideal:
-            volume = pneu.v0 + area * e
+            volume = pneu.volume(e)
             beta = (p0 + pneu.pa) * area / volume          # dp/de of a sealed chamber [Pa/m]
             p_pred = pneu.step(p0, h, duty, valve, volume, 0.0, area * u0) + beta * h * u0
         else:

@@ -54,7 +54,7 @@ class MujocoTier(Tier):
         u = float(qvel[self._vf] - qvel[self._vr])
         self.note_command(duty, valve)
         if pneu is not None and not pneu.ideal:
-            volume = pneu.v0 + bellows.area * e
+            volume = pneu.volume(e)
             self.p = pneu.step(self.p, h, duty, valve, volume, 0.0, bellows.area * u)
         else:
             self.p = self.supply_step(h, duty, valve, 0.0, 0.0, 0.0)

@@ -33,7 +33,7 @@ class QuasiStaticTier(Tier):
         plant = self.plant
         bellows = plant.bellows
         area = bellows.area
-        volume = plant.pneumatics.v0 + area * self.elongation if plant.pneumatics else 0.0
+        volume = plant.pneumatics.volume(self.elongation) if plant.pneumatics else 0.0
         p_new = self.supply_step(h, duty, valve, volume, area * bellows.free_elongation_slope(self.p), 0.0)
         xf0, xr0 = self.xf, self.xr
         self.note_command(duty, valve)
