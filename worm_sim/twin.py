@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 from .effects.pneumatics import VALVE_CLOSED, VALVE_VENT
@@ -46,7 +47,7 @@ class Twin:
         if not isinstance(scene, Scene):
             raise ValueError(f"scene: expected a Scene or a scene name, got {type(scene).__name__}")
         cls = tier_class(tier)
-        if max_step_s is not None and not (isinstance(max_step_s, (int, float))
+        if max_step_s is not None and not (isinstance(max_step_s, numbers.Real)
                                            and math.isfinite(max_step_s) and max_step_s > 0):
             raise ValueError(f"max_step_s: must be a positive number of seconds, got {max_step_s!r}")
         self.scene = scene
@@ -60,9 +61,9 @@ class Twin:
 
     def step(self, dt_s: float, pump_duty: float, valve: int) -> TwinState:
         """Advance ``dt_s`` seconds under ``pump_duty`` in [0, 1] and ``valve`` (0 closed, 1 vent)."""
-        if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and dt_s >= 0):
+        if not (isinstance(dt_s, numbers.Real) and math.isfinite(dt_s) and dt_s >= 0):
             raise ValueError(f"dt_s: must be a finite number of seconds >= 0, got {dt_s!r}")
-        if not (isinstance(pump_duty, (int, float)) and 0.0 <= pump_duty <= 1.0):
+        if not (isinstance(pump_duty, numbers.Real) and 0.0 <= pump_duty <= 1.0):
             raise ValueError(f"pump_duty: must be in [0, 1], got {pump_duty!r}")
         if valve not in (VALVE_CLOSED, VALVE_VENT):
             raise ValueError(f"valve: must be {VALVE_CLOSED} (closed) or {VALVE_VENT} (vent), got {valve!r}")
@@ -78,6 +79,7 @@ class Twin:
             n = max(1, math.ceil(dt_s / self.max_step_s - 1e-9))
             h = dt_s / n
         duty, valve = float(pump_duty), int(valve)
+        dt_s = float(dt_s)
         for _ in range(n):
             tier.advance(h, duty, valve)
             if not tier.stable:

@@ -1,0 +1,57 @@
+"""The fidelity ladder: one interface, consistent tiers, L3 on MuJoCo, the bench's orders."""
+
+import pytest
+
+import worm_sim
+from worm_sim.bench import run_bench
+from worm_sim.runner import run
+
+
+def test_ladder_orders_the_losses():
+    scene = worm_sim.load_scene("flat")
+    d = {t: run(scene, t, 3)["cycles"][-1]["displacement_mm"] for t in ("L0", "L1", "L2")}
+    assert d["L0"] == pytest.approx(9.5504)
+    assert d["L1"] < d["L0"] and d["L2"] < d["L0"]
+    assert d["L2"] == pytest.approx(d["L1"], rel=0.02)      # dynamics add little at 3 kPa
+
+
+def test_l0_and_l1_quasi_static_path_equals_their_stepped_path():
+    scene = worm_sim.load_scene("ideal")
+    for tier in ("L0", "L1"):
+        fast = run(scene, tier, 2)["cycles"][-1]
+        stepped = run(scene, tier, 2, closed_loop=True)["cycles"][-1]
+        # stepped: the gait stops at the first sample above 3 kPa, so the peak is a bit higher,
+        # and the lagged vent leaves a few um of the stroke when CONTRACTED settles
+        free = 9.5504 * stepped["peak_pressure_kpa"] / 3.0
+        assert fast["displacement_mm"] == pytest.approx(9.5504)
+        assert stepped["elongation_mm"] == pytest.approx(free, rel=1e-9)
+        assert stepped["displacement_mm"] == pytest.approx(free, rel=2e-3)
+
+
+def test_l3_crawls_like_l2():
+    scene = worm_sim.load_scene("flat3d")
+    l3 = run(scene, "L3", 2)
+    assert l3["stable"] and l3["fault"] == ""
+    l2 = run(scene, "L2", 2)
+    assert l3["cycles"][-1]["displacement_mm"] == pytest.approx(l2["cycles"][-1]["displacement_mm"], rel=0.05)
+    twin = worm_sim.Twin(scene, "L3")
+    for _ in range(40):
+        s = twin.step(0.01, 1.0, 0)
+    data = twin.tier.data
+    lowest = min(data.geom_xpos[i][2] - twin.tier.model.geom_size[i][2]
+                 for i in range(1, twin.tier.model.ngeom))
+    assert lowest > -5e-4                                    # soft contact, no pad through the ground
+    assert s.rear_anchor and not s.front_anchor
+
+
+def test_bench_reports_and_its_orders(tmp_path):
+    res = run_bench(out_dir=tmp_path, quick=True)
+    assert (tmp_path / "bench.csv").is_file()
+    assert res["files"]["png"] is None or (tmp_path / "bench.png").is_file()
+    tiers = res["tiers"]
+    assert set(tiers) == {"L0", "L1", "L2", "L3"}
+    assert 0.9 < res["pneumatics_closed_form"]["order"] < 1.1      # backward Euler: first order
+    assert 0.6 < tiers["L2"]["order_pressure"] < 1.6
+    l2 = [r for r in res["rows"] if r["tier"] == "L2"]
+    assert l2[-1]["disp_err"] < l2[0]["disp_err"] and l2[-1]["p_err"] < l2[0]["p_err"]
+    assert all(r["stable"] for r in res["rows"])
