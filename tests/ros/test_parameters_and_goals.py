@@ -1,0 +1,41 @@
+"""Bad parameters and bad goals are refused, with the offending name in the message."""
+import pytest
+from rclpy.action import ActionClient
+from rclpy.parameter import Parameter
+from worm_msgs.action import Crawl
+
+from worm_ros.gait_manager import GaitManagerNode
+from worm_ros.params import ParameterError
+from worm_ros.sim_node import WormSimNode
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.mark.parametrize('name, value, match', [
+    ('tier', 'L9', 'tier'), ('scene', 'no_such_scene', 'scene'),
+    ('real_time_factor', 0.0, 'real_time_factor'), ('step_period', 1.0, 'step_period'),
+    ('scene_overrides', ['friction'], 'scene_overrides'),
+    ('scene_overrides', ['no_such_effect.mass=1'], 'no_such_effect')])
+def test_sim_node_refuses(ros, name, value, match):
+    with pytest.raises(ParameterError, match=match):
+        ros.add(WormSimNode, parameter_overrides=[Parameter(name, value=value)])
+
+
+@pytest.mark.parametrize('overrides, match', [
+    ({'target_pressure_pa': -1.0}, 'target_pressure_pa'),
+    ({'vent_pressure_pa': 4000.0}, 'vent_pressure_pa'),
+    ({'command_period': 0.0}, 'command_period')])
+def test_gait_manager_refuses(ros, overrides, match):
+    with pytest.raises(ParameterError, match=match):
+        ros.add(GaitManagerNode, parameter_overrides=[
+            Parameter(k, value=v) for k, v in overrides.items()])
+
+
+@pytest.mark.parametrize('goal', [Crawl.Goal(cycles=0), Crawl.Goal(cycles=1, pressure=-3.0),
+                                  Crawl.Goal(cycles=1, pressure=200000.0)])
+def test_bad_goals_are_rejected(ros, goal):
+    ros.add(GaitManagerNode)
+    client = ActionClient(ros.probe, Crawl, '/worm/crawl')
+    ros.wait_for(client.server_is_ready, 20.0, 'the crawl action server')
+    handle = ros.wait_future(client.send_goal_async(goal), 20.0, 'the goal response')
+    assert not handle.accepted
