@@ -19,9 +19,9 @@ env: $(VENV)/.project-installed
 $(PY):
 	python312=$$(scripts/find-python312) && "$$python312" -m venv $(VENV)
 
-# Runtime and build requirements; the ROS wheels' CMake exports are repointed right after.
-$(VENV)/.requirements-installed: requirements/runtime.txt requirements/build.txt | $(PY)
-	$(PY) -m pip install --disable-pip-version-check -q -r requirements/runtime.txt -r requirements/build.txt
+# Runtime, build and test requirements; the ROS wheels' CMake exports are repointed right after.
+$(VENV)/.requirements-installed: requirements/runtime.txt requirements/build.txt requirements/test.txt | $(PY)
+	$(PY) -m pip install --disable-pip-version-check -q -r requirements/runtime.txt -r requirements/build.txt -r requirements/test.txt
 	$(PY) scripts/fix-ros-cmake-exports.py $(VENV)
 	touch $@
 

@@ -45,6 +45,23 @@ def test_round_trip_keeps_count_order_and_content(ros, tmp_path, storage):
     assert timestamps == sorted(timestamps)
 
 
+def test_mcap_bag_is_self_describing_for_an_independent_reader(ros, tmp_path):
+    """The mcap-ros2 reader knows nothing of worm_msgs: it decodes from the bag's schemas."""
+    from mcap_ros2.reader import read_ros2_messages
+    bag = tmp_path / 'bag'
+    recorder = ros.add(RecorderNode, parameter_overrides=[Parameter('output', value=str(bag))])
+    gait = ros.probe.create_publisher(GaitStatus, '/worm/gait', RECORD_QOS)
+    ros.wait_for(lambda: ros.probe.count_subscribers('/worm/gait') > 0, 10.0, 'subscription')
+    for i in range(5):
+        gait.publish(GaitStatus(phase=GaitStatus.DEFLATING, cycle=i))
+    ros.wait_for(lambda: recorder.count == 5, 10.0, '5 recorded messages')
+    ros.remove(recorder)
+    [mcap_file] = bag.glob('*.mcap')
+    decoded = [m.ros_msg for m in read_ros2_messages(str(mcap_file), topics=['/worm/gait'])]
+    assert [m.cycle for m in decoded] == list(range(5))
+    assert all(m.phase == GaitStatus.DEFLATING for m in decoded)
+
+
 def test_existing_bag_is_never_overwritten(ros, tmp_path):
     (tmp_path / 'bag').mkdir()
     with pytest.raises(ParameterError, match='output'):
