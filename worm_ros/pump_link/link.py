@@ -57,8 +57,14 @@ class RateLimitedLog:
             return
         held = self._held.pop(key, 0)
         self._last[key] = now
-        suffix = f' ({held} similar messages held back)' if held else ''
-        getattr(self._logger, level)(message + suffix)
+        text = message + (f' ({held} similar messages held back)' if held else '')
+        # One call site per severity: rclpy's logger refuses a site that changes severity.
+        if level == 'info':
+            self._logger.info(text)
+        elif level == 'warning':
+            self._logger.warning(text)
+        else:
+            self._logger.error(text)
 
 
 class _Stat:
@@ -273,6 +279,9 @@ class PumpLink:
                     self._receive(data)
                 self._service(time.monotonic())
             except (OSError, serial.SerialException) as error:
+                self._lost(error)
+            except Exception as error:  # a bug here must not end the link for good
+                self._log('bug', 'error', f'pump link: unexpected {error!r}; reconnecting')
                 self._lost(error)
 
     def _idle(self, seconds: float) -> None:

@@ -1,0 +1,169 @@
+"""Topic-level tests of worm_valve_controller with backend:=serial against the firmware on a
+pty: the host-built emulator and (arming, watchdog, over-pressure, noise) the .hex in simavr."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+from worm_msgs.msg import ActuatorCommand, PumpStatus, ValveCommand
+
+from tests.serial.board import ROOT
+from tests.serial.noise import NoisyProxy
+from worm_ros.qos import STATE_QOS
+from worm_ros.valve_controller import ValveControllerNode
+
+pytestmark = pytest.mark.ros
+TIMEOUT_S = 10.0
+VENT, CLOSED = ActuatorCommand.VALVE_VENT, ActuatorCommand.VALVE_CLOSED
+
+
+def serial_params(port, **extra) -> list[Parameter]:
+    values = {'backend': 'serial', 'serial_port': str(port), 'command_timeout': 1.0,
+              'inflate_duty': 0.8, 'max_pressure': 12000.0, **extra}
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+class Controller:
+    def __init__(self, ros, port, **extra) -> None:
+        self.ros = ros
+        self.node = ros.add(ValveControllerNode, parameter_overrides=serial_params(port, **extra))
+        self.status = ros.record(PumpStatus, '/worm/pump_status')
+        self.diagnostics = ros.record(DiagnosticArray, '/diagnostics')
+        self.commands = ros.probe.create_publisher(ValveCommand, '/worm/valve_command', STATE_QOS)
+        ros.wait_for(lambda: ros.probe.count_subscribers('/worm/valve_command') > 0, TIMEOUT_S,
+                     'the controller to subscribe')
+        self.wait(lambda s: s.link_ok and s.backend == 'serial', 'the board link')
+
+    def last(self) -> PumpStatus:
+        return self.status[-1]
+
+    def wait(self, predicate, what: str, timeout_s: float = TIMEOUT_S) -> PumpStatus:
+        self.ros.wait_for(lambda: self.status and predicate(self.last()), timeout_s, what)
+        return self.last()
+
+    def send(self, action: int) -> None:
+        self.commands.publish(ValveCommand(action=action))
+
+    def call(self, name: str) -> Trigger.Response:
+        client = self.ros.probe.create_client(Trigger, name)
+        self.ros.wait_for(client.service_is_ready, TIMEOUT_S, f'{name} to be ready')
+        return self.ros.wait_future(client.call_async(Trigger.Request()), TIMEOUT_S, name)
+
+    def stat(self, key: str) -> float:
+        values = {kv.key: kv.value for kv in self.diagnostics[-1].status[0].values}
+        return float(values[key])
+
+
+def pins(board, duty: float, vent: int):
+    return lambda s: abs(s['duty'] - duty) < 1e-3 and s['vent'] == vent
+
+
+def test_inflate_hold_deflate_reach_the_valve_and_pressure_comes_back(ros, make_board):
+    board = make_board('emu')
+    c = Controller(ros, board.link)
+    c.send(ValveCommand.INFLATE)
+    board.wait_status(pins(board, 0.8, 0), 3.0)
+    inflated = c.wait(lambda s: s.pressure > 2000 and s.valve == CLOSED, 'pressure from the board')
+    assert inflated.backend == 'serial' and inflated.fault == 0
+    c.send(ValveCommand.HOLD)
+    board.wait_status(pins(board, 0.0, 0), 3.0)
+    held = c.wait(lambda s: s.action == ValveCommand.HOLD and s.pump_duty == 0.0, 'holding')
+    assert held.pressure > 2000
+    c.send(ValveCommand.DEFLATE)
+    board.wait_status(pins(board, 0.0, 1), 3.0)
+    c.wait(lambda s: s.pressure < 300 and s.valve == VENT, 'the chamber vented')
+    c.ros.wait_for(lambda: c.diagnostics, TIMEOUT_S, '/diagnostics')
+    assert c.stat('telemetry_hz') > 40 and c.stat('crc_errors') == 0
+
+
+def test_controller_killed_the_board_vents(board_kind, ros, make_board):
+    board = make_board(board_kind)
+    node = subprocess.Popen(  # inherits this test's ROS_DOMAIN_ID
+        [sys.executable, '-m', 'worm_ros.valve_controller', '--ros-args',
+         '-p', 'backend:=serial', '-p', f'serial_port:={board.link}',
+         '-p', 'command_timeout:=30.0', '-p', 'inflate_duty:=1.0'],
+        cwd=ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        commands = ros.probe.create_publisher(ValveCommand, '/worm/valve_command', STATE_QOS)
+        ros.wait_for(lambda: ros.probe.count_subscribers('/worm/valve_command') > 0,
+                     TIMEOUT_S, 'the controller process to subscribe')
+        commands.publish(ValveCommand(action=ValveCommand.INFLATE))
+        board.wait_status(pins(board, 1.0, 0), TIMEOUT_S)
+        os.kill(node.pid, signal.SIGKILL)
+        board.wait_status(lambda s: s['duty'] == 0 and s['vent'] == 1, 2.0)
+    finally:
+        node.kill()
+        node.wait()
+
+
+def test_board_overpressure_trips_and_latches(board_kind, ros, make_board):
+    board = make_board(board_kind)
+    # The board's own limit below the node's: the board must act by itself.
+    c = Controller(ros, board.link, serial_board_max_pressure=2500.0, max_pressure=12000.0)
+    c.send(ValveCommand.INFLATE)
+    tripped = c.wait(lambda s: s.fault & PumpStatus.FAULT_BOARD, 'the board to trip')
+    assert tripped.fault & PumpStatus.FAULT_OVERPRESSURE and 'OVERPRESSURE' in tripped.fault_text
+    assert tripped.pump_duty == 0.0 and tripped.valve == VENT
+    board.wait_status(lambda s: s['duty'] == 0 and s['vent'] == 1, 2.0)
+    c.send(ValveCommand.DEFLATE)
+    c.wait(lambda s: s.pressure < 1000, 'the board to vent')
+    still = c.last()
+    assert still.fault & PumpStatus.FAULT_OVERPRESSURE, 'the board cleared its latch by itself'
+    c.call('/worm/reset')
+    c.wait(lambda s: s.fault == 0 and s.link_ok, 'the fault cleared')
+
+
+def test_noise_is_survived_at_topic_level(board_kind, ros, make_board, tmp_path):
+    board = make_board(board_kind)
+    proxy = NoisyProxy(board.link, tmp_path / 'noisy', seed=11)
+    try:
+        c = Controller(ros, proxy.link)
+        for action in [ValveCommand.INFLATE, ValveCommand.HOLD, ValveCommand.DEFLATE] * 2:
+            c.send(action)
+            want = {ValveCommand.INFLATE: (0.8, 0), ValveCommand.HOLD: (0.0, 0),
+                    ValveCommand.DEFLATE: (0.0, 1)}[action]
+            board.wait_status(pins(board, *want), 5.0)
+            c.wait(lambda s: s.action == action and s.link_ok, f'action {action} in force')
+        c.ros.wait_for(lambda: c.diagnostics and c.stat('crc_errors') > 0, TIMEOUT_S,
+                       'corruption counted on /diagnostics')
+    finally:
+        proxy.close()
+    if board_kind == 'emu':
+        sent = {line.decode('ascii', 'replace')[1:-5] for line in proxy.host_lines}
+        assert set(board.executed()) <= sent
+
+
+def test_unplug_and_replug_recover_without_restarting_the_node(ros, make_board):
+    board = make_board('emu')
+    c = Controller(ros, board.link)
+    c.send(ValveCommand.DEFLATE)
+    board.control('unplug')
+    lost = c.wait(lambda s: not s.link_ok, 'the link to be reported down')
+    assert lost.fault & PumpStatus.FAULT_LINK and lost.valve == VENT
+    board.control('replug')
+    c.wait(lambda s: s.link_ok and s.fault == 0, 'the link back')
+    c.send(ValveCommand.INFLATE)
+    board.wait_status(pins(board, 0.8, 0), 5.0)
+    c.ros.wait_for(lambda: c.diagnostics and c.stat('reconnects') >= 1, TIMEOUT_S,
+                   'the reconnect on /diagnostics')
+
+
+def test_estop_is_forwarded_to_the_board_until_reset(ros, make_board):
+    board = make_board('emu')
+    c = Controller(ros, board.link)
+    c.send(ValveCommand.INFLATE)
+    board.wait_status(pins(board, 0.8, 0), 3.0)
+    assert c.call('/worm/estop').success
+    board.wait_status(lambda s: s['faults'] & 0x10 and s['duty'] == 0 and s['vent'] == 1, 2.0)
+    c.send(ValveCommand.INFLATE)  # refused while latched
+    c.wait(lambda s: s.fault & PumpStatus.FAULT_ESTOP, 'the e-stop on the status')
+    assert board.status()['duty'] == 0
+    c.call('/worm/reset')
+    c.send(ValveCommand.INFLATE)
+    board.wait_status(pins(board, 0.8, 0), 3.0)

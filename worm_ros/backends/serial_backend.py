@@ -1,0 +1,142 @@
+"""The pump-driver board over USB serial (docs/protocol.md), through ``worm_ros.pump_link``.
+
+The link arms the board as soon as it answers and keeps it in the state the node commands;
+the board's own safety (link watchdog, over-pressure vent, on-time limit, sensor check)
+works without us. Faults the board latched come back as PumpStatus bits with FAULT_BOARD set;
+``reset`` (the node's ``/worm/reset``) clears them on the board.
+"""
+from __future__ import annotations
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.node import Node
+from worm_msgs.msg import ActuatorCommand, PumpStatus
+
+from worm_ros.backends.base import BackendDiagnostics, BackendReading, PumpBackend
+from worm_ros.params import ParameterError, declare_float, declare_int, declare_string
+from worm_ros.pump_link import Fault, LinkConfig, PumpLink, State
+from worm_ros.pump_link.link import fault_names
+
+BOARD_FAULT_BITS = {
+    Fault.LINK: PumpStatus.FAULT_LINK,
+    Fault.OVERPRESSURE: PumpStatus.FAULT_OVERPRESSURE,
+    Fault.ONTIME: PumpStatus.FAULT_PUMP_ON_TIME,
+    Fault.SENSOR: PumpStatus.FAULT_SENSOR,
+    Fault.ESTOP: PumpStatus.FAULT_ESTOP,
+}
+
+
+def status_faults(faults: Fault) -> int:
+    """worm_msgs/PumpStatus FAULT_* bits for the board's latched faults."""
+    bits = PumpStatus.FAULT_BOARD if faults else 0
+    for board_bit, status_bit in BOARD_FAULT_BITS.items():
+        if faults & board_bit:
+            bits |= status_bit
+    return bits
+
+
+class _RosLog:
+    """The ROS logger under the method names the link calls."""
+
+    def __init__(self, logger) -> None:
+        self.info, self.warning, self.error = logger.info, logger.warning, logger.error
+
+
+class SerialBackend(PumpBackend):
+    name = 'serial'
+
+    def __init__(self, config: LinkConfig, logger=None) -> None:
+        self._link = PumpLink(config, logger, on_telemetry=lambda _: self.notify_reading())
+        self._link.set_output(0.0, ActuatorCommand.VALVE_VENT)
+        self._link.arm()
+        self._link.start()
+
+    @classmethod
+    def declare_parameters(cls, node: Node) -> None:
+        declare_string(node, 'serial_port', '/dev/ttyACM0', 'serial device of the pump driver')
+        declare_int(node, 'serial_baud', 115200, 'baud rate', 9600, 1000000)
+        declare_float(node, 'serial_arm_timeout', 0.5,
+                      's: the board vents when it hears nothing for this long', 0.05, 5.0)
+        declare_float(node, 'serial_heartbeat', 0.1,
+                      's: a command or heartbeat at least this often', 0.01, 1.0)
+        declare_float(node, 'serial_reply_timeout', 0.2,
+                      's: retransmit a command not answered within it', 0.01, 2.0)
+        declare_float(node, 'serial_reconnect_period', 1.0,
+                      's between attempts to reopen a lost port', 0.1, 60.0)
+        declare_int(node, 'serial_telemetry_rate', 50, 'Hz of board telemetry', 1, 200)
+        declare_float(node, 'serial_board_max_pressure', 15000.0,
+                      'Pa: the board vents on its own above it (set above max_pressure)',
+                      500.0, 40000.0)
+        declare_float(node, 'serial_pump_on_time_limit', 10.0,
+                      's: the board stops a pump that ran continuously for longer', 0.1, 60.0)
+
+    @classmethod
+    def from_node(cls, node: Node) -> SerialBackend:
+        p = {name: node.get_parameter(name).value for name in (
+            'serial_port', 'serial_baud', 'serial_arm_timeout', 'serial_heartbeat',
+            'serial_reply_timeout', 'serial_reconnect_period', 'serial_telemetry_rate',
+            'serial_board_max_pressure', 'serial_pump_on_time_limit')}
+        if p['serial_heartbeat'] > p['serial_arm_timeout'] / 2:
+            raise ParameterError(
+                f'serial_heartbeat: {p["serial_heartbeat"]} s must be at most half of '
+                f'serial_arm_timeout ({p["serial_arm_timeout"]} s)')
+        config = LinkConfig(
+            port=p['serial_port'], baud=p['serial_baud'],
+            arm_timeout_ms=round(p['serial_arm_timeout'] * 1000),
+            heartbeat_s=p['serial_heartbeat'], reply_timeout_s=p['serial_reply_timeout'],
+            reconnect_s=p['serial_reconnect_period'], telemetry_hz=p['serial_telemetry_rate'],
+            stale_s=max(0.25, 5.0 / p['serial_telemetry_rate']),
+            max_pressure_pa=round(p['serial_board_max_pressure']),
+            max_on_ms=round(p['serial_pump_on_time_limit'] * 1000))
+        return cls(config, _RosLog(node.get_logger()))
+
+    def apply(self, pump_duty: float, valve: int) -> None:
+        self._link.set_output(pump_duty, valve)
+
+    def reading(self) -> BackendReading:
+        tlm, stamp_s = self._link.latest()
+        if tlm is None:
+            return BackendReading(0.0, 0.0, ActuatorCommand.VALVE_VENT, link_ok=False,
+                                  fault=PumpStatus.FAULT_LINK,
+                                  fault_text=f'no telemetry from {self._link.config.port} yet')
+        link_ok = self._link.link_ok()
+        fault = status_faults(tlm.faults)
+        text = f'board fault {fault_names(tlm.faults)}' if tlm.faults else ''
+        if not link_ok:
+            fault |= PumpStatus.FAULT_LINK
+            age = time.monotonic() - stamp_s
+            text = '; '.join(filter(None, [text, f'board link down (last telemetry {age:.1f} s ago)']))
+        return BackendReading(float(tlm.pressure_pa), tlm.duty / 1000.0, tlm.valve, link_ok,
+                              fault, text, stamp_s)
+
+    def estop(self) -> None:
+        self._link.estop()
+
+    def reset(self) -> None:
+        self._link.clear()
+
+    def safe_stop(self) -> None:
+        self._link.set_output(0.0, ActuatorCommand.VALVE_VENT)
+
+    def diagnostics(self) -> BackendDiagnostics:
+        stats = self._link.stats()
+        board = self._link.board_state
+        boot = self._link.boot
+        if not self._link.link_ok():
+            level, message = DiagnosticStatus.ERROR, 'board link down'
+        elif board is not None and board[0] == State.FAULT:
+            level, message = DiagnosticStatus.WARN, f'board fault {fault_names(board[1])}'
+        else:
+            level, message = DiagnosticStatus.OK, 'board link up'
+        values = {'port': self._link.config.port,
+                  'board_state': board[0].name if board else 'unknown',
+                  'firmware': f'{boot.fw_name} {boot.fw_version} (reset {boot.reset_cause})'
+                  if boot else 'unknown'}
+        values.update({k: f'{v:.3f}' if isinstance(v, float) else str(v)
+                       for k, v in stats.items()})
+        return BackendDiagnostics(int.from_bytes(level), message, values)
+
+    def close(self) -> None:
+        self._link.safe_stop()
+        self._link.close()
