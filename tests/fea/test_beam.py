@@ -13,7 +13,7 @@ from worm_sim.fea.constraints import Constraints
 def test_tangent_matches_finite_differences_of_internal_force():
     frame = cantilever(1.0, Section(1e7, 0.3, 0.02, 0.01, shear=True), 3)
     u = np.random.default_rng(1).normal(scale=0.2, size=frame.ndof)
-    _, k = frame.internal(u)
+    k = frame.internal(u)[1].toarray()
     h, kfd = 1e-7, np.zeros_like(k)
     for j in range(frame.ndof):
         du = np.zeros(frame.ndof)

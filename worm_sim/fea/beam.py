@@ -21,8 +21,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 
-from .constraints import Constraints
+from .constraints import Constraints, factorize
 
 
 @dataclass(frozen=True)
@@ -103,7 +104,8 @@ class Frame:
         self._beta0 = np.arctan2(d[:, 1], d[:, 0])
         dofs = 3 * self.elements[:, :, None] + np.arange(3)[None, None, :]
         self._edofs = dofs.reshape(-1, 6)
-        self._kflat = (self._edofs[:, :, None] * self.ndof + self._edofs[:, None, :]).ravel()
+        self._krows = np.repeat(self._edofs, 6, axis=1).ravel()
+        self._kcols = np.tile(self._edofs, (1, 6)).ravel()
 
     @property
     def ndof(self) -> int:
@@ -122,12 +124,12 @@ class Frame:
         k[:, 1, 2] = k[:, 2, 1] = c * (2.0 - phi)
         return k
 
-    def internal(self, u: np.ndarray, tangent: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+    def internal(self, u: np.ndarray, tangent: bool = True) -> tuple[np.ndarray, sp.csc_matrix | None]:
         """Internal force vector [N, N m] and tangent stiffness at displacement ``u``.
 
         Args:
             u: (ndof,) total displacements [m, rad].
-            tangent: also return the dense (ndof, ndof) tangent.
+            tangent: also return the sparse (ndof, ndof) tangent.
 
         Returns:
             (f_int, K_t or None).
@@ -166,8 +168,8 @@ class Frame:
         ke += (fl[:, 0] / ln)[:, None, None] * np.einsum("ei,ej->eij", z, z)
         m = ((fl[:, 1] + fl[:, 2]) / ln**2)[:, None, None]
         ke += m * (np.einsum("ei,ej->eij", r, z) + np.einsum("ei,ej->eij", z, r))
-        kt = np.bincount(self._kflat, weights=ke.ravel(), minlength=self.ndof**2)
-        return f, kt.reshape(self.ndof, self.ndof)
+        kt = sp.csc_matrix((ke.ravel(), (self._krows, self._kcols)), shape=(self.ndof, self.ndof))
+        return f, kt
 
 
 @dataclass
@@ -210,8 +212,8 @@ def solve(frame: Frame, cons: Constraints, force: np.ndarray | None = None, *,
             (or a Newton correction below 1e-3 tol of the displacement norm).
         max_iter: Newton iterations per increment before the increment is halved.
         max_cuts: halvings allowed per increment before giving up.
-        check_stability: test the reduced tangent for positive definiteness
-            (Cholesky) at each converged increment.
+        check_stability: count negative pivots of the reduced tangent (its inertia)
+            at each converged increment.
 
     Returns:
         SolveResult; ``converged=False`` with a reason on divergence, NaN or
@@ -246,12 +248,11 @@ def solve(frame: Frame, cons: Constraints, force: np.ndarray | None = None, *,
                            or np.linalg.norm(dq) <= 1e-3 * tol * np.linalg.norm(qt)):
                 ok = True  # residual small, or Newton has stalled at round-off
                 break
-            kr = m.reduce_mat(k)
-            try:
-                dq = np.linalg.solve(kr, res)
-            except np.linalg.LinAlgError:
+            lu, _ = factorize(m.reduce_mat(k))
+            if lu is None:
                 reason = "singular tangent"
                 break
+            dq = lu.solve(res)
             if not np.all(np.isfinite(dq)):
                 reason = "non-finite increment"
                 break
@@ -262,11 +263,8 @@ def solve(frame: Frame, cons: Constraints, force: np.ndarray | None = None, *,
             q, lam = qt, target
             hist.append(m.expand(q, lam))
             lams.append(lam)
-            if check_stability and stable:
-                try:
-                    np.linalg.cholesky(m.reduce_mat(k))
-                except np.linalg.LinAlgError:
-                    stable, unstable_at = False, lam
+            if check_stability and stable and factorize(m.reduce_mat(k))[1] != 0:
+                stable, unstable_at = False, lam
             cuts = 0
             continue
         cuts += 1

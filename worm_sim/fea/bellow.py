@@ -23,8 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .axisolid import AxiMesh, grid_mesh
 from .constraints import Constraints, solve_linear
-from .shell import Meridian, arc_nodes
+from .shell import Meridian
 
 PAPER_ELONGATION_M_AT_3KPA = 1.19e-3
 
@@ -60,26 +61,63 @@ class BellowDesign:
         return rmin, rmax, rho, max(g, 0.0)
 
 
-def half_meridian(d: BellowDesign, h_m: float) -> Meridian:
-    """Mesh the half convolution (root to crest) with elements of length about ``h_m`` [m]."""
+@dataclass(frozen=True)
+class Segment:
+    """A straight or circular piece of the meridian: ``at(u)`` for u in [0, 1]."""
+
+    start: tuple[float, float]
+    end: tuple[float, float] | None = None          # straight segment
+    center: tuple[float, float] | None = None       # arc
+    radius_m: float = 0.0
+    angles_rad: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def length_m(self) -> float:
+        """Arc length [m]."""
+        if self.end is not None:
+            return math.dist(self.start, self.end)
+        return self.radius_m * abs(self.angles_rad[1] - self.angles_rad[0])
+
+    def at(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(points (k, 2), unit tangents (k, 2)) at parameters ``u``."""
+        u = np.asarray(u, dtype=float)[:, None]
+        if self.end is not None:
+            p0, p1 = np.asarray(self.start), np.asarray(self.end)
+            return p0 + u * (p1 - p0), np.broadcast_to((p1 - p0) / self.length_m, (len(u), 2))
+        a0, a1 = self.angles_rad
+        a = (a0 + u * (a1 - a0))[:, 0]
+        pts = np.asarray(self.center) + self.radius_m * np.stack([np.cos(a), np.sin(a)], axis=1)
+        tan = np.sign(a1 - a0) * np.stack([-np.sin(a), np.cos(a)], axis=1)
+        return pts, tan
+
+
+def profile(d: BellowDesign) -> list[Segment]:
+    """Mid-surface meridian of the half convolution, root (z = 0) to crest (z = p / 2)."""
     rmin, rmax, rho, g = d.radii()
     flank = rmax - rmin - 2 * rho
+    segs = [Segment((rmin, 0.0), end=(rmin, g)) if g > 1e-9 else None,
+            Segment((rmin, g), center=(rmin + rho, g), radius_m=rho, angles_rad=(math.pi, math.pi / 2)),
+            Segment((rmin + rho, g + rho), end=(rmax - rho, g + rho)) if flank > 1e-9 else None,
+            Segment((rmax - rho, g + rho), center=(rmax - rho, g + 2 * rho), radius_m=rho,
+                    angles_rad=(-math.pi / 2, 0.0)),
+            Segment((rmax, g + 2 * rho), end=(rmax, 2 * g + 2 * rho)) if g > 1e-9 else None]
+    return [sg for sg in segs if sg is not None]
 
-    def n_of(length: float) -> int:
-        return max(1, math.ceil(length / h_m))
 
-    def line(p0: list[float], p1: list[float], length: float) -> np.ndarray:
-        return np.linspace(p0, p1, n_of(length) + 1)
+def sample(d: BellowDesign, h_m: float, per_element: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Mid-surface points and tangents, ``per_element`` intervals per element of about ``h_m``."""
+    pts, tans = [], []
+    for k, sg in enumerate(profile(d)):
+        n = max(1, math.ceil(sg.length_m / h_m)) * per_element
+        p, t = sg.at(np.linspace(0.0, 1.0, n + 1)[(1 if k else 0):])
+        pts.append(p)
+        tans.append(t)
+    return np.vstack(pts), np.vstack(tans)
 
-    quarter = math.pi * rho / 2
-    parts = [line([rmin, 0.0], [rmin, g], g) if g > 1e-9 else None,
-             arc_nodes((rmin + rho, g), rho, math.pi, math.pi / 2, n_of(quarter)),
-             line([rmin + rho, g + rho], [rmax - rho, g + rho], flank) if flank > 1e-9 else None,
-             arc_nodes((rmax - rho, g + 2 * rho), rho, -math.pi / 2, 0.0, n_of(quarter)),
-             line([rmax, g + 2 * rho], [rmax, 2 * g + 2 * rho], g) if g > 1e-9 else None]
-    parts = [q for q in parts if q is not None]
-    pts = np.vstack([parts[0]] + [q[1:] for q in parts[1:]])
-    return Meridian(pts, d.wall_m, d.youngs_modulus_pa, d.poisson_ratio)
+
+def half_meridian(d: BellowDesign, h_m: float) -> Meridian:
+    """Thin-shell mesh of the half convolution with elements of length about ``h_m`` [m]."""
+    return Meridian(sample(d, h_m)[0], d.wall_m, d.youngs_modulus_pa, d.poisson_ratio)
 
 
 def elongation_m(d: BellowDesign, pressure_pa: float, h_m: float = 0.05e-3) -> float:
@@ -105,3 +143,27 @@ def effective_modulus_pa(d: BellowDesign, target_m_per_pa: float, h_m: float = 0
     The linear model's compliance scales exactly as 1 / E, so this is a closed form.
     """
     return d.youngs_modulus_pa * compliance_m_per_pa(d, h_m) / target_m_per_pa
+
+
+def solid_mesh(d: BellowDesign, h_m: float, n_through: int) -> AxiMesh:
+    """Axisymmetric-solid (Q9) mesh of the half convolution's wall."""
+    mid, tan = sample(d, h_m, per_element=2)
+    normal = np.stack([-tan[:, 1], tan[:, 0]], axis=1)  # points into the gas
+    return grid_mesh(mid, normal, d.wall_m, n_through, d.youngs_modulus_pa, d.poisson_ratio)
+
+
+def elongation_solid_m(d: BellowDesign, pressure_pa: float, h_m: float = 0.1e-3, n_through: int = 2,
+                       selective: bool = True) -> float:
+    """Elongation of ONE bellow [m] from the axisymmetric-solid model (a cross-check of the
+    thin shell that keeps the wall's thickness: t / rho = 0.67 here)."""
+    m = solid_mesh(d, h_m, n_through)
+    nt = 2 * n_through + 1
+    ns = len(m.nodes) // nt
+    gas_face = np.arange(ns) * nt + nt - 1
+    f = m.edge_pressure(gas_face, -pressure_pa)
+    root, crest = np.arange(nt), (ns - 1) * nt + np.arange(nt)
+    r_gas = m.nodes[crest[-1], 0]
+    f[2 * crest[0] + 1] += pressure_pa * math.pi * r_gas**2  # cap thrust on the tied crest
+    cons = Constraints(m.ndof, fixed=[2 * i + 1 for i in root], ties=[[2 * i + 1 for i in crest]])
+    u, _ = solve_linear(m.stiffness(selective), f, cons)
+    return 2.0 * u[2 * crest[0] + 1]

@@ -18,7 +18,7 @@ from typing import Callable
 import numpy as np
 
 from . import verify
-from .bellow import BellowDesign, elongation_m, half_meridian
+from .bellow import BellowDesign, elongation_m, elongation_solid_m, half_meridian, solid_mesh
 from .cells import CellDesign, angle_study, build_frame, solve_cells
 
 STUDY_ANGLES = list(range(120, 241, 10))
@@ -77,6 +77,14 @@ def run(out_dir: str | Path = "results/fea", quick: bool = False) -> dict:
     rows += _sweep("bellow_thin_shell_3kpa", [0.8e-3, 0.4e-3, 0.2e-3, 0.1e-3, 0.05e-3, 0.025e-3][: 6 - k],
                    lambda h: elongation_m(bel, 3000.0, h),
                    lambda h: half_meridian(bel, h).ndof)
+    rows += _sweep("bellow_q9_solid_3kpa", [0.8e-3, 0.4e-3, 0.2e-3, 0.1e-3, 0.05e-3][: 5 - k],
+                   lambda h: elongation_solid_m(bel, 3000.0, h, 2),
+                   lambda h: solid_mesh(bel, h, 2).ndof)
+    rows += _sweep("solid_lame_nu0.49_selective", [1, 2, 4, 8, 16][: 5 - k],
+                   lambda n: verify.lame_error(n, 0.49) + 1.0, lambda n: 2 * 5 * (2 * n + 1), analytic=1.0)
+    rows += _sweep("solid_lame_nu0.49_full_locking", [1, 2, 4, 8, 16][: 5 - k],
+                   lambda n: verify.lame_error(n, 0.49, selective=False) + 1.0,
+                   lambda n: 2 * 5 * (2 * n + 1), analytic=1.0)
     for r in rows:  # JSON-friendly values
         r["value"] = r["value"].tolist() if isinstance(r["value"], np.ndarray) else float(r["value"])
     out = Path(out_dir)

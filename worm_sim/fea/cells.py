@@ -155,19 +155,15 @@ def _crossing(frame: Frame, u: np.ndarray) -> bool:
     """True if any two elements that share no node intersect in the deformed state."""
     x = frame.nodes + u.reshape(-1, 3)[:, :2]
     e = frame.elements
-    p, q = x[e[:, 0]], x[e[:, 1]]
-    dvec = q - p
-    for i in range(len(e)):
-        r = p - p[i]
-        den = dvec[i, 0] * dvec[:, 1] - dvec[i, 1] * dvec[:, 0]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (r[:, 0] * dvec[:, 1] - r[:, 1] * dvec[:, 0]) / den
-            s = (r[:, 0] * dvec[i, 1] - r[:, 1] * dvec[i, 0]) / den
-        hit = (np.abs(den) > 1e-30) & (t > 0) & (t < 1) & (s > 0) & (s < 1)
-        shares = np.isin(e[:, 0], e[i]) | np.isin(e[:, 1], e[i])
-        if np.any(hit & ~shares):
-            return True
-    return False
+    p, d = x[e[:, 0]], x[e[:, 1]] - x[e[:, 0]]
+    r = p[None, :, :] - p[:, None, :]  # r[i, j] = p_j - p_i
+    den = d[:, None, 0] * d[None, :, 1] - d[:, None, 1] * d[None, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (r[..., 0] * d[None, :, 1] - r[..., 1] * d[None, :, 0]) / den
+        s = (r[..., 0] * d[:, None, 1] - r[..., 1] * d[:, None, 0]) / den
+    hit = (np.abs(den) > 1e-30) & (t > 0) & (t < 1) & (s > 0) & (s < 1)
+    shares = (e[:, None, :, None] == e[None, :, None, :]).any(axis=(2, 3))
+    return bool(np.any(hit & ~shares))
 
 
 def solve_cells(d: CellDesign, input_m: float, *, nx: int = 1, ny: int = 1, n_per_strut: int = 4,

@@ -1,4 +1,4 @@
-"""Command line of the FEA module: ``python -m worm_sim fea {reduce,bench} ...``.
+"""Command line of the FEA module: ``python -m worm_sim fea {reduce,bench,study} ...``.
 
 ``main(argv)`` is called by the ``worm_sim`` CLI with the arguments after ``fea`` and
 returns a process exit code (0 success, 1 failure, 2 usage error).
@@ -21,6 +21,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true", help="print the results as JSON")
     b.add_argument("--out-dir", default="results/fea", help="where the CSV and PNG go")
     b.add_argument("--quick", action="store_true", help="coarser sweeps (for tests)")
+    st = sub.add_parser("study", help="comparison with the paper and sensitivity to chosen inputs")
+    st.add_argument("--json", action="store_true", help="print the results as JSON")
+    st.add_argument("--quick", action="store_true", help="coarser meshes")
     return p
 
 
@@ -43,6 +46,12 @@ def main(argv: list[str]) -> int:
         print(f"wrote {path}: bellow compliance {b['compliance_m_per_pa']:.4g} m/Pa "
               f"({b['compliance_m_per_pa'] * 3000 * 1e3:.3f} mm per bellow at 3 kPa), "
               f"Poisson fit {fit['slope_per_deg']:.5f} theta + {fit['intercept']:.5f}")
+        return 0
+    if args.command == "study":
+        from . import study
+
+        res = study.run(quick=args.quick)
+        print(json.dumps(res, indent=1) if args.json else study.text(res))
         return 0
     from .bench import run
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 
 @dataclass
@@ -51,18 +53,16 @@ class DofMap:
     def __post_init__(self) -> None:
         self.active = self.index >= 0
         self.idx = self.index[self.active]
-        self._flat = (self.idx[:, None] * self.n + self.idx[None, :]).ravel()
+        self.t = sp.csc_matrix((np.ones(len(self.idx)), (np.flatnonzero(self.active), self.idx)),
+                               shape=(len(self.index), self.n))
 
     def reduce_vec(self, v: np.ndarray) -> np.ndarray:
         """Sum a full vector onto the unknowns (tied DOFs add up)."""
-        out = np.zeros(self.n)
-        np.add.at(out, self.idx, v[self.active])
-        return out
+        return self.t.T @ v
 
-    def reduce_mat(self, k: np.ndarray) -> np.ndarray:
-        """Congruent reduction T^T K T of a full matrix onto the unknowns."""
-        sub = k[np.ix_(self.active, self.active)].ravel()
-        return np.bincount(self._flat, weights=sub, minlength=self.n * self.n).reshape(self.n, self.n)
+    def reduce_mat(self, k: sp.spmatrix | np.ndarray) -> sp.csc_matrix:
+        """Congruent reduction T^T K T of a full (sparse or dense) matrix onto the unknowns."""
+        return (self.t.T @ sp.csc_matrix(k) @ self.t).tocsc()
 
     def expand(self, q: np.ndarray, lam: float = 1.0) -> np.ndarray:
         """Full vector from unknowns ``q`` and the prescribed values times ``lam``."""
@@ -71,10 +71,28 @@ class DofMap:
         return u
 
 
-def solve_linear(k: np.ndarray, f: np.ndarray, cons: Constraints) -> tuple[np.ndarray, np.ndarray]:
+def factorize(k: sp.spmatrix) -> tuple[spla.SuperLU | None, int]:
+    """Sparse LU with symmetric ordering and diagonal pivots: (factor, negative pivots).
+
+    For a symmetric K the signs of U's diagonal then give its inertia (Sylvester), so
+    the count is the number of negative eigenvalues; (None, -1) if K is singular.
+    """
+    try:
+        lu = spla.splu(sp.csc_matrix(k), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+    except RuntimeError:
+        return None, -1
+    d = lu.U.diagonal()
+    if not np.all(np.isfinite(d)) or np.any(d == 0.0):
+        return None, -1
+    return lu, int(np.sum(d < 0))
+
+
+def solve_linear(k: sp.spmatrix | np.ndarray, f: np.ndarray, cons: Constraints) -> tuple[np.ndarray, np.ndarray]:
     """Solve K u = f under ``cons``; returns (u, reactions K u - f) as full vectors."""
     m = cons.build()
+    k = sp.csc_matrix(k)
     rhs = m.reduce_vec(f - k @ m.prescribed)
-    q = np.linalg.solve(m.reduce_mat(k), rhs)
-    u = m.expand(q)
+    q = spla.spsolve(m.reduce_mat(k), rhs)
+    u = m.expand(np.atleast_1d(q))
     return u, k @ u - f

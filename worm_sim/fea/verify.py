@@ -12,6 +12,8 @@ Cases and expected orders (h = element size):
     pressurised thin sphere (membrane)           O(h^2) (faceted meridian)
     clamped circular plate under pressure        O(h^4) (cubic w, energy-consistent)
     honeycomb cell vs Masters-Evans flexure      O((t/l)^2) in the strut slenderness
+    thick cylinder (Lame), Q9 axisymmetric solid O(h^4) at the bore; locking-free at
+                                                 nu = 0.49 only with selective integration
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import math
 
 import numpy as np
 
+from .axisolid import grid_mesh
 from .beam import Section, cantilever, solve
 from .cells import CellDesign, masters_evans_flexure, poisson_linear
 from .constraints import Constraints, solve_linear
@@ -154,3 +157,23 @@ def honeycomb_error(thickness_m: float, angle_deg: float = 150.0) -> float:
 def observed_order(h: list[float], err: list[float]) -> float:
     """Least-squares slope of log(err) against log(h)."""
     return float(np.polyfit(np.log(h), np.log(err), 1)[0])
+
+
+LAME = {"inner_m": 0.01, "outer_m": 0.02, "height_m": 0.005, "youngs_modulus_pa": 1e7, "pressure_pa": 1e5}
+
+
+def lame_error(n: int, poisson_ratio: float = 0.3, selective: bool = True) -> float:
+    """Inner-radius displacement of a thick cylinder under internal pressure (plane strain,
+    axisymmetric Q9 solid, n elements across the wall) against Lame's solution
+    u(a) = (1 + nu) p a^2 / (E (b^2 - a^2)) ((1 - 2 nu) a + b^2 / a)."""
+    s = LAME
+    a, b, h, e, p = s["inner_m"], s["outer_m"], s["height_m"], s["youngs_modulus_pa"], s["pressure_pa"]
+    r = np.linspace(a, b, 2 * n + 1)
+    mid = np.stack([r, np.full_like(r, h / 2)], axis=1)
+    mesh = grid_mesh(mid, np.tile([0.0, 1.0], (len(r), 1)), h, 1, e, poisson_ratio)
+    f = mesh.edge_pressure(np.arange(3), -p)  # inner face, walking +z: left normal is -r
+    cons = Constraints(mesh.ndof, fixed=list(range(1, mesh.ndof, 2)))  # plane strain
+    u, _ = solve_linear(mesh.stiffness(selective), f, cons)
+    nu = poisson_ratio
+    exact = (1 + nu) / e * p * a**2 / (b**2 - a**2) * ((1 - 2 * nu) * a + b**2 / a)
+    return abs(u[0] / exact - 1.0)

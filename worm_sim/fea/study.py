@@ -1,0 +1,96 @@
+"""The comparison with the paper and the sensitivity to the inputs the paper omits.
+
+``run()`` returns (and the CLI prints) the paper's numbers beside ours: the 13-angle
+Poisson's ratio study and its line fit, the 2x2 outputs at 3 mm input, the bellow's
+elongation at 3 kPa, and how each moves with strut thickness, cell aspect, hoop
+reading, torus radius, wall thickness and Poisson's ratio.  SI units in the data;
+the printed text uses mm and kPa.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from .bellow import PAPER_ELONGATION_M_AT_3KPA, BellowDesign, elongation_m, elongation_solid_m
+from .cells import CellDesign, angle_study, solve_cells
+
+PAPER = {"slope_per_deg": -0.028, "intercept": 5.16538, "cs2_output_m": 5.236e-3,
+         "cs1_outputs_m": (3.498e-3, 6.05e-3), "bellow_elongation_m": PAPER_ELONGATION_M_AT_3KPA}
+ANGLES = list(range(120, 241, 10))
+
+
+def cellular(base: CellDesign, n_per_strut: int = 8) -> dict[str, Any]:
+    """Angle study, fit and 2x2 outputs (3 mm input) of one cell design."""
+    s = angle_study(base, ANGLES, 0.15, n_per_strut)
+    out = {"angles_deg": ANGLES, "poisson": s.poisson.tolist(), "slope_per_deg": s.slope_per_deg,
+           "intercept": s.intercept, "seconds": s.seconds,
+           "poisson_paper_fit": [PAPER["slope_per_deg"] * a + PAPER["intercept"] for a in ANGLES]}
+    for name, angle in (("cs2", 149.0), ("cs1", 220.0)):
+        r = solve_cells(dataclasses.replace(base, angle_deg=angle), 3e-3, nx=2, ny=2,
+                        n_per_strut=n_per_strut)
+        out[f"{name}_pad_up_m"] = r.outputs_m[-1].tolist() if r.converged else None
+        out[f"{name}_poisson"] = float(np.interp(angle, ANGLES, s.poisson))
+    return out
+
+
+def run(quick: bool = False) -> dict[str, Any]:
+    """Baseline comparison plus the sensitivity sweeps."""
+    n = 4 if quick else 8
+    base = CellDesign(180.0)
+    result: dict[str, Any] = {"paper": PAPER, "cellular": cellular(base, n)}
+    result["cell_sensitivity"] = []
+    for label, d in (("t=1.0mm", dataclasses.replace(base, strut_thickness_m=1.0e-3)),
+                     ("t=2.0mm", dataclasses.replace(base, strut_thickness_m=2.0e-3)),
+                     ("t=3.0mm", dataclasses.replace(base, strut_thickness_m=3.0e-3)),
+                     ("H=16mm", dataclasses.replace(base, height_m=16e-3)),
+                     ("H=24mm", dataclasses.replace(base, height_m=24e-3)),
+                     ("no shear", dataclasses.replace(base, shear=False))):
+        c = cellular(d, n)
+        result["cell_sensitivity"].append({"case": label, **{k: c[k] for k in (
+            "slope_per_deg", "intercept", "cs2_poisson", "cs1_poisson", "cs2_pad_up_m", "cs1_pad_up_m")}})
+    bel = BellowDesign()
+    rows = []
+    for label, d in (("baseline (mid-surface 33/27 mm)", bel),
+                     ("hoops as envelope (mid 32/28 mm)",
+                      dataclasses.replace(bel, large_diameter_m=0.032, small_diameter_m=0.028)),
+                     ("torus radius 1.0 mm", dataclasses.replace(bel, torus_radius_m=1.0e-3)),
+                     ("wall 0.8 mm", dataclasses.replace(bel, wall_m=0.8e-3)),
+                     ("wall 0.5 mm", dataclasses.replace(bel, wall_m=0.5e-3)),
+                     ("nu 0.49 (paper: incompressible)", dataclasses.replace(bel, poisson_ratio=0.49))):
+        shell = elongation_m(d, 3000.0)
+        solid = elongation_solid_m(d, 3000.0, 0.1e-3, 2)
+        rows.append({"case": label, "shell_m": shell, "solid_m": solid,
+                     "paper_over_shell": PAPER_ELONGATION_M_AT_3KPA / shell,
+                     "paper_over_solid": PAPER_ELONGATION_M_AT_3KPA / solid})
+    result["bellow"] = rows
+    return result
+
+
+def text(r: dict[str, Any]) -> str:
+    """Human-readable report (mm, kPa)."""
+    c, p = r["cellular"], r["paper"]
+    lines = ["## Unit cell, nominal strain 0.15 (Poisson's ratio -Dis_out/Dis_in)",
+             "| angle deg | ours | paper fit |", "|---|---|---|"]
+    lines += [f"| {a} | {v:+.3f} | {f:+.3f} |" for a, v, f in zip(c["angles_deg"], c["poisson"],
+                                                                  c["poisson_paper_fit"])]
+    lines += [f"fit: ours {c['slope_per_deg']:.5f} theta + {c['intercept']:.4f}; "
+              f"paper {p['slope_per_deg']} theta + {p['intercept']}  (13 angles in {c['seconds']:.2f} s)",
+              "", "## 2x2 structures at 3 mm input (pad displacement, mm, + = up)"]
+    for name in ("cs2", "cs1"):
+        pads = c[f"{name}_pad_up_m"]
+        lines.append(f"{name}: " + (", ".join(f"{1e3 * v:+.3f}" for v in pads) if pads else "no convergence"))
+    lines += [f"paper: CS2 -5.236 (down), CS1 +3.498 / +6.05 (lift)", "",
+              "## Cell sensitivity", "| case | slope/deg | intercept | nu(149) | nu(220) | CS2 pads mm | CS1 pads mm |",
+              "|---|---|---|---|---|---|---|"]
+    for s in r["cell_sensitivity"]:
+        pads = [", ".join(f"{1e3 * v:+.2f}" for v in s[k]) if s[k] else "-" for k in ("cs2_pad_up_m", "cs1_pad_up_m")]
+        lines.append(f"| {s['case']} | {s['slope_per_deg']:.5f} | {s['intercept']:.3f} | {s['cs2_poisson']:+.3f} | "
+                     f"{s['cs1_poisson']:+.3f} | {pads[0]} | {pads[1]} |")
+    lines += ["", "## One bellow at 3 kPa (paper: 1.19 mm)",
+              "| case | thin shell mm | Q9 solid mm | paper / shell | paper / solid |", "|---|---|---|---|---|"]
+    lines += [f"| {b['case']} | {1e3 * b['shell_m']:.4f} | {1e3 * b['solid_m']:.4f} | {b['paper_over_shell']:.1f} | "
+              f"{b['paper_over_solid']:.1f} |" for b in r["bellow"]]
+    return "\n".join(lines)
