@@ -13,7 +13,7 @@ only (the one closed-loop cycle that gives the period is in ``wall_time_s``).
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from typing import NamedTuple
 
 from .gait import GaitConfig, GaitSequencer, Phase, ValveAction
 from .scene import Scene
@@ -24,8 +24,7 @@ COMMANDS = {ValveAction.INFLATE: (1.0, 0), ValveAction.HOLD: (0.0, 0), ValveActi
 _EXTENDING = (Phase.INFLATING, Phase.ELONGATED)
 
 
-@dataclass(frozen=True)
-class CycleReport:
+class CycleReport(NamedTuple):
     """One completed cycle, in the CLI's units (mm, kPa, s)."""
 
     cycle: int
@@ -69,7 +68,7 @@ def run(scene: Scene, tier: str, cycles: int, control_dt_s: float = 0.01,
     total = sum(r.displacement_mm for r in reports)
     return {
         "scene": scene.name, "tier": tier, "mode": "closed_loop" if closed_loop else "quasi_static",
-        "cycles": [asdict(r) for r in reports],
+        "cycles": [r._asdict() for r in reports],
         "totals": {"cycles": len(reports), "displacement_mm": total,
                    "mean_displacement_mm": total / len(reports) if reports else 0.0,
                    "backslip_extension_mm": sum(r.backslip_extension_mm for r in reports),

@@ -30,17 +30,27 @@ class QuasiStaticTier(Tier):
     default_step_s = 5e-3
 
     def advance(self, h: float, duty: float, valve: int) -> None:
+        """Pressure step, then force balance. The chamber's compliance includes the volume the
+        elongation adds only while an end slides (the elongation then follows the pressure);
+        if the sliding state changes during the step, the step is redone once with the other."""
         plant = self.plant
         bellows = plant.bellows
-        area = bellows.area
         volume = plant.pneumatics.volume(self.elongation) if plant.pneumatics else 0.0
-        p_new = self.supply_step(h, duty, valve, volume, area * bellows.free_elongation_slope(self.p), 0.0)
-        xf0, xr0 = self.xf, self.xr
+        grow = bellows.area * bellows.free_elongation_slope(self.p)
+        saved = (self.p, self.xf, self.xr, self.force, self.front_anchor, self.rear_anchor,
+                 self.front_slipping, self.rear_slipping, self._last_sign)
         self.note_command(duty, valve)
-        self.p = p_new
+        sliding = self.front_slipping or self.rear_slipping
+        self.p = self.supply_step(h, duty, valve, volume, grow if sliding else 0.0, 0.0)
         self.settle()
+        if (self.front_slipping or self.rear_slipping) != sliding:
+            (self.p, self.xf, self.xr, self.force, self.front_anchor, self.rear_anchor,
+             self.front_slipping, self.rear_slipping, self._last_sign) = saved
+            self.note_command(duty, valve)
+            self.p = self.supply_step(h, duty, valve, volume, 0.0 if sliding else grow, 0.0)
+            self.settle()
         self.t += h
-        self.vf, self.vr = (self.xf - xf0) / h, (self.xr - xr0) / h
+        self.vf, self.vr = (self.xf - saved[1]) / h, (self.xr - saved[2]) / h
         self.check()
 
     def settle(self) -> None:
