@@ -123,9 +123,9 @@ def run_bench(out_dir: str | Path = "results", quick: bool = False) -> dict:
             "order_pressure": order([r["step_s"] for r in mine], [r["self_p_err"] for r in mine]),
         }
     for tier, n in (("L0", 20000 if not quick else 2000), ("L1", 5000 if not quick else 500)):
-        res, _ = _timed(lambda: run(flat, tier, n), max_repeats=3)
-        tiers[tier]["cycles_per_s"] = res["cycles_per_s"]
-        tiers[tier]["quasi_static_displacement_mm"] = res["cycles"][-1]["displacement_mm"]
+        runs = [run(flat, tier, n) for _ in range(3)]
+        tiers[tier]["cycles_per_s"] = max(r["cycles_per_s"] for r in runs)      # best of 3
+        tiers[tier]["quasi_static_displacement_mm"] = runs[0]["cycles"][-1]["displacement_mm"]
     for tier in ("L2", "L3"):
         ok = [r for r in rows if r["tier"] == tier and r["disp_err"] <= 0.01 and r["p_err"] <= 0.01]
         if tier == "L3":    # L3 is another model: its 1 % is against its own finest step

@@ -39,7 +39,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--tier", default="L2", choices=("L0", "L1", "L2", "L3"))
     p.add_argument("--control-dt", type=float, default=0.01, help="gait control period [s]")
     p.add_argument("--max-step", type=float, default=None, help="tier's internal step [s]")
-    p.add_argument("--increments", type=int, default=8, help="L1 pressure steps per ramp")
+    p.add_argument("--increments", type=int, default=2,
+                   help="L1 pressure steps per ramp (exact for monotone ramps; more only matter "
+                        "if the anchors switch mid-ramp while an end slides)")
     p.add_argument("--closed-loop", action="store_true",
                    help="step L0/L1 in time through the gait too (default: per-cycle quasi-static)")
     p.add_argument("--json", action="store_true")

@@ -43,7 +43,7 @@ def gait_config(scene: Scene) -> GaitConfig:
 
 
 def run(scene: Scene, tier: str, cycles: int, control_dt_s: float = 0.01,
-        max_step_s: float | None = None, increments: int = 8, closed_loop: bool | None = None) -> dict:
+        max_step_s: float | None = None, increments: int = 2, closed_loop: bool | None = None) -> dict:
     """Run ``cycles`` cycles; returns the JSON-ready report (see the CLI's ``run``)."""
     if not isinstance(cycles, int) or cycles < 1:
         raise ValueError(f"cycles: must be an integer >= 1, got {cycles!r}")

@@ -55,3 +55,13 @@ def test_bench_reports_and_its_orders(tmp_path):
     l2 = [r for r in res["rows"] if r["tier"] == "L2"]
     assert l2[-1]["disp_err"] < l2[0]["disp_err"] and l2[-1]["p_err"] < l2[0]["p_err"]
     assert all(r["stable"] for r in res["rows"])
+
+
+def test_l1_cycle_is_exact_at_any_number_of_pressure_increments():
+    for name in ("flat", "incline"):
+        scene = worm_sim.load_scene(name)
+        ref = run(scene, "L1", 3, increments=64)["cycles"]
+        for n in (1, 2, 8):
+            got = run(scene, "L1", 3, increments=n)["cycles"]
+            assert [c["displacement_mm"] for c in got] == pytest.approx(
+                [c["displacement_mm"] for c in ref], rel=1e-12)

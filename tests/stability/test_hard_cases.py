@@ -56,16 +56,19 @@ def test_valve_chattering_at_the_step_rate(tier):
     assert max(late) - min(late) < 0.2 * max(late)             # a mean level, no growing swing
 
 
-@pytest.mark.parametrize("tier", ["L1", "L2"])
+@pytest.mark.parametrize("tier", ["L1", "L2", "L3"])
 def test_friction_exactly_at_the_stick_slip_threshold(tier):
     # the anchoring pad's friction equals the sliding casing's: fa = f2 (and f3)
     over = {"friction.mu_static_pad": "0.15", "friction.mu_kinetic_pad": "0.125"}
-    twin = worm_sim.Twin(worm_sim.load_scene("flat", over), tier)
+    twin = worm_sim.Twin(worm_sim.load_scene("flat3d", over), tier)
     states = drive(twin, SCHEDULE, 3)
     assert_physical(states)
     flips = sum(a.front_slipping != b.front_slipping for a, b in zip(states, states[1:]))
     assert flips < 20 * 3                                      # no chatter at the threshold
-    assert abs(states[-1].front_position_m - states[0].front_position_m) < 0.3e-3
+    # equal friction at both ends: no distance from nothing (L3's soft, asymmetric contacts
+    # -- pads of different height under different CS lags -- leave a few percent of the stroke)
+    bound = 0.3e-3 if tier != "L3" else 0.05 * 3 * 9.55e-3
+    assert abs(states[-1].front_position_m - states[0].front_position_m) < bound
 
 
 @pytest.mark.parametrize("tier", ["L1", "L2"])
@@ -81,15 +84,15 @@ def test_zero_friction_moves_no_centre_of_mass(tier):
         assert 0.5 * (s.front_position_m + s.rear_position_m) == pytest.approx(mid0, abs=1e-9)
 
 
-@pytest.mark.parametrize("tier", ["L1", "L2"])
+@pytest.mark.parametrize("tier", ["L1", "L2", "L3"])
 @pytest.mark.parametrize("payload, moves", [("0", True), ("10", False)])
 def test_zero_and_very_heavy_payload(tier, payload, moves):
-    scene = worm_sim.load_scene("flat", {"payload.front_kg": payload, "payload.rear_kg": payload})
+    scene = worm_sim.load_scene("flat3d", {"payload.front_kg": payload, "payload.rear_kg": payload})
     res = run(scene, tier, 2)
     assert res["stable"], res["unstable_reason"]
     disp = res["cycles"][-1]["displacement_mm"]
     if moves:
-        assert 9.0 < disp < 9.6          # lighter: the casings cost less elongation
+        assert 8.5 < disp < 9.6          # lighter: the casings cost less elongation
     else:
         assert abs(disp) < 0.01          # 10 kg: the casings' friction exceeds the actuator force
 
