@@ -1,23 +1,21 @@
-"""QoS profiles shared by every publisher and subscriber of the worm's topics."""
+"""QoS profiles shared by every publisher and subscriber of the worm's topics (all reliable)."""
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-#: High-rate streams (state, actuator, pump status, gait): keep the latest few, reliably.
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+
+def _reliable(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+
+
+#: High-rate streams (state, actuator, pump status, gait, valve commands): the latest few.
+STATE_QOS = _reliable(10)
 
 #: Control-loop inputs: only the newest sample matters, so a slow callback never works
 #: through a backlog of stale ones.
-CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
+CONTROL_QOS = _reliable(1)
 
 #: Per-cycle reports: few and precious, kept for late joiners such as a recorder.
-REPORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+REPORT_QOS = _reliable(1000, DurabilityPolicy.TRANSIENT_LOCAL)
 
-#: A recorder's subscriptions: reliable with a deep queue, so bursts are not dropped.
-RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+#: A recorder's subscriptions: a deep queue, so bursts are not dropped.
+RECORD_QOS = _reliable(1000)
