@@ -45,40 +45,24 @@ class Contact3D:
     def build(self, plant, friction):
         """(MjModel, MjData) for ``plant`` with ``friction`` coefficients."""
         p = self.params
-        cx, cy, cz = CASING_HALF
+        cx, cz = CASING_HALF[0], CASING_HALF[2]
         gap = plant.cellular.gap if plant.cellular else 0.002
-        mu_pad, mu_casing = friction.pad[1], friction.casing[1]
-        span = plant.rest_length - 2 * cx
-        pad_x, pad_y = PAD_HALF_XY
-        m_f = plant.mass_front - p["pad_mass_kg"]
-        m_r = plant.mass_rear - p["pad_mass_kg"]
-        if min(m_f, m_r) <= 0:
-            raise ValueError("contact3d.pad_mass_kg: must be below each extreme's mass")
         k, c = plant.bellows.stiffness, plant.bellows.damping
-        solref = f'{p["contact_time_constant_s"]} 1'
+        rear = self._extreme("rear", plant.mass_rear, REAR_PAD_HALF_Z, gap, friction)
+        front = self._extreme("front", plant.mass_front, FRONT_PAD_HALF_Z, 0.0, friction)
         xml = f"""
 <mujoco model="worm">
   <option timestep="{p['timestep_s']}" integrator="{p['integrator']}" cone="elliptic"
           gravity="0 0 {-plant.scene.robot['gravity_m_s2']}">
     <flag midphase="disable"/>
   </option>
-  <default><geom solref="{solref}" solimp="0.95 0.99 0.0005" condim="3"/></default>
+  <default>
+    <geom solref="{p['contact_time_constant_s']} 1" solimp="0.95 0.99 0.0005" condim="3"/>
+  </default>
   <worldbody>
     <geom name="ground" type="plane" size="5 5 0.1" friction="0 0 0"/>
-    <body name="rear" pos="{cx} 0 {cz}">
-      <joint name="rear_x" type="slide" axis="1 0 0"/>
-      <joint name="rear_z" type="slide" axis="0 0 1"/>
-      <geom name="rear_casing" type="box" size="{cx} {cy} {cz}" mass="{m_r}" friction="{mu_casing} 0 0"/>
-      <geom name="rear_pad" type="box" size="{pad_x} {pad_y} {REAR_PAD_HALF_Z}"
-            pos="0 0 {-cz + gap + REAR_PAD_HALF_Z}" mass="{p['pad_mass_kg']}" friction="{mu_pad} 0 0"/>
-    </body>
-    <body name="front" pos="{cx + span} 0 {cz}">
-      <joint name="front_x" type="slide" axis="1 0 0"/>
-      <joint name="front_z" type="slide" axis="0 0 1"/>
-      <geom name="front_casing" type="box" size="{cx} {cy} {cz}" mass="{m_f}" friction="{mu_casing} 0 0"/>
-      <geom name="front_pad" type="box" size="{pad_x} {pad_y} {FRONT_PAD_HALF_Z}"
-            pos="0 0 {-cz + FRONT_PAD_HALF_Z}" mass="{p['pad_mass_kg']}" friction="{mu_pad} 0 0"/>
-    </body>
+    <body name="rear" pos="{cx} 0 {cz}">{rear}</body>
+    <body name="front" pos="{plant.rest_length - cx} 0 {cz}">{front}</body>
   </worldbody>
   <tendon>
     <fixed name="bellows" stiffness="{k}" damping="{c}">
@@ -89,3 +73,19 @@ class Contact3D:
 </mujoco>"""
         model = self.mujoco.MjModel.from_xml_string(xml)
         return model, self.mujoco.MjData(model)
+
+    def _extreme(self, name: str, mass: float, pad_half_z: float, pad_lift: float, friction) -> str:
+        """Joints, casing and pad of one extreme (MJCF body content); ``mass`` [kg] in total,
+        ``pad_lift`` [m] the pad's height above the casing's bottom at rest."""
+        cx, cy, cz = CASING_HALF
+        pad_mass = self.params["pad_mass_kg"]
+        if mass - pad_mass <= 0:
+            raise ValueError(f"contact3d.pad_mass_kg: must be below the {name} extreme's mass "
+                             f"({mass} kg)")
+        return f"""
+      <joint name="{name}_x" type="slide" axis="1 0 0"/>
+      <joint name="{name}_z" type="slide" axis="0 0 1"/>
+      <geom name="{name}_casing" type="box" size="{cx} {cy} {cz}" mass="{mass - pad_mass}"
+            friction="{friction.casing[1]} 0 0"/>
+      <geom name="{name}_pad" type="box" size="{PAD_HALF_XY[0]} {PAD_HALF_XY[1]} {pad_half_z}"
+            pos="0 0 {-cz + pad_lift + pad_half_z}" mass="{pad_mass}" friction="{friction.pad[1]} 0 0"/>"""
