@@ -43,3 +43,11 @@ def test_thin_shell_is_far_stiffer_than_the_paper_and_calibration_recovers_it():
 def test_impossible_profile_is_refused():
     with pytest.raises(ValueError, match="convolution"):
         BellowDesign(large_diameter_m=0.027, small_diameter_m=0.033).radii()
+
+
+def test_wall_pressure_balances_the_cap_thrusts_of_crest_and_root():
+    d = BellowDesign()
+    m = half_meridian(d, 0.1e-3)
+    rmin, rmax, _, _ = d.radii()
+    fz = m.pressure_load(-1000.0)[1::3].sum()
+    assert fz == pytest.approx(-1000.0 * math.pi * (rmax**2 - rmin**2), rel=1e-9)

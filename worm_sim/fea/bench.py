@@ -24,17 +24,21 @@ from .cells import CellDesign, angle_study, build_frame, solve_cells
 STUDY_ANGLES = list(range(120, 241, 10))
 
 
-def _timed(fn: Callable[[], float], budget_s: float = 0.3) -> tuple[float, float]:
-    """(value, best wall time [s]) of ``fn``, repeated while within ``budget_s``."""
-    best, value, spent = np.inf, 0.0, 0.0
+def _timed(fn: Callable[[], float], budget_s: float = 0.3) -> tuple[float, float, float]:
+    """(value, best wall time [s], best CPU time [s]) of ``fn``, repeated within ``budget_s``.
+
+    Wall time is what a user waits; CPU time of this process is the cost without the
+    other jobs sharing the cores.
+    """
+    best, best_cpu, value, spent = np.inf, np.inf, 0.0, 0.0
     for _ in range(5):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         value = fn()
-        dt = time.perf_counter() - t0
-        best, spent = min(best, dt), spent + dt
+        dt, dc = time.perf_counter() - t0, time.process_time() - c0
+        best, best_cpu, spent = min(best, dt), min(best_cpu, dc), spent + dt
         if spent > budget_s:
             break
-    return value, best
+    return value, best, best_cpu
 
 
 def _sweep(name: str, levels: list, value: Callable, dofs: Callable, analytic: float | None = None,
@@ -42,8 +46,9 @@ def _sweep(name: str, levels: list, value: Callable, dofs: Callable, analytic: f
     """Run ``value(level)`` on each level; errors relative to the last level / analytic."""
     rows = []
     for lv in levels:
-        v, t = _timed(lambda: value(lv))
-        rows.append({"model": name, "mesh": lv, "dofs": int(dofs(lv)), "seconds": t, "value": v})
+        v, t, c = _timed(lambda: value(lv))
+        rows.append({"model": name, "mesh": lv, "dofs": int(dofs(lv)), "seconds": t, "cpu_seconds": c,
+                     "value": v})
     finest = rows[-1]["value"]
     rel = error or (lambda a, b: abs(a - b) / abs(b))
     for r in rows:
@@ -104,7 +109,8 @@ def targets(rows: list[dict]) -> dict:
     def first_within(model: str, tol: float = 0.01) -> dict | None:
         for r in rows:
             if r["model"] == model and r["err_vs_finest"] is not None and r["err_vs_finest"] < tol:
-                return {"mesh": r["mesh"], "seconds": r["seconds"], "err_vs_finest": r["err_vs_finest"]}
+                return {"mesh": r["mesh"], "seconds": r["seconds"], "cpu_seconds": r["cpu_seconds"],
+                        "err_vs_finest": r["err_vs_finest"]}
         return None
 
     cell, study = first_within("unit_cell_149deg_poisson"), first_within("angle_study_13")
@@ -120,11 +126,11 @@ def _fmt(v: float | None) -> str:
 
 def table(rows: list[dict]) -> str:
     """Markdown table of the sweep."""
-    lines = ["| model | mesh | dofs | solve s | err vs finest | err vs analytic |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| model | mesh | dofs | wall s | cpu s | err vs finest | err vs analytic |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows:
         mesh = f"{r['mesh'] * 1e3:g} mm" if isinstance(r["mesh"], float) else str(r["mesh"])
-        lines.append(f"| {r['model']} | {mesh} | {r['dofs']} | {r['seconds']:.4f} | "
+        lines.append(f"| {r['model']} | {mesh} | {r['dofs']} | {r['seconds']:.4f} | {r['cpu_seconds']:.4f} | "
                      f"{_fmt(r['err_vs_finest'])} | {_fmt(r['err_vs_analytic'])} |")
     return "\n".join(lines)
 
@@ -132,9 +138,9 @@ def table(rows: list[dict]) -> str:
 def _write_csv(rows: list[dict], path: Path) -> Path:
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["model", "mesh", "dofs", "seconds", "err_vs_finest", "err_vs_analytic"])
+        w.writerow(["model", "mesh", "dofs", "seconds", "cpu_seconds", "err_vs_finest", "err_vs_analytic"])
         for r in rows:
-            w.writerow([r["model"], r["mesh"], r["dofs"], f"{r['seconds']:.6g}",
+            w.writerow([r["model"], r["mesh"], r["dofs"], f"{r['seconds']:.6g}", f"{r['cpu_seconds']:.6g}",
                         "" if r["err_vs_finest"] is None else f"{r['err_vs_finest']:.6g}",
                         "" if r["err_vs_analytic"] is None else f"{r['err_vs_analytic']:.6g}"])
     return path
