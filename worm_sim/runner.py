@@ -78,6 +78,8 @@ def run(scene: Scene, tier: str, cycles: int, control_dt_s: float = 0.01,
         "real_time_factor": sim_time / wall if wall > 0 else float("inf"),
         "cycles_per_s": len(reports) / cycle_wall if cycle_wall > 0 else float("inf"),
         "stable": state.stable, "unstable_reason": state.unstable_reason, "fault": fault,
+        "settings": {"control_dt_s": control_dt_s, "max_step_s": twin.max_step_s,
+                     "increments": increments, "scene": scene.to_dict()},
     }
 
 

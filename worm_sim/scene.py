@@ -43,10 +43,6 @@ class Scene:
     effects: dict          # effect name -> resolved params, in the file's order
     base_dir: Path = field(default=Path("."))
 
-    def has(self, effect: str) -> bool:
-        """Whether the scene lists ``effect``."""
-        return effect in self.effects
-
     def to_dict(self) -> dict:
         """Plain-data copy (for JSON reports)."""
         return {"name": self.name, "robot": dict(self.robot), "gait": dict(self.gait),

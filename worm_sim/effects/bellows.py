@@ -61,7 +61,3 @@ class Bellows:
     def bellow_elongation(self, p: float) -> float:
         """One bellow's free elongation [m] at ``p`` [Pa]."""
         return self.free_elongation(p) / self.count
-
-    def force(self, e: float, p: float) -> float:
-        """Static axial force [N] on the extremes at elongation ``e`` [m], pressure ``p`` [Pa]."""
-        return self.stiffness * (self.free_elongation(p) - e)

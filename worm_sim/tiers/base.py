@@ -16,6 +16,8 @@ from ..effects.pneumatics import VALVE_VENT
 #: |position| [m] or |velocity| [m/s] beyond which a run is declared unstable
 POSITION_BOUND_M = 1e3
 VELOCITY_BOUND_M_S = 1e2
+#: pad height [m] reported for a lifted end when the scene has no cellular effect (nominal)
+NOMINAL_LIFT_M = 1e-3
 
 
 class Tier:
@@ -127,5 +129,6 @@ class Tier:
         """(front, rear) pad height above the ground [m]; 0 when touching, never negative."""
         cellular = self.plant.cellular
         if cellular is None:
-            return (0.0 if self.front_anchor else 1e-3), (0.0 if self.rear_anchor else 1e-3)
+            return ((0.0 if self.front_anchor else NOMINAL_LIFT_M),
+                    (0.0 if self.rear_anchor else NOMINAL_LIFT_M))
         return cellular.pad_clearances(self._last_sign * IDEAL_HOLD_N if self._ideal else self.force)
