@@ -52,6 +52,8 @@ def test_bench_reports_and_its_orders(tmp_path):
     assert set(tiers) == {"L0", "L1", "L2", "L3"}
     assert 0.9 < res["pneumatics_closed_form"]["order"] < 1.1      # backward Euler: first order
     assert 0.6 < tiers["L2"]["order_pressure"] < 1.6
+    for name, tier in tiers.items():                              # every tier converges in h
+        assert tier["order_pressure"] is not None and tier["order_pressure"] > 0.5, name
     l2 = [r for r in res["rows"] if r["tier"] == "L2"]
     assert l2[-1]["disp_err"] < l2[0]["disp_err"] and l2[-1]["p_err"] < l2[0]["p_err"]
     assert all(r["stable"] for r in res["rows"])
