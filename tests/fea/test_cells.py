@@ -17,7 +17,7 @@ def test_cell_fills_its_20mm_box_and_closes_the_period(angle):
     a = d.alpha_rad
     assert 2 * h + 2 * l * math.sin(a) == pytest.approx(d.width_m)
     assert 2 * l * math.cos(a) == pytest.approx(d.height_m)
-    frame, _ = build_frame(d, 2, 2, 1)
+    frame = build_frame(d, 2, 2, 1)
     assert frame.nodes[:, 0].max() == pytest.approx(0.04) and frame.nodes[:, 1].max() == pytest.approx(0.04)
 
 

@@ -62,3 +62,12 @@ def test_bench_quick_writes_table_csv_and_json(tmp_path, capsys):
     models = {r["model"] for r in report["rows"]}
     assert {"unit_cell_149deg_poisson", "angle_study_13", "bellow_thin_shell_3kpa"} <= models
     assert "err vs finest" in report["table"]
+
+
+def test_study_reports_the_paper_comparison(capsys):
+    assert main(["study", "--quick", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["paper"]["slope_per_deg"] == -0.028
+    assert len(r["cellular"]["poisson"]) == 13
+    assert all(15 < b["paper_over_shell"] and b["solid_m"] > 0 for b in r["bellow"][:1])
+    assert {s["case"] for s in r["cell_sensitivity"]} >= {"t=1.0mm", "t=3.0mm"}

@@ -75,10 +75,10 @@ def run(out_dir: str | Path = "results/fea", quick: bool = False) -> dict:
                    lambda n: verify.plate_error(n) + 1.0, lambda n: 3 * (n + 1), analytic=1.0)
     rows += _sweep("unit_cell_149deg_poisson", [1, 2, 4, 8, 16, 32][: 6 - k],
                    lambda n: solve_cells(cell, 0.15 * cell.width_m, n_per_strut=n).poisson,
-                   lambda n: build_frame(cell, 1, 1, n)[0].ndof)
+                   lambda n: build_frame(cell, 1, 1, n).ndof)
     rows += _sweep("angle_study_13", [1, 2, 4, 8, 16][: 5 - k],
                    lambda n: angle_study(cell, STUDY_ANGLES, 0.15, n).poisson,
-                   lambda n: 13 * build_frame(cell, 1, 1, n)[0].ndof, error=_study_error)
+                   lambda n: 13 * build_frame(cell, 1, 1, n).ndof, error=_study_error)
     rows += _sweep("bellow_thin_shell_3kpa", [0.8e-3, 0.4e-3, 0.2e-3, 0.1e-3, 0.05e-3, 0.025e-3][: 6 - k],
                    lambda h: elongation_m(bel, 3000.0, h),
                    lambda h: half_meridian(bel, h).ndof)

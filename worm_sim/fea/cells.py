@@ -88,11 +88,8 @@ def cell_struts(d: CellDesign) -> list[tuple[tuple[float, float], tuple[float, f
             (apex2, right)]
 
 
-def build_frame(d: CellDesign, nx: int, ny: int, n_per_strut: int) -> tuple[Frame, np.ndarray]:
-    """Tile ``nx`` x ``ny`` cells and mesh each strut with ``n_per_strut`` elements.
-
-    Returns (frame, strut_of_element) where strut_of_element numbers the struts.
-    """
+def build_frame(d: CellDesign, nx: int, ny: int, n_per_strut: int) -> Frame:
+    """Tile ``nx`` x ``ny`` cells and mesh each strut with ``n_per_strut`` elements."""
     tol = 1e-9
     keys: dict[tuple[int, int], int] = {}
     pts: list[tuple[float, float]] = []
@@ -115,12 +112,11 @@ def build_frame(d: CellDesign, nx: int, ny: int, n_per_strut: int) -> tuple[Fram
                     continue  # shared boundary strut of two stacked cells
                 seen.add((min(ka, kb), max(ka, kb)))
                 struts.append((a, b))
-    elements, owner = [], []
-    for s, (a, b) in enumerate(struts):
+    elements = []
+    for a, b in struts:
         ids = [node(a + (b - a) * k / n_per_strut) for k in range(n_per_strut + 1)]
         elements += list(zip(ids[:-1], ids[1:]))
-        owner += [s] * n_per_strut
-    return Frame(np.array(pts), np.array(elements), d.section()), np.array(owner)
+    return Frame(np.array(pts), np.array(elements), d.section())
 
 
 @dataclass
@@ -137,6 +133,7 @@ class CellResult:
             converged (never NaN).
         self_contact: True if two non-adjacent struts cross (contact is not modelled).
         iterations: Newton iterations used.
+        raw: the frame solve (full displacement history).
     """
 
     converged: bool
@@ -148,7 +145,7 @@ class CellResult:
     poisson: float | None
     self_contact: bool
     iterations: int
-    solve: SolveResult = field(repr=False)
+    raw: SolveResult = field(repr=False)
 
 
 def _crossing(frame: Frame, u: np.ndarray) -> bool:
@@ -179,7 +176,7 @@ def solve_cells(d: CellDesign, input_m: float, *, nx: int = 1, ny: int = 1, n_pe
         uniform_bottom: tie the bottom edge in Y (default: True for 1x1, False otherwise).
         tol: relative residual tolerance.
     """
-    frame, _ = build_frame(d, nx, ny, n_per_strut)
+    frame = build_frame(d, nx, ny, n_per_strut)
     if uniform_bottom is None:
         uniform_bottom = nx == 1 and ny == 1
     x, y = frame.nodes[:, 0], frame.nodes[:, 1]

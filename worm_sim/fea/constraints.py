@@ -88,7 +88,8 @@ def factorize(k: sp.spmatrix) -> tuple[spla.SuperLU | None, int]:
     return lu, int(np.sum(d < 0))
 
 
-def solve_linear(k: sp.spmatrix | np.ndarray, f: np.ndarray, cons: Constraints) -> tuple[np.ndarray, np.ndarray]:
+def solve_linear(k: sp.spmatrix | np.ndarray, f: np.ndarray,
+                 cons: Constraints) -> tuple[np.ndarray, np.ndarray]:
     """Solve K u = f under ``cons``; returns (u, reactions K u - f) as full vectors."""
     m = cons.build()
     k = sp.csc_matrix(k)

@@ -69,28 +69,34 @@ def run(quick: bool = False) -> dict[str, Any]:
     return result
 
 
+def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    """Markdown table lines."""
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + [
+        "| " + " | ".join(r) + " |" for r in rows]
+
+
+def _mm(values: list[float] | None, digits: int = 3) -> str:
+    return ", ".join(f"{1e3 * v:+.{digits}f}" for v in values) if values else "no convergence"
+
+
 def text(r: dict[str, Any]) -> str:
     """Human-readable report (mm, kPa)."""
     c, p = r["cellular"], r["paper"]
-    lines = ["## Unit cell, nominal strain 0.15 (Poisson's ratio -Dis_out/Dis_in)",
-             "| angle deg | ours | paper fit |", "|---|---|---|"]
-    lines += [f"| {a} | {v:+.3f} | {f:+.3f} |" for a, v, f in zip(c["angles_deg"], c["poisson"],
-                                                                  c["poisson_paper_fit"])]
-    lines += [f"fit: ours {c['slope_per_deg']:.5f} theta + {c['intercept']:.4f}; "
-              f"paper {p['slope_per_deg']} theta + {p['intercept']}  (13 angles in {c['seconds']:.2f} s)",
-              "", "## 2x2 structures at 3 mm input (pad displacement, mm, + = up)"]
-    for name in ("cs2", "cs1"):
-        pads = c[f"{name}_pad_up_m"]
-        lines.append(f"{name}: " + (", ".join(f"{1e3 * v:+.3f}" for v in pads) if pads else "no convergence"))
-    lines += [f"paper: CS2 -5.236 (down), CS1 +3.498 / +6.05 (lift)", "",
-              "## Cell sensitivity", "| case | slope/deg | intercept | nu(149) | nu(220) | CS2 pads mm | CS1 pads mm |",
-              "|---|---|---|---|---|---|---|"]
-    for s in r["cell_sensitivity"]:
-        pads = [", ".join(f"{1e3 * v:+.2f}" for v in s[k]) if s[k] else "-" for k in ("cs2_pad_up_m", "cs1_pad_up_m")]
-        lines.append(f"| {s['case']} | {s['slope_per_deg']:.5f} | {s['intercept']:.3f} | {s['cs2_poisson']:+.3f} | "
-                     f"{s['cs1_poisson']:+.3f} | {pads[0]} | {pads[1]} |")
-    lines += ["", "## One bellow at 3 kPa (paper: 1.19 mm)",
-              "| case | thin shell mm | Q9 solid mm | paper / shell | paper / solid |", "|---|---|---|---|---|"]
-    lines += [f"| {b['case']} | {1e3 * b['shell_m']:.4f} | {1e3 * b['solid_m']:.4f} | {b['paper_over_shell']:.1f} | "
-              f"{b['paper_over_solid']:.1f} |" for b in r["bellow"]]
+    lines = ["## Unit cell, nominal strain 0.15 (Poisson's ratio -Dis_out/Dis_in)"]
+    lines += _table(["angle deg", "ours", "paper fit"],
+                    [[str(a), f"{v:+.3f}", f"{f:+.3f}"]
+                     for a, v, f in zip(c["angles_deg"], c["poisson"], c["poisson_paper_fit"])])
+    lines += [f"fit: ours {c['slope_per_deg']:.5f} theta + {c['intercept']:.4f}; paper "
+              f"{p['slope_per_deg']} theta + {p['intercept']}  (13 angles in {c['seconds']:.2f} s)",
+              "", "## 2x2 structures at 3 mm input (pad displacement, mm, + = up)",
+              f"cs2: {_mm(c['cs2_pad_up_m'])}", f"cs1: {_mm(c['cs1_pad_up_m'])}",
+              "paper: CS2 -5.236 (down), CS1 +3.498 / +6.05 (lift)", "", "## Cell sensitivity"]
+    lines += _table(["case", "slope/deg", "intercept", "nu(149)", "nu(220)", "CS2 pads mm", "CS1 pads mm"],
+                    [[s["case"], f"{s['slope_per_deg']:.5f}", f"{s['intercept']:.3f}",
+                      f"{s['cs2_poisson']:+.3f}", f"{s['cs1_poisson']:+.3f}",
+                      _mm(s["cs2_pad_up_m"], 2), _mm(s["cs1_pad_up_m"], 2)] for s in r["cell_sensitivity"]])
+    lines += ["", "## One bellow at 3 kPa (paper: 1.19 mm)"]
+    lines += _table(["case", "thin shell mm", "Q9 solid mm", "paper / shell", "paper / solid"],
+                    [[b["case"], f"{1e3 * b['shell_m']:.4f}", f"{1e3 * b['solid_m']:.4f}",
+                      f"{b['paper_over_shell']:.1f}", f"{b['paper_over_solid']:.1f}"] for b in r["bellow"]])
     return "\n".join(lines)
