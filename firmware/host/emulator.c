@@ -1,8 +1,7 @@
 /* Host build of the pump-driver firmware: the same application code (src/) served on a
  * pseudo-terminal, with a simulated pump, valve and chamber behind the hardware layer.
  *
- *   wormpump-emu --link PATH [--boot-ms N] [--no-reset-on-open]
- *                [--pump-rate PA_PER_S] [--vent-tau S] [--leak-tau S]
+ *   wormpump-emu --link PATH [options: see hostctl.h]
  *
  * Emulates an Arduino-class board: opening the port resets the board (DTR), which spends
  * --boot-ms in its bootloader (outputs off) before the firmware starts; a stalled
@@ -102,26 +101,11 @@ static void plug(struct board *b, const char *link, double now)
 int main(int argc, char **argv)
 {
     static struct board b;
-    const char *link = NULL;
-    int reset_on_open = 1;
-    b.boot_s = 0.2;
+    struct host_opts opts;
     plant_init(&b.plant);
-    for (int i = 1; i < argc; i++) {
-        const char *o = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
-        if (!strcmp(o, "--no-reset-on-open")) { reset_on_open = 0; continue; }
-        if (!v) { fprintf(stderr, "missing value for %s\n", o); return 2; }
-        if (!strcmp(o, "--link")) link = v;
-        else if (!strcmp(o, "--boot-ms")) b.boot_s = atof(v) / 1000.0;
-        else if (!strcmp(o, "--pump-rate")) b.plant.pump_rate_pa_s = atof(v);
-        else if (!strcmp(o, "--vent-tau")) b.plant.vent_tau_s = atof(v);
-        else if (!strcmp(o, "--leak-tau")) b.plant.leak_tau_s = atof(v);
-        else { fprintf(stderr, "unknown option %s\n", o); return 2; }
-        i++;
-    }
-    if (!link) {
-        fprintf(stderr, "usage: %s --link PATH [options]\n", argv[0]);
-        return 2;
-    }
+    host_parse_args(argc, argv, 0, &opts, &b.plant);
+    const char *link = opts.link;
+    b.boot_s = opts.boot_s;
     signal(SIGPIPE, SIG_IGN);
     double now = host_now_s(), next_tick = now;
     plug(&b, link, now);
@@ -147,7 +131,7 @@ int main(int argc, char **argv)
         case HC_STATUS: status(&b, now); break;
         default: break;
         }
-        if (pty_poll_change(&b.port) > 0 && reset_on_open && b.powered)
+        if (pty_poll_change(&b.port) > 0 && opts.reset_on_open && b.powered)
             reset(&b, RC_EXT, now);
         if (b.powered && !b.running && !b.hung && now - b.reset_at >= b.boot_s) {
             app_init(&b.app, b.cause, (uint32_t)board_ms(&b, now), tx, on_exec, &b);

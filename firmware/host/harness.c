@@ -2,8 +2,7 @@
  * UART0 bridged to a pty, ADC0 fed from the simulated chamber, the pump (PB1, PWM) and
  * valve (PD7) pins read back and driving the chamber.
  *
- *   wormpump-simavr --hex FILE --link PATH [--boot-ms N] [--no-reset-on-open]
- *                   [--pump-rate PA_PER_S] [--vent-tau S] [--leak-tau S]
+ *   wormpump-simavr --hex FILE --link PATH [options: see hostctl.h]
  *
  * Same stdin control and stdout events as the host emulator (hostctl.h), except that
  * EXEC lines and "hang" are not available: the firmware's state is only seen through
@@ -138,27 +137,11 @@ static void load_hex(const char *path)
 
 int main(int argc, char **argv)
 {
-    const char *link = NULL, *hex = NULL;
-    int reset_on_open = 1;
-    h.boot_s = 0.2;
+    struct host_opts opts;
     plant_init(&h.plant);
-    for (int i = 1; i < argc; i++) {
-        const char *o = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
-        if (!strcmp(o, "--no-reset-on-open")) { reset_on_open = 0; continue; }
-        if (!v) { fprintf(stderr, "missing value for %s\n", o); return 2; }
-        if (!strcmp(o, "--link")) link = v;
-        else if (!strcmp(o, "--hex")) hex = v;
-        else if (!strcmp(o, "--boot-ms")) h.boot_s = atof(v) / 1000.0;
-        else if (!strcmp(o, "--pump-rate")) h.plant.pump_rate_pa_s = atof(v);
-        else if (!strcmp(o, "--vent-tau")) h.plant.vent_tau_s = atof(v);
-        else if (!strcmp(o, "--leak-tau")) h.plant.leak_tau_s = atof(v);
-        else { fprintf(stderr, "unknown option %s\n", o); return 2; }
-        i++;
-    }
-    if (!link || !hex) {
-        fprintf(stderr, "usage: %s --hex FILE --link PATH [options]\n", argv[0]);
-        return 2;
-    }
+    host_parse_args(argc, argv, 1, &opts, &h.plant);
+    const char *link = opts.link;
+    h.boot_s = opts.boot_s;
     signal(SIGPIPE, SIG_IGN);
     h.avr = avr_make_mcu_by_name("atmega328p");
     if (!h.avr || avr_init(h.avr)) {
@@ -169,7 +152,7 @@ int main(int argc, char **argv)
     h.avr->vcc = h.avr->avcc = h.avr->aref = (uint32_t)VCC_MV;
     h.avr->sleep = no_sleep;
     h.avr->log = 0;
-    load_hex(hex);
+    load_hex(opts.hex);
     uint32_t flags = 0;
     avr_ioctl(h.avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
     flags &= ~(uint32_t)AVR_UART_FLAG_STDIO;
@@ -211,7 +194,7 @@ int main(int argc, char **argv)
             break;
         default: break;
         }
-        if (pty_poll_change(&h.port) > 0 && reset_on_open && h.powered)
+        if (pty_poll_change(&h.port) > 0 && opts.reset_on_open && h.powered)
             reset(0x02, "EXT", now);
         if (h.powered && !h.running && now - h.reset_at >= h.boot_s)
             start(now);

@@ -67,6 +67,40 @@ enum hostctl_req hostctl_poll(struct plant *pl)
     }
 }
 
+static void usage(const char *prog, int need_hex, const char *why)
+{
+    fprintf(stderr, "%s: %s\nusage: %s %s--link PATH [--boot-ms N] [--no-reset-on-open] "
+            "[--pump-rate PA_PER_S] [--vent-tau S] [--leak-tau S]\n",
+            prog, why, prog, need_hex ? "--hex FILE " : "");
+    exit(2);
+}
+
+void host_parse_args(int argc, char **argv, int need_hex, struct host_opts *o, struct plant *pl)
+{
+    o->link = o->hex = NULL;
+    o->boot_s = 0.2;
+    o->reset_on_open = 1;
+    for (int i = 1; i < argc; i++) {
+        const char *opt = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+        if (!strcmp(opt, "--no-reset-on-open")) {
+            o->reset_on_open = 0;
+            continue;
+        }
+        if (!v)
+            usage(argv[0], need_hex, "missing option value");
+        if (!strcmp(opt, "--link")) o->link = v;
+        else if (need_hex && !strcmp(opt, "--hex")) o->hex = v;
+        else if (!strcmp(opt, "--boot-ms")) o->boot_s = atof(v) / 1000.0;
+        else if (!strcmp(opt, "--pump-rate")) pl->pump_rate_pa_s = atof(v);
+        else if (!strcmp(opt, "--vent-tau")) pl->vent_tau_s = atof(v);
+        else if (!strcmp(opt, "--leak-tau")) pl->leak_tau_s = atof(v);
+        else usage(argv[0], need_hex, "unknown option");
+        i++;
+    }
+    if (!o->link || (need_hex && !o->hex))
+        usage(argv[0], need_hex, "missing a required option");
+}
+
 int hostctl_fd(void)
 {
     return eof ? -1 : 0;

@@ -5,6 +5,17 @@
 #define HOSTCTL_H
 #include "plant.h"
 
+/* Command-line options both boards take:
+ *   --link PATH (required) [--hex FILE (harness)] [--boot-ms N] [--no-reset-on-open]
+ *   [--pump-rate PA_PER_S] [--vent-tau S] [--leak-tau S]
+ * Plant options go into pl; errors print a usage line and exit with status 2. */
+struct host_opts {
+    const char *link, *hex;
+    double boot_s;
+    int reset_on_open;
+};
+void host_parse_args(int argc, char **argv, int need_hex, struct host_opts *o, struct plant *pl);
+
 enum hostctl_req { HC_NONE = 0, HC_UNPLUG, HC_REPLUG, HC_RESET, HC_HANG, HC_STATUS, HC_EOF };
 
 /* Reads what is available on stdin (non-blocking); applies plant commands itself and

@@ -42,14 +42,20 @@ static void test_feed_stamped_after_the_tick_is_no_timeout(void)
     CHECK(c.state == CS_ARMED);
 }
 
+/* Armed at t = 0 with a 1 s on-time limit and the pump started at 600 permille. */
+static void pump_running_with_1s_limit(struct control *c)
+{
+    ctl_init(c);
+    struct limits l = {15000, 1000, 1000};
+    CHECK(ctl_limits(c, &l) == PROTO_OK);
+    CHECK(ctl_arm(c, 0, 5000) == PROTO_OK);
+    CHECK(ctl_set(c, 0, 600, VALVE_CLOSED) == PROTO_OK);
+}
+
 static void test_ontime_limit(void)
 {
     struct control c;
-    ctl_init(&c);
-    struct limits l = {15000, 1000, 1000};
-    CHECK(ctl_limits(&c, &l) == PROTO_OK);
-    CHECK(ctl_arm(&c, 0, 5000) == PROTO_OK);
-    CHECK(ctl_set(&c, 0, 600, VALVE_CLOSED) == PROTO_OK);
+    pump_running_with_1s_limit(&c);
     ctl_feed(&c, 900);
     CHECK(ctl_set(&c, 900, 700, VALVE_CLOSED) == PROTO_OK); /* still on: the clock keeps running */
     CHECK(ctl_tick(&c, 1000, ZERO_PA) == 0);
@@ -60,11 +66,7 @@ static void test_ontime_limit(void)
 static void test_ontime_restarts_after_pump_off(void)
 {
     struct control c;
-    ctl_init(&c);
-    struct limits l = {15000, 1000, 1000};
-    CHECK(ctl_limits(&c, &l) == PROTO_OK);
-    CHECK(ctl_arm(&c, 0, 5000) == PROTO_OK);
-    CHECK(ctl_set(&c, 0, 600, VALVE_CLOSED) == PROTO_OK);
+    pump_running_with_1s_limit(&c);
     CHECK(ctl_set(&c, 800, 0, VALVE_CLOSED) == PROTO_OK);
     CHECK(ctl_set(&c, 900, 600, VALVE_CLOSED) == PROTO_OK);
     ctl_feed(&c, 1800);

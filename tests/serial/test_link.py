@@ -41,6 +41,16 @@ def safe(st) -> bool:
     return st['duty'] == 0 and st['vent'] == 1
 
 
+def running(make_board, make_link, duty_permille: int, kind: str = 'emu', **config):
+    """A board and a link to it, armed, with the pump at duty_permille and the valve closed."""
+    board = make_board(kind)
+    link = make_link(board.link, **config)
+    link.arm()
+    link.set_output(duty_permille / 1000, CLOSED)
+    wait_tlm(link, armed_with(link, duty_permille, CLOSED))
+    return board, link
+
+
 def test_arming_and_setpoints_reach_the_pins(board_kind, make_board, make_link):
     board = make_board(board_kind)
     link = make_link(board.link)
@@ -81,11 +91,7 @@ def test_watchdog_vents_when_the_host_is_killed(board_kind, make_board):
 
 
 def test_watchdog_vents_when_the_port_is_closed(board_kind, make_board, make_link):
-    board = make_board(board_kind)
-    link = make_link(board.link)
-    link.arm()
-    link.set_output(1.0, CLOSED)
-    wait_tlm(link, armed_with(link, 1000, CLOSED))
+    board, link = running(make_board, make_link, 1000, board_kind)
     link.close()  # no DISARM: only the board's watchdog can stop the pump now
     board.wait_status(lambda s: safe(s) and s['connected'] == 0, 2.0)
 
@@ -146,11 +152,7 @@ def test_noise_is_survived_and_no_wrong_command_runs(board_kind, make_board, mak
 
 
 def test_unplug_and_replug_recover_with_rate_limited_logs(make_board, make_link, caplog):
-    board = make_board('emu')
-    link = make_link(board.link)
-    link.arm()
-    link.set_output(0.7, CLOSED)
-    wait_tlm(link, armed_with(link, 700, CLOSED))
+    board, link = running(make_board, make_link, 700)
     resets = link.stats()['board_resets']
     with caplog.at_level(logging.INFO, logger='pump_link'):
         board.control('unplug')
@@ -167,11 +169,7 @@ def test_unplug_and_replug_recover_with_rate_limited_logs(make_board, make_link,
 
 
 def test_board_reset_is_detected_and_the_link_rearms(make_board, make_link):
-    board = make_board('emu')
-    link = make_link(board.link)
-    link.arm()
-    link.set_output(0.4, CLOSED)
-    wait_tlm(link, armed_with(link, 400, CLOSED))
+    board, link = running(make_board, make_link, 400)
     board.control('reset')
     assert link.wait_for(lambda: link.stats()['board_resets'] >= 2, 3.0)  # DTR on open + this
     wait_tlm(link, armed_with(link, 400, CLOSED))
@@ -179,11 +177,7 @@ def test_board_reset_is_detected_and_the_link_rearms(make_board, make_link):
 
 
 def test_hardware_watchdog_resets_a_hung_firmware(make_board, make_link):
-    board = make_board('emu')
-    link = make_link(board.link)
-    link.arm()
-    link.set_output(1.0, CLOSED)
-    wait_tlm(link, armed_with(link, 1000, CLOSED))
+    board, link = running(make_board, make_link, 1000)
     board.control('hang')
     board.wait_line(lambda l: l == 'RESET WDT', 2.0)
     assert link.wait_for(lambda: link.boot is not None and link.boot.reset_cause == 'WDT', 3.0)
@@ -191,11 +185,7 @@ def test_hardware_watchdog_resets_a_hung_firmware(make_board, make_link):
 
 
 def test_implausible_sensor_latches_until_cleared(make_board, make_link):
-    board = make_board('emu')
-    link = make_link(board.link)
-    link.arm()
-    link.set_output(1.0, CLOSED)
-    wait_tlm(link, armed_with(link, 1000, CLOSED))
+    board, link = running(make_board, make_link, 1000)
     board.control('sensor 0')  # a broken wire
     t = wait_tlm(link, lambda t: t.state == State.FAULT)
     assert t.faults == Fault.SENSOR and safe(board.status())
@@ -208,11 +198,7 @@ def test_implausible_sensor_latches_until_cleared(make_board, make_link):
 
 
 def test_estop_is_forwarded_and_latched(make_board, make_link):
-    board = make_board('emu')
-    link = make_link(board.link)
-    link.arm()
-    link.set_output(1.0, CLOSED)
-    wait_tlm(link, armed_with(link, 1000, CLOSED))
+    board, link = running(make_board, make_link, 1000)
     link.estop()
     t = wait_tlm(link, lambda t: t.state == State.FAULT)
     assert t.faults == Fault.ESTOP and safe(board.status())
