@@ -67,3 +67,15 @@ def test_l1_cycle_is_exact_at_any_number_of_pressure_increments():
             got = run(scene, "L1", 3, increments=n)["cycles"]
             assert [c["displacement_mm"] for c in got] == pytest.approx(
                 [c["displacement_mm"] for c in ref], rel=1e-12)
+
+
+def test_l2_tends_to_l1_when_driven_slowly():
+    # the dynamic excess of lost elongation (inertia) shrinks as the pump slows down
+    excess = []
+    for duty in ("1.0", "0.3", "0.1"):
+        scene = worm_sim.load_scene("flat", {"gait.inflate_duty": duty, "gait.inflate_timeout_s": "30"})
+        lost = {t: run(scene, t, 2, closed_loop=True)["cycles"][-1]["lost_elongation_mm"]
+                for t in ("L1", "L2")}
+        excess.append(lost["L2"] - lost["L1"])
+    assert excess[0] > excess[1] > excess[2] > 0.0
+    assert excess[2] < 0.03 * 0.276
