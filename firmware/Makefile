@@ -43,7 +43,7 @@ $(BUILD)/wormpump-simavr: $(SIM_SRC) $(wildcard host/*.h) src/sensor.h | $(DEPS_
 
 $(BUILD)/test_%: test/test_%.c test/check.h $(SRC) $(HDR)
 	@mkdir -p $(BUILD)
-	$(CC) $(HOST_CFLAGS) -Itest -o $@ $< $(SRC)
+	$(CC) $(HOST_CFLAGS) -fsanitize=address,undefined -fno-sanitize-recover=all -Itest -o $@ $< $(SRC)
 
 test: $(BUILD)/test_vectors $(BUILD)/test_control emulator hex simavr-harness
 	$(BUILD)/test_vectors test/vectors.txt

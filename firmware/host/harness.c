@@ -5,8 +5,8 @@
  *   wormpump-simavr --hex FILE --link PATH [options: see hostctl.h]
  *
  * Same stdin control and stdout events as the host emulator (hostctl.h), except that
- * EXEC lines and "hang" are not available: the firmware's state is only seen through
- * its pins and its serial output here. */
+ * there are no EXEC lines and no RESET line for the MCU's own watchdog resets: the
+ * firmware's state is only seen through its pins and its serial output here. */
 #define _POSIX_C_SOURCE 200809L
 #include <poll.h>
 #include <signal.h>
@@ -116,6 +116,20 @@ static void plug(const char *link, double now)
     fflush(stdout);
 }
 
+/* A firmware stuck in a loop: the main loop jumps to an endless "rjmp ." at the end of the
+ * flash. Interrupts still run; nothing kicks the watchdog any more, which must reset the MCU. */
+static void hang(void)
+{
+    if (!h.running)
+        return;
+    uint32_t at = h.avr->flashend - 1u;
+    h.avr->flash[at] = 0xFF; /* rjmp .-2 = 0xCFFF, little-endian */
+    h.avr->flash[at + 1] = 0xCF;
+    h.avr->pc = at;
+    printf("DONE hang\n");
+    fflush(stdout);
+}
+
 static void no_sleep(avr_t *avr, avr_cycle_count_t how_long)
 {
     (void)avr, (void)how_long; /* pacing is done against the wall clock in main() */
@@ -183,8 +197,7 @@ int main(int argc, char **argv)
             break;
         case HC_RESET: reset(0x02, "EXT", now); break; /* EXTRF */
         case HC_HANG:
-            printf("ERROR hang is not available on the simulated MCU\n");
-            fflush(stdout);
+            hang();
             break;
         case HC_STATUS:
             printf("STATUS t=%u duty=%.3f vent=%d pressure=%.1f connected=%d running=%d\n",

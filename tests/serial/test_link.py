@@ -176,16 +176,15 @@ def test_board_reset_is_detected_and_the_link_rearms(make_board, make_link):
     assert link.boot.reset_cause == 'EXT'
 
 
-def test_hardware_watchdog_resets_a_hung_firmware(make_board, make_link):
-    board, link = running(make_board, make_link, 1000)
+def test_hardware_watchdog_resets_a_hung_firmware(board_kind, make_board, make_link):
+    board, link = running(make_board, make_link, 1000, board_kind)
     board.control('hang')
-    board.wait_line(lambda l: l == 'RESET WDT', 2.0)
     assert link.wait_for(lambda: link.boot is not None and link.boot.reset_cause == 'WDT', 3.0)
     wait_tlm(link, armed_with(link, 1000, CLOSED))
 
 
-def test_implausible_sensor_latches_until_cleared(make_board, make_link):
-    board, link = running(make_board, make_link, 1000)
+def test_implausible_sensor_latches_until_cleared(board_kind, make_board, make_link):
+    board, link = running(make_board, make_link, 1000, board_kind)
     board.control('sensor 0')  # a broken wire
     t = wait_tlm(link, lambda t: t.state == State.FAULT)
     assert t.faults == Fault.SENSOR and safe(board.status())
@@ -197,8 +196,8 @@ def test_implausible_sensor_latches_until_cleared(make_board, make_link):
     wait_tlm(link, armed_with(link, 1000, CLOSED))
 
 
-def test_estop_is_forwarded_and_latched(make_board, make_link):
-    board, link = running(make_board, make_link, 1000)
+def test_estop_is_forwarded_and_latched(board_kind, make_board, make_link):
+    board, link = running(make_board, make_link, 1000, board_kind)
     link.estop()
     t = wait_tlm(link, lambda t: t.state == State.FAULT)
     assert t.faults == Fault.ESTOP and safe(board.status())
