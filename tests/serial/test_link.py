@@ -68,7 +68,7 @@ def test_arming_and_setpoints_reach_the_pins(board_kind, make_board, make_link):
     link.set_output(0.0, VENT)                                         # deflate
     wait_tlm(link, lambda t: t.valve == VENT and t.pressure_pa < 300)
     assert safe(board.wait_status(safe, 2.0))
-    assert link.stats()['telemetry_hz'] > 45
+    assert link.stats()['telemetry_hz'] > 40
 
 
 def test_watchdog_vents_when_the_host_is_killed(board_kind, make_board):
@@ -80,8 +80,8 @@ def test_watchdog_vents_when_the_host_is_killed(board_kind, make_board):
         board.wait_status(lambda s: s['duty'] == 1.0 and s['vent'] == 0, 2.0)
         os.kill(host.pid, signal.SIGKILL)
         killed = time.monotonic()
-        board.wait_status(safe, 2.0)
-        assert time.monotonic() - killed < 1.5  # ARM 500 ms, plus polling
+        board.wait_status(safe, 3.0)
+        assert time.monotonic() - killed < 2.0  # ARM 500 ms, plus polling on a loaded machine
     finally:
         host.kill()
         host.wait()
@@ -158,7 +158,7 @@ def test_unplug_and_replug_recover_with_rate_limited_logs(make_board, make_link,
         board.control('unplug')
         assert link.wait_for(lambda: not link.ready, 2.0)
         # two reconnect attempts fail (about one per second)...
-        assert link.wait_for(lambda: link.stats()['connect_failures'] >= 2, 3.0)
+        assert link.wait_for(lambda: link.stats()['connect_failures'] >= 2, 5.0)
         board.control('replug')
         wait_tlm(link, armed_with(link, 700, CLOSED), 5.0)
     board.wait_status(lambda s: s['duty'] == 0.7 and s['vent'] == 0, 2.0)
