@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 import types
+from pathlib import Path
 
 import pytest
 
@@ -74,5 +75,6 @@ def test_fea_missing_is_a_clear_error(monkeypatch, capsys):
 
 def test_python_m_entry_point():
     out = subprocess.run([sys.executable, "-m", "worm_sim", "model", "--pressure-kpa", "3", "--json"],
-                         capture_output=True, text=True, check=True)
+                         capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).resolve().parents[2])
     assert json.loads(out.stdout)["elongation_mm"] == pytest.approx(9.5504)

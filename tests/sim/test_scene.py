@@ -11,7 +11,8 @@ import worm_sim
 from worm_sim import SceneError
 from worm_sim.scene import build_scene, build_plant, parse_overrides
 
-SCENES = sorted(p.stem for p in (Path(__file__).resolve().parents[2] / "config" / "scenes").glob("*.yaml"))
+ROOT = Path(__file__).resolve().parents[2]
+SCENES = sorted(p.stem for p in (ROOT / "config" / "scenes").glob("*.yaml"))
 BASE = {"effects": {"bellows": {}, "pneumatics": {}, "friction": {}}}
 
 
@@ -69,7 +70,7 @@ def test_scene_without_pneumatics_uses_an_instant_supply():
 
 def _modules_after(code: str) -> set:
     out = subprocess.run([sys.executable, "-c", code + "\nimport sys, json; print(json.dumps(sorted(sys.modules)))"],
-                         capture_output=True, text=True, check=True)
+                         capture_output=True, text=True, check=True, cwd=ROOT)
     return set(json.loads(out.stdout.strip().splitlines()[-1]))
 
 
