@@ -41,3 +41,14 @@ cellular:
   input_steps: 6
   study_angles_deg: [120, 130, 140, 150, 160, 170, 180, 190, 200, 210, 220, 230, 240]
   study_strain: 0.15
+  calibration:
+    # none         : the FE curves as computed (a hexagonal cell gives ~7x less than the paper)
+    # paper_output : FE curves times per-pad gains fitted once on the paper's cells (the
+    #                reference angles, this file's other inputs) to the paper's outputs at the
+    #                reference input; a changed angle then moves the outputs through the FE model
+    mode: paper_output
+    reference_input_m: 0.003
+    reference_cs2_angle_deg: 149
+    reference_cs2_output_m: 5.236e-3          # toward the ground
+    reference_cs1_angle_deg: 220
+    reference_cs1_outputs_m: [3.498e-3, 6.05e-3]  # pad lifts

@@ -27,6 +27,11 @@ def test_reduce_writes_the_contract_schema_with_its_design_inputs(reduced):
     assert m["bellow"]["compliance_m_per_pa"] * 3000 == pytest.approx(1.19e-3, rel=1e-5)
     assert m["cellular"]["cs2"]["angle_deg"] == 149 and m["cellular"]["cs1"]["angle_deg"] == 220
     assert m["poisson_fit"]["slope_per_deg"] < 0
+    # default calibration: the paper's cells give the paper's 3 mm outputs
+    assert m["cellular"]["cs2"]["output_m"][-1] == pytest.approx(5.236e-3, rel=1e-6)
+    assert m["cellular"]["cs1"]["output_low_m"][-1] == pytest.approx(3.498e-3, rel=1e-6)
+    assert m["cellular"]["cs1"]["output_high_m"][-1] == pytest.approx(6.05e-3, rel=1e-6)
+    assert m["design"]["derived"]["cellular"]["cs2"]["gain"]["output_m"] > 5
 
 
 def test_reduced_model_loads_in_the_twin(reduced):
@@ -44,15 +49,36 @@ def test_bad_design_key_fails_with_its_name(tmp_path, capsys):
     assert "bellow.wall_mm" in capsys.readouterr().err
 
 
-def test_measured_compliance_mode_is_used_verbatim(tmp_path):
+def _reduce_with(tmp_path, edit) -> tuple[int, dict | None]:
     data = yaml.safe_load(DESIGN.read_text())
-    data["bellow"]["calibration"].update(mode="measured_compliance", measured_compliance_m_per_pa=3e-7)
     data["cellular"]["elements_per_strut"] = 2
-    path = tmp_path / "d.yaml"
+    edit(data)
+    path, out = tmp_path / "d.yaml", tmp_path / "m.json"
     path.write_text(yaml.safe_dump(data))
-    assert main(["reduce", "--design", str(path), "--out", str(tmp_path / "m.json")]) == 0
-    m = json.loads((tmp_path / "m.json").read_text())
-    assert m["bellow"]["compliance_m_per_pa"] == 3e-7
+    code = main(["reduce", "--design", str(path), "--out", str(out)])
+    return code, json.loads(out.read_text()) if code == 0 else None
+
+
+def test_measured_compliance_mode_is_used_verbatim(tmp_path):
+    code, m = _reduce_with(tmp_path, lambda d: d["bellow"]["calibration"].update(
+        mode="measured_compliance", measured_compliance_m_per_pa=3e-7))
+    assert code == 0 and m["bellow"]["compliance_m_per_pa"] == 3e-7
+
+
+def test_uncalibrated_modes_give_the_first_principles_numbers(tmp_path):
+    def raw(d):
+        d["bellow"]["calibration"]["mode"] = "none"
+        d["cellular"]["calibration"]["mode"] = "none"
+
+    code, m = _reduce_with(tmp_path, raw)
+    assert code == 0
+    assert m["bellow"]["compliance_m_per_pa"] * 3000 < 0.1e-3  # thin shell: ~0.061 mm
+    assert 0 < m["cellular"]["cs2"]["output_m"][-1] < 2e-3      # would not close the 2 mm gap
+
+
+def test_infeasible_design_angle_fails_with_a_message(tmp_path, capsys):
+    code, _ = _reduce_with(tmp_path, lambda d: d["cellular"].update(cs2_angle_deg=280))
+    assert code == 1 and "angle_deg=280" in capsys.readouterr().err
 
 
 def test_bench_quick_writes_table_csv_and_json(tmp_path, capsys):

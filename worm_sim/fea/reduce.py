@@ -30,8 +30,11 @@ _CALIB_KEYS = {"mode", "effective_modulus_pa", "reference_elongation_m", "refere
                "measured_compliance_m_per_pa"}
 _CELL_KEYS = {"cell_width_m", "cell_height_m", "strut_thickness_m", "depth_m", "youngs_modulus_pa",
               "poisson_ratio", "shear", "elements_per_strut", "cs1_angle_deg", "cs2_angle_deg",
-              "input_max_m", "input_steps", "study_angles_deg", "study_strain"}
+              "input_max_m", "input_steps", "study_angles_deg", "study_strain", "calibration"}
+_CELL_CALIB_KEYS = {"mode", "reference_input_m", "reference_cs2_angle_deg", "reference_cs2_output_m",
+                    "reference_cs1_angle_deg", "reference_cs1_outputs_m"}
 CALIBRATION_MODES = ("none", "effective_modulus", "measured_compliance")
+CELL_CALIBRATION_MODES = ("none", "paper_output")
 
 
 def _section(data: dict, name: str, keys: set[str]) -> dict:
@@ -55,7 +58,10 @@ def load_design(path: str | Path) -> dict[str, Any]:
     _section(b, "calibration", _CALIB_KEYS)
     if b["calibration"]["mode"] not in CALIBRATION_MODES:
         raise ValueError(f"bellow.calibration.mode: one of {CALIBRATION_MODES}")
-    _section(data, "cellular", _CELL_KEYS)
+    c = _section(data, "cellular", _CELL_KEYS)
+    _section(c, "calibration", _CELL_CALIB_KEYS)
+    if c["calibration"]["mode"] not in CELL_CALIBRATION_MODES:
+        raise ValueError(f"cellular.calibration.mode: one of {CELL_CALIBRATION_MODES}")
     return data
 
 
@@ -105,29 +111,56 @@ def bellow_reduced(b: dict) -> tuple[dict, dict]:
     return entry, record
 
 
+def _pad_lifts(c: dict, angle: float, input_m: float, steps: int) -> tuple[np.ndarray, np.ndarray, dict]:
+    """(inputs (k,), upward pad displacements (k, 2), record) of the 2x2 at ``angle``."""
+    d = cell_design(c, angle)
+    r = solve_cells(d, input_m, nx=2, ny=2, n_per_strut=int(c["elements_per_strut"]), steps=steps)
+    if not r.converged:
+        raise RuntimeError(f"cellular: 2x2 solve at {angle} deg did not converge: {r.reason}")
+    record = {"stable": r.stable, "strut_lengths_m": dict(zip(("side", "inclined"), d.lengths_m()))}
+    return r.input_m, r.outputs_m, record
+
+
+def _outputs(name: str, lift: np.ndarray) -> dict[str, np.ndarray]:
+    """Contract outputs from upward pad displacements: CS2 toward the ground, CS1 lifts."""
+    if name == "cs2":
+        return {"output_m": 0.0 - lift.mean(axis=1)}
+    return {"output_low_m": lift.min(axis=1), "output_high_m": lift.max(axis=1)}
+
+
 def cellular_reduced(c: dict) -> tuple[dict, dict, dict]:
-    """(``cellular`` entry, ``poisson_fit`` entry, record) for the ``cellular`` section."""
-    n = int(c["elements_per_strut"])
-    inp = float(c["input_max_m"])
-    steps = int(c["input_steps"])
-    record: dict[str, Any] = {}
+    """(``cellular`` entry, ``poisson_fit`` entry, record) for the ``cellular`` section.
+
+    With ``calibration.mode: paper_output`` every output curve is multiplied by a gain
+    fitted once on the paper's cells (reference angles, this file's other inputs) so that
+    they give the paper's outputs at the reference input; the design's own angles then
+    move the outputs through the FE model.  The raw FE curves and the gains are recorded.
+    """
+    cal = c["calibration"]
+    record: dict[str, Any] = {"calibration": {"mode": cal["mode"]}}
     out: dict[str, dict] = {}
     for name in ("cs1", "cs2"):
         angle = float(c[f"{name}_angle_deg"])
-        r = solve_cells(cell_design(c, angle), inp, nx=2, ny=2, n_per_strut=n, steps=steps)
-        if not r.converged:
-            raise RuntimeError(f"cellular.{name}: 2x2 solve did not converge: {r.reason}")
-        lift = r.outputs_m  # upward pad displacement, one column per pad
-        entry: dict[str, Any] = {"angle_deg": angle, "input_m": [float(v) for v in r.input_m]}
-        if name == "cs2":
-            entry["output_m"] = [0.0 - float(v) for v in lift.mean(axis=1)]
-        else:
-            entry["output_low_m"] = [float(v) for v in lift.min(axis=1)]
-            entry["output_high_m"] = [float(v) for v in lift.max(axis=1)]
+        inp, lift, rec = _pad_lifts(c, angle, float(c["input_max_m"]), int(c["input_steps"]))
+        raw = _outputs(name, lift)
+        gains = {k: 1.0 for k in raw}
+        if cal["mode"] == "paper_output":
+            ref_angle = float(cal[f"reference_{name}_angle_deg"])
+            ref_in = float(cal["reference_input_m"])
+            ref_out = _outputs(name, _pad_lifts(c, ref_angle, ref_in, 1)[1][-1:])
+            target = ([float(cal["reference_cs2_output_m"])] if name == "cs2"
+                      else sorted(float(v) for v in cal["reference_cs1_outputs_m"]))
+            for (k, v), t in zip(ref_out.items(), target):
+                if not v[0] > 0:
+                    raise RuntimeError(f"cellular.calibration: FE {name} output {v[0]} m cannot be scaled")
+                gains[k] = t / float(v[0])
+        entry: dict[str, Any] = {"angle_deg": angle, "input_m": [float(v) for v in inp]}
+        entry.update({k: [float(gains[k] * x) for x in v] for k, v in raw.items()})
         out[name] = entry
-        record[name] = {"stable": r.stable, "self_contact": r.self_contact,
-                        "strut_lengths_m": dict(zip(("side", "inclined"),
-                                                    cell_design(c, angle).lengths_m()))}
+        rec["fe_output_at_max_m"] = {k: float(v[-1]) for k, v in raw.items()}
+        rec["gain"] = gains
+        record[name] = rec
+    n = int(c["elements_per_strut"])
     study = angle_study(cell_design(c, 180.0), c["study_angles_deg"], float(c["study_strain"]), n)
     if not study.converged.all():
         bad = study.angles_deg[~study.converged].tolist()
