@@ -1,4 +1,4 @@
-"""Co-rotational 2D frame elements and a displacement-controlled Newton solver.
+"""Co-rotational 2D frame elements and an incremental Newton solver.
 
 Units: SI throughout (m, N, Pa, rad).  Each node carries three degrees of freedom
 (u_x [m], u_y [m], theta [rad]), stored node-major: dof = 3 * node + k.
@@ -266,10 +266,12 @@ def solve(frame: Frame, cons: Constraints, force: np.ndarray | None = None, *,
             if check_stability and stable and factorize(m.reduce_mat(k))[1] != 0:
                 stable, unstable_at = False, lam
             cuts = 0
+            dlam = min(2.0 * dlam, 1.0 / steps)  # grow back after a cut
             continue
         cuts += 1
         if cuts > max_cuts:
-            return SolveResult(False, f"{reason} at load factor {target:.4g} after {max_cuts} step cuts",
+            hint = "" if stable else f" (tangent indefinite since load factor {unstable_at:.4g}: limit point?)"
+            return SolveResult(False, f"{reason} at load factor {target:.4g} after {max_cuts} step cuts{hint}",
                                hist[-1], lams, hist, total_it, stable, unstable_at)
         dlam *= 0.5
     return SolveResult(True, "", hist[-1], lams, hist, total_it, stable, unstable_at)
