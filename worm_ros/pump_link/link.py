@@ -165,9 +165,6 @@ class PumpLink:
     def arm(self) -> None:
         self._wish(_want_armed=True)
 
-    def disarm(self) -> None:
-        self._wish(_want_armed=False)
-
     def set_output(self, duty: float, valve: int) -> None:
         """Pump duty in [0, 1], valve VALVE_CLOSED/VALVE_VENT."""
         permille = max(0, min(codec.DUTY_FULL, round(duty * codec.DUTY_FULL)))
@@ -257,8 +254,8 @@ class PumpLink:
         except (BlockingIOError, OSError):
             pass  # already woken, or closing
 
-    def _count(self, name: str, n: int = 1) -> None:
-        self._counts[name] += n
+    def _count(self, name: str) -> None:
+        self._counts[name] += 1
 
     def _run(self) -> None:
         while not self._stop:
@@ -447,9 +444,7 @@ class PumpLink:
             self._setup = [('LIM', (self.config.max_pressure_pa, self.config.max_on_ms,
                                     self.config.max_duty)),
                            ('RATE', (self.config.telemetry_hz,))]
-            self._counts['handshakes'] += 1
-            board.state = State.FAULT if board.faults else State.DISARMED
-            board.duty, board.valve = 0, codec.VALVE_VENT
+            self._counts['handshakes'] += 1  # the board's state is learnt from telemetry
         elif cmd.verb == 'ARM':
             board.state, board.duty, board.valve = State.ARMED, 0, codec.VALVE_VENT
         elif cmd.verb == 'SET':
