@@ -181,3 +181,17 @@ def test_stiff_mechanics_light_ends_large_step():
     states = drive(twin, SCHEDULE, 2)
     assert_physical(states)
     assert states[-1].front_position_m > states[0].front_position_m + 5e-3
+
+
+def test_l3_stiff_chamber_is_either_physical_or_says_why():
+    scene = worm_sim.load_scene("flat3d", {"pneumatics.chamber_volume_m3": "1e-7",
+                                           "pneumatics.orifice_diameter_m": "5e-3"})
+    twin = worm_sim.Twin(scene, "L3")
+    states = drive(twin, SCHEDULE, 1)
+    if states[-1].stable:
+        assert_physical(states)
+    else:
+        assert "contact3d.timestep_s" in states[-1].unstable_reason
+        bad = next(i for i, s in enumerate(states) if not s.stable)
+        assert_physical(states[:bad])
+        assert states[-1] == states[bad]            # the twin stops instead of returning garbage

@@ -69,11 +69,13 @@ class Pneumatics:
         self.orifice = params["orifice_cd"] * area * math.sqrt(2.0 / params["air_density_kg_m3"])
         self.leak = params["leak_m3_per_s_pa"]
 
-    def volume(self, elongation: float) -> float:
-        """Chamber volume [m^3] at ``elongation`` [m]; never below a tenth of the rest volume
-        (a bellows compressed beyond its rest length closes its convolutions, not its air)."""
+    def volume(self, elongation: float) -> tuple[float, float]:
+        """Chamber volume [m^3] at ``elongation`` [m] and its slope dV/de [m^2]. The volume never
+        drops below a tenth of the rest volume (a bellows compressed that far closes its
+        convolutions, not its air); there the slope is zero."""
         v = self.v0 + self.area * elongation
-        return v if v > 0.1 * self.v0 else 0.1 * self.v0
+        floor = 0.1 * self.v0
+        return (v, self.area) if v > floor else (floor, 0.0)
 
     def step(self, p: float, h: float, duty: float, valve: int, volume: float,
              dvolume_dp: float = 0.0, volume_rate: float = 0.0) -> float:

@@ -39,15 +39,15 @@ class DynamicTier(Tier):
     def advance(self, h: float, duty: float, valve: int) -> None:
         plant = self.plant
         bellows, pneu = plant.bellows, plant.pneumatics
-        k, c, area = bellows.stiffness, bellows.damping, bellows.area
+        k, c = bellows.stiffness, bellows.damping
         e = self.xf - self.xr - plant.rest_length
         u0 = self.vf - self.vr
         p0 = self.p
         self.note_command(duty, valve)
         if pneu is not None and not pneu.ideal:
-            volume = pneu.volume(e)
-            beta = (p0 + pneu.pa) * area / volume          # dp/de of a sealed chamber [Pa/m]
-            p_pred = pneu.step(p0, h, duty, valve, volume, 0.0, area * u0) + beta * h * u0
+            volume, dv_de = pneu.volume(e)
+            beta = (p0 + pneu.pa) * dv_de / volume         # -dp/de of a sealed chamber [Pa/m]
+            p_pred = pneu.step(p0, h, duty, valve, volume, 0.0, dv_de * u0) + beta * h * u0
         else:
             beta = 0.0
             p_pred = self.supply_step(h, duty, valve, 0.0, 0.0, 0.0)

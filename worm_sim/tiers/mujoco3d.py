@@ -2,7 +2,8 @@
 
 Every MuJoCo step: the pneumatics advance the pressure (as in L2, volume from the actual
 elongation); the bellows are a tendon spring between the extremes, whose rest length
-is set to the free elongation ``e_free(p)``; the axial force sets the CS outputs, which move
+is set to the free elongation ``e_free(p)`` and whose stiffness includes the sealed chamber's
+air spring (so the pressure follows the elongation within the step, as in L2); the axial force sets the CS outputs, which move
 the pad geoms. MuJoCo integrates the rest (contact, friction, gravity, the casings lifting
 when a pad pushes down).
 """
@@ -40,6 +41,10 @@ class MujocoTier(Tier):
         self._pad_z = (-CASING_HALF[2] + FRONT_PAD_HALF_Z,
                        -CASING_HALF[2] + (plant.cellular.gap if plant.cellular else 0.002) + REAR_PAD_HALF_Z)
 
+    def fail(self, reason: str) -> bool:
+        return super().fail(reason + " (MuJoCo integrates springs explicitly: a stiff air spring or"
+                            " bellows needs a smaller contact3d.timestep_s)")
+
     def use_step(self, h: float) -> None:
         """MuJoCo steps at a fixed ``h`` [s]."""
         self.model.opt.timestep = h
@@ -53,13 +58,18 @@ class MujocoTier(Tier):
         e = float(qpos[self._qf] - qpos[self._qr])
         u = float(qvel[self._vf] - qvel[self._vr])
         self.note_command(duty, valve)
+        k = bellows.stiffness
         if pneu is not None and not pneu.ideal:
-            volume = pneu.volume(e)
-            self.p = pneu.step(self.p, h, duty, valve, volume, 0.0, bellows.area * u)
+            # as in L2: the sealed chamber's dp/de goes into the spring, so the air spring is
+            # integrated by MuJoCo with the bellows instead of lagging one step behind it
+            volume, dv_de = pneu.volume(e)
+            beta = (self.p + pneu.pa) * dv_de / volume
+            p_star = pneu.step(self.p, h, duty, valve, volume, 0.0, dv_de * u) + beta * h * u
         else:
-            self.p = self.supply_step(h, duty, valve, 0.0, 0.0, 0.0)
-        e_free = bellows.free_elongation(self.p)
-        self.force = bellows.stiffness * (e_free - e) - bellows.damping * u
+            beta, p_star = 0.0, self.supply_step(h, duty, valve, 0.0, 0.0, 0.0)
+        e_free = bellows.free_elongation(p_star)
+        air = k * bellows.free_elongation_slope(p_star) * beta       # air-spring stiffness [N/m]
+        self.force = k * (e_free - e) - bellows.damping * u
         front, rear = self.anchors(self.force)
         if cellular is not None:
             cs_u = cellular.input_for_force(self.force)
@@ -69,11 +79,15 @@ class MujocoTier(Tier):
             off[1] += alpha * (cellular.rear_output(cs_u) - off[1])
             m.geom_pos[self._front_pad, 2] = self._pad_z[0] + off[0]
             m.geom_pos[self._rear_pad, 2] = self._pad_z[1] - off[1]
-        m.tendon_lengthspring[self._spring] = e_free
+        m.tendon_stiffness[self._spring] = k + air
+        m.tendon_lengthspring[self._spring] = (k * e_free + air * e) / (k + air)
         self._mj_step(m, d)
         self.t += h
         self.xr = float(qpos[self._qr])
         self.xf = float(qpos[self._qf]) + plant.rest_length
+        self.p = p_star - beta * (self.xf - self.xr - plant.rest_length - e)
+        if pneu is not None and self.p < -pneu.pa:
+            self.p = -pneu.pa
         self.vr, self.vf = float(qvel[self._vr]), float(qvel[self._vf])
         self.front_anchor, self.rear_anchor = front, rear
         self.front_slipping = abs(self.vf) > SLIP_SPEED_M_S

@@ -35,8 +35,8 @@ class QuasiStaticTier(Tier):
         if the sliding state changes during the step, the step is redone once with the other."""
         plant = self.plant
         bellows = plant.bellows
-        volume = plant.pneumatics.volume(self.elongation) if plant.pneumatics else 0.0
-        grow = bellows.area * bellows.free_elongation_slope(self.p)
+        volume, dv_de = plant.pneumatics.volume(self.elongation) if plant.pneumatics else (0.0, 0.0)
+        grow = dv_de * bellows.free_elongation_slope(self.p)
         saved = (self.p, self.xf, self.xr, self.force, self.front_anchor, self.rear_anchor,
                  self.front_slipping, self.rear_slipping, self._last_sign)
         self.note_command(duty, valve)
