@@ -11,12 +11,13 @@ pressure ``p`` [Pa], atmosphere ``pa`` and flows in free-air volume [m^3/s]:
     Q_pump  = duty * Q0 * (1 - p / p_stall)        370-B: linear flow curve to its 150 kPa stall
     Q_valve = open * Cd * A_orifice * sqrt(2 |p| / rho) * sign(p)   (sharp-edged orifice)
     Q_leak  = g_leak * p                              (laminar leak)
-    V = V0 + A_eff * e
+    V = max(V0 + A_eff * e, V0 / 10)
 
 Assumptions (not in the paper): Q0 = 1.0 L/min free flow, V0 = 60 mL (12 bellow units of
 pi*(15 mm)^2*6 mm plus tube), 1.0 mm orifice with Cd 0.6, leak 2e-11 m^3/(s*Pa) (a 30 s
-decay of the sealed chamber), incompressible orifice law (valid for p << pa; at 150 kPa it overestimates the flow,
-which only speeds venting). A check valve stops back-flow through a stalled pump.
+decay of the sealed chamber), incompressible orifice law (valid for p << pa; at 150 kPa it
+overestimates the flow, which only speeds venting). A check valve stops back-flow through a
+stalled pump. Below atmosphere the orifice lets air in; the pressure never goes below vacuum.
 
 The step is backward Euler with the volume's compliance frozen over the step; in
 ``s = sqrt(|p|)`` it is a quadratic solved in closed form, so it is unconditionally stable,
