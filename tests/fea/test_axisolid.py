@@ -25,3 +25,29 @@ def test_thick_wall_solid_agrees_with_the_thin_shell_within_a_few_percent():
     shell = elongation_m(d, 3000.0)
     solid = elongation_solid_m(d, 3000.0, h_m=0.2e-3, n_through=2)
     assert solid == pytest.approx(shell, rel=0.03)
+
+
+def test_nonlinear_solid_has_no_force_in_a_rigid_axial_shift_and_linearises_to_k():
+    import numpy as np
+
+    from worm_sim.fea.bellow import solid_mesh
+
+    m = solid_mesh(BellowDesign(), 0.4e-3, 1)
+    shift = np.zeros(m.ndof)
+    shift[1::2] = 1e-3
+    f, _ = m.internal_nonlinear(shift)
+    assert np.abs(f).max() < 1e-9
+    _, k = m.internal_nonlinear(np.zeros(m.ndof))
+    k_lin = m.stiffness(selective=False)
+    assert abs(k - k_lin).max() < 1e-6 * abs(k_lin).max()
+
+
+def test_large_displacement_bellow_stays_near_linear_at_the_stated_modulus():
+    from worm_sim.fea.bellow import elongation_nonlinear
+
+    d = BellowDesign()
+    r = elongation_nonlinear(d, [3000.0, 12000.0], h_m=0.4e-3, n_through=1)
+    lin = elongation_solid_m(d, 3000.0, h_m=0.4e-3, n_through=1, selective=False)
+    assert r.converged
+    assert r.elongation_m[1] == pytest.approx(lin, rel=0.02)
+    assert 0.9 * 4 * lin < r.elongation_m[2] < 4 * lin  # mild stiffening at 12 kPa

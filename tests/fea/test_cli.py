@@ -97,3 +97,10 @@ def test_study_reports_the_paper_comparison(capsys):
     assert len(r["cellular"]["poisson"]) == 13
     assert all(15 < b["paper_over_shell"] and b["solid_m"] > 0 for b in r["bellow"][:1])
     assert {s["case"] for s in r["cell_sensitivity"]} >= {"t=1.0mm", "t=3.0mm"}
+
+
+def test_worm_sim_cli_dispatches_to_fea(tmp_path, capsys):
+    cli = pytest.importorskip("worm_sim.cli")
+    missing = tmp_path / "missing.yaml"
+    assert cli.main(["fea", "reduce", "--design", str(missing), "--out", str(tmp_path / "o.json")]) == 1
+    assert "missing.yaml" in capsys.readouterr().err

@@ -90,22 +90,25 @@ class AxiMesh:
             for xi, eta, w in _gauss(2):
                 b, wr = self._b(xi, eta)
                 ke += np.einsum("m,mki,kl,mlj->mij", w * wr, b, vol, b)
-        dofs = (2 * self.elements[:, :, None] + np.arange(2)).reshape(-1, 18)
+        dofs = self._dofs()
         rows = np.repeat(dofs, 18, axis=1).ravel()
         cols = np.tile(dofs, (1, 18)).ravel()
         return sp.csc_matrix((ke.ravel(), (rows, cols)), shape=(self.ndof, self.ndof))
 
-    def edge_pressure(self, edge_nodes: np.ndarray, pressure_pa: float) -> np.ndarray:
+    def edge_pressure(self, edge_nodes: np.ndarray, pressure_pa: float,
+                      u: np.ndarray | None = None) -> np.ndarray:
         """Ring loads [N] of a pressure on a boundary polyline of 3-node edges.
 
         ``edge_nodes`` lists the nodes along the edge (odd count); the load acts on the
         left normal of the walking direction, (-dz, dr) / |.|, times ``pressure_pa``.
+        With displacements ``u`` the pressure follows the deformed edge.
         """
         f = np.zeros(self.ndof)
         x, w = np.polynomial.legendre.leggauss(3)
+        coords = self.nodes if u is None else self.nodes + u.reshape(-1, 2)
         for k in range(0, len(edge_nodes) - 2, 2):
             ids = edge_nodes[k:k + 3]
-            p = self.nodes[ids]
+            p = coords[ids]
             for xi, wi in zip(x, w):
                 n = np.array([_L[i](xi) for i in range(3)])
                 dn = np.array([_DL[i](xi) for i in range(3)])
@@ -115,6 +118,54 @@ class AxiMesh:
                 for a in range(3):
                     f[2 * ids[a]:2 * ids[a] + 2] += n[a] * load
         return f
+
+
+    def _dofs(self) -> np.ndarray:
+        return (2 * self.elements[:, :, None] + np.arange(2)).reshape(-1, 18)
+
+    def _internal_elements(self, ue: np.ndarray) -> np.ndarray:
+        """(m, 18) element internal forces [N] of a total-Lagrangian St Venant-Kirchhoff
+        solid at element displacements ``ue`` (m, 18) (large rotations, moderate strains)."""
+        e, nu = self.youngs_modulus_pa, self.poisson_ratio
+        lam, mu = e * nu / ((1 + nu) * (1 - 2 * nu)), e / (2 * (1 + nu))
+        x = self.nodes[self.elements]
+        u2 = ue.reshape(-1, 9, 2)
+        fe = np.zeros((len(x), 9, 2))
+        for xi, eta, w in _gauss(3):
+            n, dn = _shape(xi, eta)
+            jac = np.einsum("kp,mkq->mpq", dn, x)
+            det = jac[:, 0, 0] * jac[:, 1, 1] - jac[:, 0, 1] * jac[:, 1, 0]
+            dxy = np.einsum("mqp,kp->mkq", np.linalg.inv(jac), dn)
+            r = x[:, :, 0] @ n
+            f = np.zeros((len(x), 3, 3))
+            f[:, :2, :2] = np.eye(2) + np.einsum("mki,mkj->mij", u2, dxy)
+            f[:, 2, 2] = 1 + (u2[:, :, 0] @ n) / r
+            green = 0.5 * (np.einsum("mki,mkj->mij", f, f) - np.eye(3))
+            tr = np.trace(green, axis1=1, axis2=2)
+            pk2 = lam * tr[:, None, None] * np.eye(3) + 2 * mu * green
+            p1 = np.einsum("mij,mjk->mik", f, pk2)
+            wv = (w * 2 * np.pi * r * det)[:, None]
+            fe[:, :, 0] += wv * (p1[:, None, 0, 0] * dxy[:, :, 0] + p1[:, None, 0, 1] * dxy[:, :, 1]
+                                 + p1[:, None, 2, 2] * n[None, :] / r[:, None])
+            fe[:, :, 1] += wv * (p1[:, None, 1, 0] * dxy[:, :, 0] + p1[:, None, 1, 1] * dxy[:, :, 1])
+        return fe.reshape(-1, 18)
+
+    def internal_nonlinear(self, u: np.ndarray) -> tuple[np.ndarray, sp.csc_matrix]:
+        """Internal forces [N] and tangent (element-wise central differences, sparse)."""
+        dofs = self._dofs()
+        ue = u[dofs]
+        f = np.zeros(self.ndof)
+        np.add.at(f, dofs, self._internal_elements(ue))
+        h = 1e-9 * max(1.0, float(np.abs(self.nodes).max()))
+        ke = np.zeros((len(dofs), 18, 18))
+        for j in range(18):
+            d = np.zeros(18)
+            d[j] = h
+            ke[:, :, j] = (self._internal_elements(ue + d) - self._internal_elements(ue - d)) / (2 * h)
+        ke = 0.5 * (ke + ke.transpose(0, 2, 1))
+        rows = np.repeat(dofs, 18, axis=1).ravel()
+        cols = np.tile(dofs, (1, 18)).ravel()
+        return f, sp.csc_matrix((ke.ravel(), (rows, cols)), shape=(self.ndof, self.ndof))
 
 
 def grid_mesh(mid: np.ndarray, normal: np.ndarray, thickness_m: float, n_through: int,

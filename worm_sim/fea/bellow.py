@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse.linalg as spla
 
 from .axisolid import AxiMesh, grid_mesh
 from .constraints import Constraints, solve_linear
@@ -167,3 +168,57 @@ def elongation_solid_m(d: BellowDesign, pressure_pa: float, h_m: float = 0.1e-3,
     cons = Constraints(m.ndof, fixed=[2 * i + 1 for i in root], ties=[[2 * i + 1 for i in crest]])
     u, _ = solve_linear(m.stiffness(selective), f, cons)
     return 2.0 * u[2 * crest[0] + 1]
+
+
+@dataclass
+class NonlinearCurve:
+    """Elongation of ONE bellow against pressure from the geometrically nonlinear solid.
+
+    Attributes:
+        pressure_pa, elongation_m: the converged points (starting at 0).
+        converged: True if every requested pressure was reached.
+        reason: why not, otherwise empty.
+    """
+
+    pressure_pa: list[float]
+    elongation_m: list[float]
+    converged: bool
+    reason: str
+
+
+def elongation_nonlinear(d: BellowDesign, pressures_pa: list[float], h_m: float = 0.2e-3,
+                         n_through: int = 2, tol: float = 1e-8, max_iter: int = 40) -> NonlinearCurve:
+    """Large-displacement check of the linear bellow: total-Lagrangian St Venant-Kirchhoff
+    Q9 solid (full integration; nu < 0.45 assumed), pressure following the deformed gas
+    face, cap thrust p pi r^2 on the deformed crest radius.  Newton on the structural
+    tangent (the follower-load tangent is left out, so convergence is linear near the end).
+    """
+    m = solid_mesh(d, h_m, n_through)
+    nt = 2 * n_through + 1
+    ns = len(m.nodes) // nt
+    gas_face = np.arange(ns) * nt + nt - 1
+    root, crest = np.arange(nt), (ns - 1) * nt + np.arange(nt)
+    cons = Constraints(m.ndof, fixed=[2 * i + 1 for i in root], ties=[[2 * i + 1 for i in crest]])
+    dm = cons.build()
+    q = np.zeros(dm.n)
+    out_p, out_e = [0.0], [0.0]
+    for p in pressures_pa:
+        if p == 0.0:
+            continue
+        for _ in range(max_iter):
+            u = dm.expand(q)
+            f_ext = m.edge_pressure(gas_face, -p, u)
+            r_gas = m.nodes[crest[-1], 0] + u[2 * crest[-1]]
+            f_ext[2 * crest[0] + 1] += p * math.pi * r_gas**2
+            f_int, k = m.internal_nonlinear(u)
+            res = dm.reduce_vec(f_ext - f_int)
+            if not np.all(np.isfinite(res)):
+                return NonlinearCurve(out_p, out_e, False, f"non-finite residual at {p} Pa")
+            if np.linalg.norm(res) <= tol * np.linalg.norm(dm.reduce_vec(f_ext)):
+                break
+            q = q + spla.spsolve(dm.reduce_mat(k), res)
+        else:
+            return NonlinearCurve(out_p, out_e, False, f"no convergence at {p} Pa in {max_iter} iterations")
+        out_p.append(float(p))
+        out_e.append(2.0 * float(dm.expand(q)[2 * crest[0] + 1]))
+    return NonlinearCurve(out_p, out_e, True, "")

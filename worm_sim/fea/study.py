@@ -3,7 +3,8 @@
 ``run()`` returns (and the CLI prints) the paper's numbers beside ours: the 13-angle
 Poisson's ratio study and its line fit, the 2x2 outputs at 3 mm input, the bellow's
 elongation at 3 kPa, and how each moves with strut thickness, cell aspect, hoop
-reading, torus radius, wall thickness and Poisson's ratio.  SI units in the data;
+reading, torus radius, wall thickness and Poisson's ratio; and a large-displacement check of
+the linear bellow at the stated and at the calibrated modulus.  SI units in the data;
 the printed text uses mm and kPa.
 """
 
@@ -14,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from .bellow import PAPER_ELONGATION_M_AT_3KPA, BellowDesign, elongation_m, elongation_solid_m
+from .bellow import (PAPER_ELONGATION_M_AT_3KPA, BellowDesign, effective_modulus_pa, elongation_m,
+                     elongation_nonlinear, elongation_solid_m)
 from .cells import CellDesign, angle_study, solve_cells
 
 PAPER = {"slope_per_deg": -0.028, "intercept": 5.16538, "cs2_output_m": 5.236e-3,
@@ -66,6 +68,16 @@ def run(quick: bool = False) -> dict[str, Any]:
                      "paper_over_shell": PAPER_ELONGATION_M_AT_3KPA / shell,
                      "paper_over_solid": PAPER_ELONGATION_M_AT_3KPA / solid})
     result["bellow"] = rows
+    e_eff = effective_modulus_pa(bel, PAPER_ELONGATION_M_AT_3KPA / 3000.0)
+    h, nt = (0.4e-3, 1) if quick else (0.2e-3, 2)
+    result["bellow_nonlinear"] = []
+    for label, d in (("E = 40 MPa", bel), (f"E_eff = {e_eff / 1e6:.3f} MPa",
+                                            dataclasses.replace(bel, youngs_modulus_pa=e_eff))):
+        nl = elongation_nonlinear(d, [3000.0, 6000.0, 9000.0, 12000.0], h, nt)
+        lin = elongation_solid_m(d, 1.0, h, nt, selective=False)
+        result["bellow_nonlinear"].append({"case": label, "pressure_pa": nl.pressure_pa,
+                                           "nonlinear_m": nl.elongation_m, "converged": nl.converged,
+                                           "linear_m": [lin * p for p in nl.pressure_pa]})
     return result
 
 
@@ -99,4 +111,9 @@ def text(r: dict[str, Any]) -> str:
     lines += _table(["case", "thin shell mm", "Q9 solid mm", "paper / shell", "paper / solid"],
                     [[b["case"], f"{1e3 * b['shell_m']:.4f}", f"{1e3 * b['solid_m']:.4f}",
                       f"{b['paper_over_shell']:.1f}", f"{b['paper_over_solid']:.1f}"] for b in r["bellow"]])
+    lines += ["", "## One bellow, large displacements (Q9 solid, follower pressure), mm"]
+    lines += _table(["case", "kPa", "nonlinear", "linear"],
+                    [[b["case"], f"{p / 1e3:g}", f"{1e3 * n:.4f}", f"{1e3 * li:.4f}"]
+                     for b in r["bellow_nonlinear"]
+                     for p, n, li in zip(b["pressure_pa"][1:], b["nonlinear_m"][1:], b["linear_m"][1:])])
     return "\n".join(lines)
