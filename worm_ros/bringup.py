@@ -36,18 +36,21 @@ TABLE_HEADER = (f'{"cycle":>5}  {"elongation mm":>13}  {"displacement mm":>15}  
 
 @dataclass(frozen=True)
 class CycleRow:
-    """One row of the table and of ``summary.json`` (mm, kPa, s)."""
+    """One cycle of ``summary.json`` (mm, kPa, s); the table prints the first five fields."""
 
     cycle: int
     elongation_mm: float
     displacement_mm: float
     peak_pressure_kpa: float
     duration_s: float
+    backslip_extension_mm: float
+    backslip_contraction_mm: float
 
     @classmethod
     def from_report(cls, msg: CycleReport) -> CycleRow:
         return cls(msg.cycle, msg.elongation * 1e3, msg.displacement * 1e3,
-                   msg.peak_pressure * 1e-3, msg.duration)
+                   msg.peak_pressure * 1e-3, msg.duration, msg.backslip_extension * 1e3,
+                   msg.backslip_contraction * 1e3)
 
     def line(self) -> str:
         return (f'{self.cycle:>5}  {self.elongation_mm:>13.3f}  {self.displacement_mm:>15.3f}  '

@@ -131,12 +131,13 @@ class GaitManagerNode(Node):
             return
         now_s = self.get_clock().now().nanoseconds * 1e-9
         if not run.started:
-            run.sequencer.start(now_s, state.front_position)
+            run.sequencer.start(now_s, state.front_position, state.rear_position)
             run.started = True
         if run.goal_handle.is_cancel_requested:
             self._finish(run, 'canceled', 'cancelled by the client')
             return
-        step = run.sequencer.update(now_s, msg.pressure, state.elongation, state.front_position)
+        step = run.sequencer.update(now_s, msg.pressure, state.elongation, state.front_position,
+                                    state.rear_position)
         self._phase = step.phase
         self._command(step.action)
         run.result.cycles_completed = step.cycle
@@ -195,6 +196,8 @@ class GaitManagerNode(Node):
     def _publish_cycle(self, record) -> None:
         msg = CycleReport(cycle=record.cycle, elongation=record.elongation_m,
                           displacement=record.displacement_m,
+                          backslip_extension=record.backslip_extension_m,
+                          backslip_contraction=record.backslip_contraction_m,
                           peak_pressure=record.peak_pressure_pa, duration=record.duration_s)
         msg.header.stamp = self.get_clock().now().to_msg()
         self._cycle_pub.publish(msg)

@@ -81,6 +81,8 @@ class CycleRecord:
     displacement_m: float      # front displacement over the cycle
     peak_pressure_pa: float
     duration_s: float
+    backslip_extension_m: float = 0.0    # rear moving backward while INFLATING/ELONGATED
+    backslip_contraction_m: float = 0.0  # front moving backward while DEFLATING/CONTRACTED
 
 
 @dataclass(frozen=True)
@@ -118,17 +120,20 @@ class GaitSequencer:
     def done(self) -> bool:
         return self._done
 
-    def start(self, t_s: float, front_position_m: float) -> GaitStep:
+    def start(self, t_s: float, front_position_m: float,
+              rear_position_m: float | None = None) -> GaitStep:
         """Begin the first cycle at time ``t_s``."""
         self.completed, self.fault, self._done = 0, "", False
         self._origin = front_position_m
         self._distance = 0.0
+        self._positions = (front_position_m, rear_position_m)
         self._begin_cycle(t_s, front_position_m)
         return self._step(None)
 
     def _begin_cycle(self, t_s: float, front: float) -> None:
         self._cycle_t0, self._cycle_front0 = t_s, front
         self._peak_p, self._peak_e = 0.0, float("-inf")
+        self._backslip_ext = self._backslip_con = 0.0
         self._enter(Phase.INFLATING, t_s)
 
     def _enter(self, phase: Phase, t_s: float) -> None:
@@ -150,11 +155,16 @@ class GaitSequencer:
         return t_s - self._calm_since >= self.config.settle_time_s
 
     def update(self, t_s: float, pressure_pa: float, elongation_m: float,
-               front_position_m: float) -> GaitStep:
-        """Advance the phase logic with the latest feedback; returns what to command."""
+               front_position_m: float, rear_position_m: float | None = None) -> GaitStep:
+        """Advance the phase logic with the latest feedback; returns what to command.
+
+        With ``rear_position_m`` the cycle records also count back-slip: the rear moving
+        backward while extending, the front moving backward while contracting.
+        """
         if self._done or self.phase == Phase.IDLE:
             return self._step(None)
         cfg = self.config
+        self._count_backslip(front_position_m, rear_position_m)
         self._distance = front_position_m - self._origin
         self._peak_p = max(self._peak_p, pressure_pa)
         self._peak_e = max(self._peak_e, elongation_m)
@@ -177,13 +187,24 @@ class GaitSequencer:
         elif self.phase == Phase.CONTRACTED and self._settled(t_s, elongation_m):
             self.completed += 1
             record = CycleRecord(self.completed, self._peak_e, front_position_m - self._cycle_front0,
-                                 self._peak_p, t_s - self._cycle_t0)
+                                 self._peak_p, t_s - self._cycle_t0, self._backslip_ext,
+                                 self._backslip_con)
             if self.completed >= self.cycles:
                 self._done = True
                 self.phase = Phase.IDLE
             else:
                 self._begin_cycle(t_s, front_position_m)
         return self._step(record)
+
+    def _count_backslip(self, front_m: float, rear_m: float | None) -> None:
+        """Add the backward motion since the last update to the phase that was in force."""
+        last_front, last_rear = self._positions
+        self._positions = (front_m, rear_m)
+        if self.phase in (Phase.INFLATING, Phase.ELONGATED):
+            if rear_m is not None and last_rear is not None:
+                self._backslip_ext += max(0.0, last_rear - rear_m)
+        else:
+            self._backslip_con += max(0.0, last_front - front_m)
 
     def _step(self, record: CycleRecord | None) -> GaitStep:
         return GaitStep(self.phase, _ACTION[self.phase], self.completed, self._distance,

@@ -15,13 +15,12 @@ from __future__ import annotations
 import time
 from typing import NamedTuple
 
-from .gait import GaitConfig, GaitSequencer, Phase, ValveAction
+from .gait import GaitConfig, GaitSequencer, ValveAction
 from .scene import Scene
 from .twin import Twin
 
 #: (pump duty factor, valve) for each valve action; INFLATE uses the gait's inflate_duty
 COMMANDS = {ValveAction.INFLATE: (1.0, 0), ValveAction.HOLD: (0.0, 0), ValveAction.DEFLATE: (0.0, 1)}
-_EXTENDING = (Phase.INFLATING, Phase.ELONGATED)
 
 
 class CycleReport(NamedTuple):
@@ -87,27 +86,22 @@ def _closed_loop(twin: Twin, cycles: int, dt: float) -> tuple[list[CycleReport],
     cfg = gait_config(twin.scene)
     seq = GaitSequencer(cfg, cycles)
     s = twin.state
-    step = seq.start(s.time_s, s.front_position_m)
+    step = seq.start(s.time_s, s.front_position_m, s.rear_position_m)
     reports: list[CycleReport] = []
-    back_ext = back_con = 0.0
     while not step.done:
         duty, valve = COMMANDS[step.action]
-        xf, xr = s.front_position_m, s.rear_position_m
         s = twin.step(dt, duty * cfg.inflate_duty, valve)
         if not s.stable:
             return reports, ""
-        if step.phase in _EXTENDING:
-            back_ext += max(0.0, xr - s.rear_position_m)
-        else:
-            back_con += max(0.0, xf - s.front_position_m)
-        step = seq.update(s.time_s, s.pressure_pa, s.elongation_m, s.front_position_m)
+        step = seq.update(s.time_s, s.pressure_pa, s.elongation_m, s.front_position_m,
+                          s.rear_position_m)
         rec = step.cycle_record
         if rec is not None:
             lost = twin.plant.bellows.free_elongation(rec.peak_pressure_pa) - rec.elongation_m
             reports.append(CycleReport(rec.cycle, rec.displacement_m * 1e3, rec.elongation_m * 1e3,
-                                       back_ext * 1e3, back_con * 1e3, lost * 1e3,
+                                       rec.backslip_extension_m * 1e3,
+                                       rec.backslip_contraction_m * 1e3, lost * 1e3,
                                        rec.peak_pressure_pa * 1e-3, rec.duration_s))
-            back_ext = back_con = 0.0
     return reports, step.fault
 
 

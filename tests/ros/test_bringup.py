@@ -15,7 +15,8 @@ from tests.ros.crawl_checks import assert_anchoring_and_progress, assert_phase_s
 
 pytestmark = pytest.mark.ros
 CYCLES = 3
-SUMMARY_KEYS = {'cycle', 'elongation_mm', 'displacement_mm', 'peak_pressure_kpa', 'duration_s'}
+SUMMARY_KEYS = {'cycle', 'elongation_mm', 'displacement_mm', 'peak_pressure_kpa', 'duration_s',
+                'backslip_extension_mm', 'backslip_contraction_mm'}
 
 
 def bringup(tmp_path, *args, **popen):
