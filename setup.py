@@ -27,7 +27,7 @@ setup(
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', ['config/worm.yaml']),
     ],
-    install_requires=['numpy', 'pyserial', 'rosbags', 'pyyaml'],
+    install_requires=['numpy', 'scipy', 'pyserial', 'rosbags', 'pyyaml'],
     entry_points={
         'console_scripts': [f'{name} = {module}:main' for name, module in NODES.items()],
     },
