@@ -192,7 +192,12 @@ def test_implausible_sensor_latches_until_cleared(board_kind, make_board, make_l
     assert link.wait_for(lambda: link.stats()['board_errors'] >= 1, 2.0)  # CLEAR refused
     assert link.wait_for(lambda: link.board_state == (State.FAULT, Fault.SENSOR), 1.0)
     board.control('sensor auto')
-    link.clear()
+
+    def clear_once() -> bool:  # refused until the board has read a plausible value again
+        link.clear()
+        return link.wait_for(lambda: link.board_state is not None and not link.board_state[1],
+                             0.2)
+    assert any(clear_once() for _ in range(10)), 'CLEAR refused with the sensor back'
     wait_tlm(link, armed_with(link, 1000, CLOSED))
 
 
