@@ -167,3 +167,26 @@ def test_estop_is_forwarded_to_the_board_until_reset(ros, make_board):
     c.call('/worm/reset')
     c.send(ValveCommand.INFLATE)
     board.wait_status(pins(board, 0.8, 0), 3.0)
+
+
+def test_board_faults_map_to_pump_status_bits():
+    from worm_ros.backends.serial_backend import status_faults
+    from worm_ros.pump_link import Fault
+    assert status_faults(Fault(0)) == 0
+    assert status_faults(Fault.OVERPRESSURE) == PumpStatus.FAULT_BOARD | PumpStatus.FAULT_OVERPRESSURE
+    assert status_faults(Fault.SENSOR | Fault.ONTIME) == (
+        PumpStatus.FAULT_BOARD | PumpStatus.FAULT_SENSOR | PumpStatus.FAULT_PUMP_ON_TIME)
+    assert status_faults(Fault.ESTOP) & PumpStatus.FAULT_ESTOP
+    assert status_faults(Fault.LINK) & PumpStatus.FAULT_LINK
+
+
+@pytest.mark.parametrize('name, value, message', [
+    ('serial_heartbeat', 0.4, 'serial_heartbeat'),          # more than half the arm timeout
+    ('serial_arm_timeout', 10.0, 'serial_arm_timeout'),     # out of range
+    ('serial_telemetry_rate', 500, 'serial_telemetry_rate'),
+])
+def test_bad_serial_parameters_are_refused_by_name(ros, tmp_path, name, value, message):
+    from worm_ros.params import ParameterError
+    with pytest.raises(ParameterError, match=message):
+        ros.add(ValveControllerNode, parameter_overrides=serial_params(
+            tmp_path / 'no-board', **{name: value}))
