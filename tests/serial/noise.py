@@ -26,6 +26,11 @@ class NoiseRates:
     split: float = 0.10
     overlong: float = 0.02
 
+    @classmethod
+    def none(cls) -> NoiseRates:
+        """A clean cable (one that can still be cut with ``close``)."""
+        return cls(0.0, 0.0, 0.0, 0.0, 0.0)
+
 
 class NoisyProxy:
     def __init__(self, board_port: pathlib.Path, link: pathlib.Path, seed: int,

@@ -14,7 +14,7 @@ from std_srvs.srv import Trigger
 from worm_msgs.msg import ActuatorCommand, PumpStatus, ValveCommand
 
 from tests.serial.board import ROOT
-from tests.serial.noise import NoisyProxy
+from tests.serial.noise import NoiseRates, NoisyProxy
 from worm_ros.qos import STATE_QOS
 from worm_ros.valve_controller import ValveControllerNode
 
@@ -100,6 +100,20 @@ def test_controller_killed_the_board_vents(board_kind, ros, make_board):
     finally:
         node.kill()
         node.wait()
+
+
+def test_cable_cut_while_inflating_the_board_vents(board_kind, ros, make_board, tmp_path):
+    board = make_board(board_kind)
+    cable = NoisyProxy(board.link, tmp_path / 'cable', seed=0, rates=NoiseRates.none())
+    c = Controller(ros, cable.link, command_timeout=30.0)
+    c.send(ValveCommand.INFLATE)
+    board.wait_status(pins(board, 0.8, 0), 3.0)
+    cable.close()  # the board's pty closes under a running, still-inflating controller
+    board.wait_status(lambda s: s['duty'] == 0 and s['vent'] == 1, 2.0)
+    if board_kind == 'emu':
+        assert board.status()['faults'] == 0x01  # its link watchdog did it (LINK)
+    lost = c.wait(lambda s: not s.link_ok, 'the controller to report the link down')
+    assert lost.fault & PumpStatus.FAULT_LINK and lost.valve == VENT
 
 
 def test_board_overpressure_trips_and_latches(board_kind, ros, make_board):
