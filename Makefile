@@ -47,8 +47,16 @@ $(VENV)/.project-installed: $(PROJECT_SOURCES) $(VENV)/.worm-msgs-installed
 demo: env
 	$(VENV)/bin/worm_bringup --cycles $(CYCLES) --pressure-kpa $(PRESSURE_KPA) --real-time-factor 2
 
+# The pump-driver firmware for the board (installs gcc-avr and friends when missing).
+firmware:
+	$(MAKE) -C firmware hex
+
+# C unit tests of the firmware and the builds the serial tests use (emulator, .hex, simavr
+# harness), then every Python test.
 test: env
+	$(MAKE) -C firmware test
 	$(PY) -m pytest $(PYTEST_ARGS)
 
 clean:
+	$(MAKE) -C firmware clean
 	rm -rf $(BUILD) $(VENV) runs results
