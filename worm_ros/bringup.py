@@ -204,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
     params_file = args.params_file or default_params_file()
     processes = NodeProcesses(params_file, node_overrides(args, run_dir / 'bag'))
 
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)  # argv is ours, not rcl's
     node = Node('worm_bringup', parameter_overrides=[Parameter('use_sim_time', value=True)])
     executor = SingleThreadedExecutor()
     executor.add_node(node)
