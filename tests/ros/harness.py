@@ -69,7 +69,7 @@ class RosHarness:
 
     def close(self) -> None:
         self.executor.shutdown()
+        self._thread.join(timeout=5.0)
         for node in reversed(self._nodes):
             node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=5.0)

@@ -24,7 +24,9 @@ VENT, CLOSED = ActuatorCommand.VALVE_VENT, ActuatorCommand.VALVE_CLOSED
 
 
 def serial_params(port, **extra) -> list[Parameter]:
-    values = {'backend': 'serial', 'serial_port': str(port), 'command_timeout': 1.0,
+    # The controller's own watchdog is tested on the sim backend; here a single command must
+    # stay in force however slowly a loaded machine moves the emulated chamber.
+    values = {'backend': 'serial', 'serial_port': str(port), 'command_timeout': 30.0,
               'inflate_duty': 0.8, 'max_pressure': 12000.0, **extra}
     return [Parameter(k, value=v) for k, v in values.items()]
 
