@@ -123,8 +123,10 @@ def test_board_overpressure_trips_and_latches(board_kind, ros, make_board):
     # The board's own limit below the node's: the board must act by itself.
     c = Controller(ros, board.link, serial_board_max_pressure=2500.0, max_pressure=12000.0)
     c.send(ValveCommand.INFLATE)
-    tripped = c.wait(lambda s: s.fault & PumpStatus.FAULT_BOARD, 'the board to trip')
-    assert tripped.fault & PumpStatus.FAULT_OVERPRESSURE and 'OVERPRESSURE' in tripped.fault_text
+    # (A loaded machine may also trip the board's link watchdog on the way; the host clears a
+    # LINK-only fault itself, so wait for the over-pressure bit rather than the first fault.)
+    tripped = c.wait(lambda s: s.fault & PumpStatus.FAULT_OVERPRESSURE, 'the board to trip')
+    assert tripped.fault & PumpStatus.FAULT_BOARD and 'OVERPRESSURE' in tripped.fault_text
     assert tripped.pump_duty == 0.0 and tripped.valve == VENT
     board.wait_status(lambda s: s['duty'] == 0 and s['vent'] == 1, 2.0)
     c.send(ValveCommand.DEFLATE)
