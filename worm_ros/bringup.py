@@ -191,7 +191,11 @@ class CrawlClient:
         print(TABLE_HEADER, flush=True)
         finished = goal.get_result_async()
         spin_until(finished.done, 'during the crawl', float('inf'))
-        return finished.result().result
+        result = finished.result().result
+        # The last cycle report and the result travel on different topics, in either order.
+        spin_until(lambda: len(self.rows) >= result.cycles_completed,
+                   'waiting for the last cycle report', 10.0)
+        return result
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -38,7 +38,6 @@ class NoisyProxy:
         self.rates = rates or NoiseRates()
         self.injected = dict.fromkeys(('bit_flip', 'garbage', 'join', 'split', 'overlong'), 0)
         self.host_lines: list[bytes] = []
-        self._rng = random.Random(seed)
         self._board = os.open(board_port, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
         tty.setraw(self._board)
         self._master, self._slave = pty.openpty()
@@ -47,12 +46,15 @@ class NoisyProxy:
         os.symlink(os.ttyname(self._slave), link)
         self._pending: list[tuple[float, int, bytes]] = []  # (due, fd, bytes)
         self._partial = {self._board: b'', self._master: b''}
+        # One generator per direction: what the host's n-th line suffers does not depend on
+        # how the board's telemetry happened to interleave with it.
+        self._rngs = {self._board: random.Random(seed), self._master: random.Random(seed + 1)}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
     def _corrupt(self, line: bytes, out_fd: int) -> None:
-        r, rng = self.rates, self._rng
+        r, rng = self.rates, self._rngs[out_fd]
         if rng.random() < r.garbage:
             self.injected['garbage'] += 1
             self._emit(out_fd, bytes(rng.randrange(256) for _ in range(rng.randint(1, 12))))

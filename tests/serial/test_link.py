@@ -142,13 +142,16 @@ def test_noise_is_survived_and_no_wrong_command_runs(board_kind, make_board, mak
     if board_kind == 'emu':
         executed = board.executed()
         assert executed and set(executed) <= sent, set(executed) - sent
-        seqs = [e.split(' ')[0] for e in executed]
+        # HELLO is idempotent and, by the protocol, always executed (it starts a new session);
+        # every other command runs at most once per seq.
+        seqs = [e.split(' ')[0] for e in executed if e.split(' ')[1] != 'HELLO']
         assert len(seqs) == len(set(seqs)), 'a retransmission was executed twice'
     else:
         assert seen <= set(duties), seen
-    for name in ('crc_errors', 'board_crc_errors', 'garbage_bytes', 'resyncs', 'overlong',
-                 'retransmits'):
+    for name in ('crc_errors', 'garbage_bytes', 'resyncs', 'overlong', 'retransmits'):
         assert stats[name] > 0, (name, stats, proxy.injected)
+    # The board refused corrupted frames (as CRC or, for a joined or cut line, other errors).
+    assert stats['board_crc_errors'] + stats['board_errors'] > 0, (stats, proxy.injected)
 
 
 def test_unplug_and_replug_recover_with_rate_limited_logs(make_board, make_link, caplog):
