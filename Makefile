@@ -9,7 +9,7 @@ PRESSURE_KPA ?= 3.0
 PYTEST_ARGS ?=
 
 MSG_SOURCES := $(shell find msg_defs -type f)
-PROJECT_SOURCES := setup.py package.xml
+PROJECT_SOURCES := setup.py setup.cfg package.xml
 
 .PHONY: env demo test firmware clean
 .DELETE_ON_ERROR:

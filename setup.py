@@ -3,6 +3,8 @@
 Installs as a plain Python project into the venv (``make env``) or as an ament_python package
 with colcon (see README, "Ordinary ROS 2 packages").
 """
+from glob import glob
+
 from setuptools import find_packages, setup
 
 PACKAGE = 'worm_ros'
@@ -25,7 +27,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
-        (f'share/{PACKAGE}/config', ['config/worm.yaml']),
+        (f'share/{PACKAGE}/config', ['config/worm.yaml', 'config/robot.yaml']),
+        (f'share/{PACKAGE}/config/scenes', sorted(glob('config/scenes/*.yaml'))),
     ],
     install_requires=['numpy', 'scipy', 'pyserial', 'rosbags', 'pyyaml'],
     entry_points={

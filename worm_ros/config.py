@@ -21,3 +21,15 @@ def config_dir() -> Path:
 def default_params_file() -> Path:
     """The nodes' parameter file, ``config/worm.yaml``."""
     return config_dir() / 'worm.yaml'
+
+
+def scene_reference(name_or_path: str) -> str:
+    """A scene name as the path of ``<config>/scenes/<name>.yaml`` when that file exists, so
+    an installed package finds its scenes; paths and unknown names pass through to worm_sim."""
+    if Path(name_or_path).suffix in ('.yaml', '.yml'):
+        return name_or_path
+    try:
+        path = config_dir() / 'scenes' / f'{name_or_path}.yaml'
+    except FileNotFoundError:
+        return name_or_path
+    return str(path) if path.is_file() else name_or_path

@@ -17,6 +17,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from worm_msgs.msg import ActuatorCommand, WormState
 
 import worm_sim
+from worm_ros.config import scene_reference
 from worm_ros.params import (ParameterError, declare_bool, declare_choice, declare_float,
                              declare_string, declare_string_list)
 from worm_ros.qos import CONTROL_QOS, STATE_QOS
@@ -56,7 +57,7 @@ class WormSimNode(Node):
                                            'publish /clock from the twin (sim time)',
                                            read_only=True)
         try:
-            scene = worm_sim.load_scene(scene_name, overrides=overrides)
+            scene = worm_sim.load_scene(scene_reference(scene_name), overrides=overrides)
             self._twin = worm_sim.Twin(scene, tier=tier)
         except ValueError as error:
             raise ParameterError(f'scene: {error}') from None
