@@ -35,8 +35,8 @@ def test_reduce_writes_the_contract_schema_with_its_design_inputs(reduced):
 
 
 def test_reduced_model_loads_in_the_twin(reduced):
-    loader = pytest.importorskip("worm_sim.reduced_model")
-    rm = loader.load_reduced_model(reduced)
+    from worm_sim.reduced_model import load_reduced_model
+    rm = load_reduced_model(reduced)
     assert rm.source == "fea" and rm.cs2_curve is not None and rm.cs1_high_curve is not None
 
 
@@ -100,7 +100,7 @@ def test_study_reports_the_paper_comparison(capsys):
 
 
 def test_worm_sim_cli_dispatches_to_fea(tmp_path, capsys):
-    cli = pytest.importorskip("worm_sim.cli")
+    from worm_sim import cli
     missing = tmp_path / "missing.yaml"
     assert cli.main(["fea", "reduce", "--design", str(missing), "--out", str(tmp_path / "o.json")]) == 1
     assert "missing.yaml" in capsys.readouterr().err
