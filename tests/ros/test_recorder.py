@@ -47,7 +47,8 @@ def test_round_trip_keeps_count_order_and_content(ros, tmp_path, storage):
 
 def test_mcap_bag_is_self_describing_for_an_independent_reader(ros, tmp_path):
     """The mcap-ros2 reader knows nothing of worm_msgs: it decodes from the bag's schemas."""
-    from mcap_ros2.reader import read_ros2_messages
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
     bag = tmp_path / 'bag'
     recorder = ros.add(RecorderNode, parameter_overrides=[Parameter('output', value=str(bag))])
     gait = ros.probe.create_publisher(GaitStatus, '/worm/gait', RECORD_QOS)
@@ -57,7 +58,9 @@ def test_mcap_bag_is_self_describing_for_an_independent_reader(ros, tmp_path):
     ros.wait_for(lambda: recorder.count == 5, 10.0, '5 recorded messages')
     ros.remove(recorder)
     [mcap_file] = bag.glob('*.mcap')
-    decoded = [m.ros_msg for m in read_ros2_messages(str(mcap_file), topics=['/worm/gait'])]
+    with mcap_file.open('rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        decoded = [msg for _, _, _, msg in reader.iter_decoded_messages(topics=['/worm/gait'])]
     assert [m.cycle for m in decoded] == list(range(5))
     assert all(m.phase == GaitStatus.DEFLATING for m in decoded)
 
