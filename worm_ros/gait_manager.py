@@ -53,7 +53,6 @@ class _Run:
 
     def __init__(self, goal_handle, config: GaitConfig) -> None:
         self.goal_handle = goal_handle
-        self.target_pressure_pa = config.target_pressure_pa
         self.sequencer = GaitSequencer(config, cycles=goal_handle.request.cycles)
         self.done = Future()
         self.result = Crawl.Result()
@@ -76,7 +75,6 @@ class GaitManagerNode(Node):
         self._run: _Run | None = None
         self._state: WormState | None = None
         self._action = ValveAction.DEFLATE
-        self._phase = Phase.IDLE
 
         self._valve_pub = self.create_publisher(ValveCommand, '/worm/valve_command', STATE_QOS)
         self._gait_pub = self.create_publisher(GaitStatus, '/worm/gait', STATE_QOS)
@@ -91,31 +89,35 @@ class GaitManagerNode(Node):
             goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
 
     # Action server ---------------------------------------------------------------------------
-    def _on_goal(self, goal: Crawl.Goal) -> GoalResponse:
-        pressure = goal.pressure or self._config.target_pressure_pa
-        reason = ''
+    def _goal_config(self, goal: Crawl.Goal) -> GaitConfig:
+        """The gait settings for ``goal``; ValueError says what is wrong with the goal."""
         if goal.cycles < 1:
-            reason = 'cycles must be at least 1'
-        elif not 0.0 < pressure <= self._max_goal_pressure_pa:
-            reason = f'pressure {pressure:g} Pa outside (0, {self._max_goal_pressure_pa:g}] Pa'
-        if self._run is not None:
-            reason = 'a crawl is already running'
-        if reason:
-            self.get_logger().error(f'crawl goal rejected: {reason}')
+            raise ValueError('cycles must be at least 1')
+        pressure = goal.pressure or self._config.target_pressure_pa
+        if not 0.0 < pressure <= self._max_goal_pressure_pa:
+            raise ValueError(f'pressure {pressure:g} Pa outside (0, '
+                             f'{self._max_goal_pressure_pa:g}] Pa')
+        return dataclasses.replace(self._config, target_pressure_pa=pressure)
+
+    def _on_goal(self, goal: Crawl.Goal) -> GoalResponse:
+        try:
+            self._goal_config(goal)
+            if self._run is not None:
+                raise ValueError('a crawl is already running')
+        except ValueError as error:
+            self.get_logger().error(f'crawl goal rejected: {error}')
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
     async def _execute(self, goal_handle) -> Crawl.Result:
         """Runs as a coroutine on the executor; the feedback callbacks drive the goal."""
-        goal = goal_handle.request
-        config = dataclasses.replace(
-            self._config, target_pressure_pa=goal.pressure or self._config.target_pressure_pa)
+        config = self._goal_config(goal_handle.request)
         run = _Run(goal_handle, config)
         if self._run is not None:
             goal_handle.abort()
             return Crawl.Result(success=False, message='a crawl is already running')
         self._run = run
-        self.get_logger().info(f'crawl: {goal.cycles} cycle(s) at '
+        self.get_logger().info(f'crawl: {goal_handle.request.cycles} cycle(s) at '
                                f'{config.target_pressure_pa:g} Pa')
         await run.done
         return run.result
@@ -138,7 +140,6 @@ class GaitManagerNode(Node):
             return
         step = run.sequencer.update(now_s, msg.pressure, state.elongation, state.front_position,
                                     state.rear_position)
-        self._phase = step.phase
         self._command(step.action)
         run.result.cycles_completed = step.cycle
         run.result.distance = step.distance_m
@@ -156,7 +157,6 @@ class GaitManagerNode(Node):
 
     def _finish(self, run: _Run, outcome: str, message: str) -> None:
         self._command(ValveAction.DEFLATE)
-        self._phase = Phase.IDLE
         run.result.success = outcome == 'succeed'
         run.result.message = message
         getattr(run.goal_handle, outcome)()
@@ -184,12 +184,12 @@ class GaitManagerNode(Node):
         self._valve_pub.publish(msg)
 
     def _publish_gait(self, run: _Run | None) -> None:
-        msg = GaitStatus(phase=int(self._phase))
+        msg = GaitStatus(phase=int(run.sequencer.phase if run is not None else Phase.IDLE))
         if run is not None:
             msg.cycle = run.result.cycles_completed
             msg.cycles_goal = run.goal_handle.request.cycles
             msg.distance = run.result.distance
-            msg.target_pressure = run.target_pressure_pa
+            msg.target_pressure = run.sequencer.config.target_pressure_pa
         msg.header.stamp = self.get_clock().now().to_msg()
         self._gait_pub.publish(msg)
 

@@ -32,7 +32,8 @@ def test_gait_manager_refuses(ros, overrides, match):
 
 
 @pytest.mark.parametrize('goal', [Crawl.Goal(cycles=0), Crawl.Goal(cycles=1, pressure=-3.0),
-                                  Crawl.Goal(cycles=1, pressure=200000.0)])
+                                  Crawl.Goal(cycles=1, pressure=200000.0),
+                                  Crawl.Goal(cycles=1, pressure=10.0)])  # below the vent level
 def test_bad_goals_are_rejected(ros, goal):
     ros.add(GaitManagerNode)
     client = ActionClient(ros.probe, Crawl, '/worm/crawl')
