@@ -71,7 +71,7 @@ class GaitManagerNode(Node):
             100.0, 150000.0)
         command_period_s = declare_float(
             self, 'command_period', 0.1, 's (steady clock) between renewals of the valve command',
-            0.005, 10.0, read_only=True)
+            0.005, 10.0)
         self._run: _Run | None = None
         self._state: WormState | None = None
         self._action = ValveAction.DEFLATE

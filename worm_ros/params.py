@@ -2,7 +2,9 @@
 
 Every node declares its parameters through these helpers so that a value outside its range, of
 the wrong type or not among its choices stops the node with ``ParameterError`` saying which
-parameter and why. Units are SI and are part of each description.
+parameter and why. Units are SI and are part of each description. The nodes read their
+parameters once, at start-up, so every parameter is declared read-only: a later
+``set_parameters`` is refused rather than silently ignored.
 """
 from __future__ import annotations
 
@@ -28,10 +30,10 @@ def _declare(node: Node, name: str, default, descriptor: ParameterDescriptor):
 
 
 def declare_float(node: Node, name: str, default: float, description: str,
-                  low: float, high: float, read_only: bool = False) -> float:
+                  low: float, high: float) -> float:
     """Declare a float parameter constrained to [low, high]; return its value."""
     descriptor = ParameterDescriptor(
-        description=description, read_only=read_only,
+        description=description, read_only=True,
         floating_point_range=[FloatingPointRange(from_value=float(low), to_value=float(high))])
     value = _declare(node, name, float(default), descriptor)
     # rclpy accepts an integer override for a float parameter; normalise it.
@@ -39,18 +41,17 @@ def declare_float(node: Node, name: str, default: float, description: str,
 
 
 def declare_int(node: Node, name: str, default: int, description: str,
-                low: int, high: int, read_only: bool = False) -> int:
+                low: int, high: int) -> int:
     """Declare an integer parameter constrained to [low, high]; return its value."""
     descriptor = ParameterDescriptor(
-        description=description, read_only=read_only,
+        description=description, read_only=True,
         integer_range=[IntegerRange(from_value=int(low), to_value=int(high), step=1)])
     return int(_declare(node, name, int(default), descriptor))
 
 
-def declare_bool(node: Node, name: str, default: bool, description: str,
-                 read_only: bool = False) -> bool:
+def declare_bool(node: Node, name: str, default: bool, description: str) -> bool:
     """Declare a boolean parameter; return its value."""
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    descriptor = ParameterDescriptor(description=description, read_only=True)
     return bool(_declare(node, name, bool(default), descriptor))
 
 

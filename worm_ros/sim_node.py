@@ -48,14 +48,11 @@ class WormSimNode(Node):
             self, 'scene_overrides', [], 'scene parameters to override, as key=value'))
         tier = declare_choice(self, 'tier', 'L2', 'fidelity tier of the twin', TIERS)
         self._step_s = declare_float(self, 'step_period', 0.005,
-                                     's of sim time advanced per tick and published', 1e-4, 0.1,
-                                     read_only=True)
+                                     's of sim time advanced per tick and published', 1e-4, 0.1)
         real_time_factor = declare_float(self, 'real_time_factor', 1.0,
-                                         '1: sim seconds per wall second', 0.01, 1000.0,
-                                         read_only=True)
+                                         '1: sim seconds per wall second', 0.01, 1000.0)
         self._publish_clock = declare_bool(self, 'publish_clock', False,
-                                           'publish /clock from the twin (sim time)',
-                                           read_only=True)
+                                           'publish /clock from the twin (sim time)')
         try:
             scene = worm_sim.load_scene(scene_reference(scene_name), overrides=overrides)
             self._twin = worm_sim.Twin(scene, tier=tier)

@@ -45,8 +45,7 @@ class ValveControllerNode(Node):
                 self, 'vent_on_overpressure', True,
                 'over max_pressure: vent (true) or hold the air (false)'))
         control_period_s = declare_float(
-            self, 'control_period', 0.01, 's (steady clock) between safety checks', 0.001, 1.0,
-            read_only=True)
+            self, 'control_period', 0.01, 's (steady clock) between safety checks', 0.001, 1.0)
         self._supervisor = SafetySupervisor(limits)
         self._lock = threading.Lock()
 

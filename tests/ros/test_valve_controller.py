@@ -122,3 +122,10 @@ def test_bad_parameter_stops_the_process_with_its_name(ros_domain):
          'max_pressure:=-5.0'], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert 'max_pressure' in result.stderr
+
+
+def test_limits_cannot_change_behind_the_controllers_back(ros, controller):
+    node = controller[0]
+    [result] = node.set_parameters([Parameter('max_pressure', value=50000.0)])
+    assert not result.successful
+    assert node.get_parameter('max_pressure').value == 12000.0
