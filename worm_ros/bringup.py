@@ -25,7 +25,9 @@ from rclpy.signals import SignalHandlerOptions
 from worm_msgs.action import Crawl
 from worm_msgs.msg import CycleReport
 
-from worm_ros.bag import WORM_TOPICS
+from worm_sim.tiers import TIERS
+from worm_ros.backends import BACKEND_NAMES
+from worm_ros.bag import STORAGE_PLUGINS, WORM_TOPICS
 from worm_ros.config import default_params_file
 from worm_ros.qos import REPORT_QOS
 
@@ -66,11 +68,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument('--real-time-factor', type=float, default=1.0,
                         help='sim seconds per wall second (default 1)')
     parser.add_argument('--scene', default='flat', help='twin scene name or path')
-    parser.add_argument('--tier', default='L2', choices=('L0', 'L1', 'L2', 'L3'))
-    parser.add_argument('--backend', default='sim', choices=('sim', 'serial'))
+    parser.add_argument('--tier', default='L2', choices=tuple(TIERS))
+    parser.add_argument('--backend', default='sim', choices=BACKEND_NAMES)
     parser.add_argument('--params-file', type=Path, default=None,
                         help='node parameters (default config/worm.yaml)')
-    parser.add_argument('--storage', default='mcap', choices=('mcap', 'sqlite3'))
+    parser.add_argument('--storage', default='mcap', choices=tuple(STORAGE_PLUGINS))
     parser.add_argument('--runs-dir', type=Path, default=Path('runs'))
     parser.add_argument('--run-name', default=None, help='default: UTC time')
     parser.add_argument('--node-arg', action='append', default=[], metavar='NODE:NAME:=VALUE',

@@ -8,8 +8,6 @@ shadow twin, fed by the same actuator commands as the pump.
 """
 from __future__ import annotations
 
-import threading
-
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.time import Time
@@ -17,25 +15,16 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from worm_msgs.msg import ActuatorCommand, WormState
 
 import worm_sim
+import worm_sim.tiers
+from worm_sim.scene import parse_overrides
 from worm_ros.config import scene_reference
 from worm_ros.params import (ParameterError, declare_bool, declare_choice, declare_float,
                              declare_string, declare_string_list)
 from worm_ros.qos import CONTROL_QOS, STATE_QOS
 from worm_ros.runtime import run_node
 
-TIERS = ('L0', 'L1', 'L2', 'L3')
+TIERS = tuple(worm_sim.tiers.TIERS)
 VALVES = (ActuatorCommand.VALVE_CLOSED, ActuatorCommand.VALVE_VENT)
-
-
-def parse_overrides(items: list[str]) -> dict[str, str]:
-    """Turn ``["key=value", ...]`` into a dict; a malformed item names itself."""
-    overrides = {}
-    for item in items:
-        key, sep, value = item.partition('=')
-        if not sep or not key.strip():
-            raise ParameterError(f'scene_overrides: {item!r} is not key=value')
-        overrides[key.strip()] = value.strip()
-    return overrides
 
 
 class WormSimNode(Node):
@@ -44,28 +33,29 @@ class WormSimNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__('worm_sim_node', **node_kwargs)
         scene_name = declare_string(self, 'scene', 'flat', 'scene name or path of a YAML file')
-        overrides = parse_overrides(declare_string_list(
-            self, 'scene_overrides', [], 'scene parameters to override, as key=value'))
+        override_items = declare_string_list(
+            self, 'scene_overrides', [], 'scene parameters to override, as section.key=value')
         tier = declare_choice(self, 'tier', 'L2', 'fidelity tier of the twin', TIERS)
         self._step_s = declare_float(self, 'step_period', 0.005,
                                      's of sim time advanced per tick and published', 1e-4, 0.1)
         real_time_factor = declare_float(self, 'real_time_factor', 1.0,
                                          '1: sim seconds per wall second', 0.01, 1000.0)
-        self._publish_clock = declare_bool(self, 'publish_clock', False,
-                                           'publish /clock from the twin (sim time)')
+        publish_clock = declare_bool(self, 'publish_clock', False,
+                                     'publish /clock from the twin (sim time)')
+        try:
+            overrides = parse_overrides(override_items)
+        except ValueError as error:
+            raise ParameterError(f'scene_overrides: {error}') from None
         try:
             scene = worm_sim.load_scene(scene_reference(scene_name), overrides=overrides)
             self._twin = worm_sim.Twin(scene, tier=tier)
         except ValueError as error:
             raise ParameterError(f'scene: {error}') from None
-        self._tier = tier
-        self._lock = threading.Lock()
         self._duty = 0.0
         self._valve = ActuatorCommand.VALVE_VENT
 
         self._state_pub = self.create_publisher(WormState, '/worm/state', STATE_QOS)
-        self._clock_pub = (self.create_publisher(ClockMsg, '/clock', 10)
-                           if self._publish_clock else None)
+        self._clock_pub = self.create_publisher(ClockMsg, '/clock', 10) if publish_clock else None
         self.create_subscription(ActuatorCommand, '/worm/actuator', self._on_actuator,
                                  CONTROL_QOS)
         self.create_timer(self._step_s / real_time_factor, self._tick,
@@ -79,16 +69,13 @@ class WormSimNode(Node):
                 f'actuator: refused pump_duty={msg.pump_duty} valve={msg.valve} '
                 '(duty must be in [0, 1], valve 0 or 1)', throttle_duration_sec=1.0)
             return
-        with self._lock:
-            self._duty, self._valve = float(msg.pump_duty), int(msg.valve)
+        self._duty, self._valve = float(msg.pump_duty), int(msg.valve)
 
     def _tick(self) -> None:
-        with self._lock:
-            duty, valve = self._duty, self._valve
         if self._twin.state.stable:
-            self._twin.step(self._step_s, duty, valve)
+            self._twin.step(self._step_s, self._duty, self._valve)
         state = self._twin.state
-        if self._publish_clock:
+        if self._clock_pub is not None:
             stamp = Time(nanoseconds=round(state.time_s * 1e9)).to_msg()
             self._clock_pub.publish(ClockMsg(clock=stamp))
         else:
@@ -102,7 +89,7 @@ class WormSimNode(Node):
             rear_anchor=WormState.ANCHOR_ENGAGED if state.rear_anchor
             else WormState.ANCHOR_RELEASED,
             front_slipping=state.front_slipping, rear_slipping=state.rear_slipping,
-            tier=self._tier, stable=state.stable, unstable_reason=state.unstable_reason)
+            tier=self._twin.tier_name, stable=state.stable, unstable_reason=state.unstable_reason)
         msg.header.stamp = stamp
         msg.header.frame_id = 'world'
         self._state_pub.publish(msg)
