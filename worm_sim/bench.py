@@ -203,7 +203,7 @@ def format_table(result: dict) -> str:
                      f"{'n/a' if val is None else f'{val:,.0f}'} (target {tgt['target']:,.0f}: "
                      f"{'met' if tgt['met'] else 'MISSED'}){extra}")
     pc = result["pneumatics_closed_form"]
-    lines.append(f"pneumatics vs closed-form fill: errors "
+    lines.append("pneumatics vs closed-form fill: errors "
                  + ", ".join(f"{e:.2e}" for e in pc["errors"]) + f"; order {pc['order']:.2f}")
     lines.append(f"files: {result['files']}")
     return "\n".join(lines)

@@ -12,8 +12,6 @@ import subprocess
 import sys
 import time
 
-import pytest
-
 from tests.serial.board import ROOT
 from tests.serial.noise import NoisyProxy
 from worm_ros.pump_link import Fault, State, codec
@@ -59,8 +57,8 @@ def test_arming_and_setpoints_reach_the_pins(board_kind, make_board, make_link):
     assert safe(board.status())
     link.arm()
     wait_tlm(link, armed_with(link, 1000, CLOSED))
-    st = board.wait_status(lambda s: s['duty'] == 1.0 and s['vent'] == 0, 2.0)
-    t = wait_tlm(link, lambda t: t.pressure_pa > 1500)              # inflate
+    board.wait_status(lambda s: s['duty'] == 1.0 and s['vent'] == 0, 2.0)
+    wait_tlm(link, lambda t: t.pressure_pa > 1500)              # inflate
     link.set_output(0.0, CLOSED)                                       # hold
     wait_tlm(link, armed_with(link, 0, CLOSED))
     held = board.wait_status(lambda s: s['duty'] == 0 and s['vent'] == 0, 2.0)['pressure']

@@ -235,6 +235,7 @@ def solve(frame: Frame, cons: Constraints, force: np.ndarray | None = None, *,
         dlam = min(dlam, 1.0 - lam)
         target = lam + dlam
         qt = q.copy()
+        dq = None                     # Newton correction of the previous iteration
         ok, reason = False, ""
         for it in range(max_iter):
             u = m.expand(qt, target)
@@ -244,8 +245,8 @@ def solve(frame: Frame, cons: Constraints, force: np.ndarray | None = None, *,
             if not np.all(np.isfinite(res)):
                 reason = "non-finite residual"
                 break
-            if it > 0 and (np.linalg.norm(res) <= tol * scale
-                           or np.linalg.norm(dq) <= 1e-3 * tol * np.linalg.norm(qt)):
+            if dq is not None and (np.linalg.norm(res) <= tol * scale
+                                   or np.linalg.norm(dq) <= 1e-3 * tol * np.linalg.norm(qt)):
                 ok = True  # residual small, or Newton has stalled at round-off
                 break
             lu, _ = factorize(m.reduce_mat(k))
