@@ -55,7 +55,7 @@ firmware:
 # harness), then every Python test.
 test: env
 	$(MAKE) -C firmware test
-	$(PY) -m pytest $(PYTEST_ARGS)
+	$(PY) -m pytest --durations=25 $(PYTEST_ARGS)
 
 clean:
 	$(MAKE) -C firmware clean

@@ -1,5 +1,13 @@
-"""In-process ROS harness: a private context, an executor thread, and a probe node that records
-what appears on topics and lets a test wait for a condition with a timeout (never a sleep)."""
+"""In-process ROS harness: a private context, each node on its own executor thread, and a probe
+node that records what appears on topics and lets a test wait for a condition with a timeout
+(never a sleep).
+
+Every node under test spins on a ``SingleThreadedExecutor`` of its own, on a thread of its own,
+as it does in production (``worm_ros.runtime.run_node``: one node, one thread). An earlier
+harness spun all of a test's nodes and the probe in one shared ``MultiThreadedExecutor``; there
+the valve controller's 100 Hz control timer ran at about 2 Hz (measured), so watchdogs tripped
+and statuses the tests waited for came seconds late or not at all.
+"""
 from __future__ import annotations
 
 import threading
@@ -9,38 +17,61 @@ from collections.abc import Callable
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from worm_ros.qos import RECORD_QOS
 
+#: Generous on purpose: a condition that holds normally returns within milliseconds, so a long
+#: timeout costs nothing when things work and absorbs a loaded machine when they are slow.
+DEFAULT_TIMEOUT_S = 30.0
+
+
+class _Spinner:
+    """One node spinning on its own single-threaded executor, on its own thread."""
+
+    def __init__(self, node: Node, context: Context) -> None:
+        self.node = node
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(node)
+        self.thread = threading.Thread(target=self._spin, name=f'spin {node.get_name()}',
+                                       daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except ExternalShutdownException:
+            pass
+
+    def stop(self) -> None:
+        """Stop spinning and wait for the thread; the node is left to its owner to destroy."""
+        self.executor.shutdown(timeout_sec=5.0)
+        self.thread.join(timeout=5.0)
+        if self.thread.is_alive():
+            raise RuntimeError(f'{self.node.get_name()}: executor thread did not stop in 5 s')
+
 
 class RosHarness:
-    """Owns a context on ``domain_id``; nodes added to it spin in a background thread."""
+    """Owns a context on ``domain_id``; every node added to it spins on its own thread."""
 
     def __init__(self, domain_id: int) -> None:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
         self.probe = Node('test_probe', context=self.context)
-        self.executor.add_node(self.probe)
-        self._nodes: list[Node] = [self.probe]
+        self._spinners: dict[Node, _Spinner] = {self.probe: _Spinner(self.probe, self.context)}
         self._condition = threading.Condition()
         self.messages: dict[str, list] = defaultdict(list)
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self._thread.start()
 
     def add(self, make_node: Callable[..., Node], **node_kwargs) -> Node:
-        """Build a node in this context and spin it."""
+        """Build a node in this context and spin it on an executor thread of its own."""
         node = make_node(context=self.context, **node_kwargs)
-        self._nodes.append(node)
-        self.executor.add_node(node)
+        self._spinners[node] = _Spinner(node, self.context)
         return node
 
     def remove(self, node: Node) -> None:
         """Stop spinning ``node`` and destroy it (as its process's exit would)."""
-        self.executor.remove_node(node)
-        self._nodes.remove(node)
+        self._spinners.pop(node).stop()
         node.destroy_node()
 
     def record(self, msg_type, topic: str, qos=RECORD_QOS) -> list:
@@ -52,7 +83,8 @@ class RosHarness:
         self.probe.create_subscription(msg_type, topic, callback, qos)
         return self.messages[topic]
 
-    def wait_for(self, predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
+    def wait_for(self, predicate: Callable[[], bool], timeout_s: float = DEFAULT_TIMEOUT_S,
+                 what: str = 'a condition') -> None:
         """Block until ``predicate()`` holds, re-checked whenever a message arrives."""
         deadline = time.monotonic() + timeout_s
         with self._condition:
@@ -62,14 +94,16 @@ class RosHarness:
                     raise AssertionError(f'timed out after {timeout_s} s waiting for {what}')
                 self._condition.wait(timeout=min(remaining, 0.05))
 
-    def wait_future(self, future, timeout_s: float, what: str):
-        """Wait for an rclpy future completed by the executor thread; return its result."""
+    def wait_future(self, future, timeout_s: float = DEFAULT_TIMEOUT_S,
+                    what: str = 'a future'):
+        """Wait for an rclpy future completed by an executor thread; return its result."""
         self.wait_for(future.done, timeout_s, what)
         return future.result()
 
     def close(self) -> None:
-        self.executor.shutdown()
-        self._thread.join(timeout=5.0)
-        for node in reversed(self._nodes):
+        """Stop every executor first, then destroy the nodes, the probe last."""
+        for spinner in reversed(list(self._spinners.values())):
+            spinner.stop()
+        for node in reversed(list(self._spinners)):
             node.destroy_node()
         rclpy.try_shutdown(context=self.context)

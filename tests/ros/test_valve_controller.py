@@ -12,7 +12,7 @@ from worm_ros.qos import STATE_QOS
 from worm_ros.valve_controller import ValveControllerNode
 
 pytestmark = pytest.mark.ros
-TIMEOUT_S = 10.0
+TIMEOUT_S = 30.0
 
 
 class ScriptedTwin:

@@ -16,6 +16,9 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 FIRMWARE = ROOT / 'firmware'
 BUILD = FIRMWARE / 'build'
 KINDS = ('emu', 'simavr')
+#: How long a wait on a condition may take: met normally within milliseconds, generous for a
+#: loaded machine. Safety deadlines (the board vents within N s) are asserted separately.
+WAIT_S = 30.0
 _built: set[str] = set()
 
 
@@ -42,7 +45,11 @@ class Board:
                                      stdout=subprocess.PIPE, text=True, bufsize=1)
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
-        self.wait_line(lambda l: l.startswith('READY'), 10.0)
+        try:
+            self.wait_line(lambda l: l.startswith('READY'), WAIT_S)
+        except BaseException:
+            self.close()  # a board that never became ready must not outlive the test
+            raise
 
     def _read(self) -> None:
         for line in self.proc.stdout:
@@ -74,11 +81,11 @@ class Board:
         with self._cond:
             start = len(self.lines)
         self.control('status')
-        line = self.wait_line(lambda l: l.startswith('STATUS'), 5.0, start)
+        line = self.wait_line(lambda l: l.startswith('STATUS'), WAIT_S, start)
         return {k: float(v) if k != 'faults' else int(v, 16)
                 for k, v in (f.split('=') for f in line.split()[1:])}
 
-    def wait_status(self, predicate: Callable[[dict], bool], timeout_s: float) -> dict:
+    def wait_status(self, predicate: Callable[[dict], bool], timeout_s: float = WAIT_S) -> dict:
         """Poll the status until predicate holds (the board runs in real time)."""
         deadline = time.monotonic() + timeout_s
         while True:

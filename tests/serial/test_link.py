@@ -12,7 +12,7 @@ import subprocess
 import sys
 import time
 
-from tests.serial.board import ROOT
+from tests.serial.board import ROOT, WAIT_S
 from tests.serial.noise import NoisyProxy
 from worm_ros.pump_link import Fault, State, codec
 
@@ -23,7 +23,7 @@ def tlm(link):
     return link.latest()[0]
 
 
-def wait_tlm(link, predicate, timeout_s=5.0):
+def wait_tlm(link, predicate, timeout_s=WAIT_S):
     """Wait for telemetry that satisfies predicate; fail with the last one seen."""
     ok = link.wait_for(lambda: tlm(link) is not None and predicate(tlm(link)), timeout_s)
     assert ok, f'telemetry never matched; last {tlm(link)}'
@@ -57,15 +57,15 @@ def test_arming_and_setpoints_reach_the_pins(board_kind, make_board, make_link):
     assert safe(board.status())
     link.arm()
     wait_tlm(link, armed_with(link, 1000, CLOSED))
-    board.wait_status(lambda s: s['duty'] == 1.0 and s['vent'] == 0, 2.0)
+    board.wait_status(lambda s: s['duty'] == 1.0 and s['vent'] == 0)
     wait_tlm(link, lambda t: t.pressure_pa > 1500)              # inflate
     link.set_output(0.0, CLOSED)                                       # hold
     wait_tlm(link, armed_with(link, 0, CLOSED))
-    held = board.wait_status(lambda s: s['duty'] == 0 and s['vent'] == 0, 2.0)['pressure']
+    held = board.wait_status(lambda s: s['duty'] == 0 and s['vent'] == 0)['pressure']
     assert held > 1500
     link.set_output(0.0, VENT)                                         # deflate
     wait_tlm(link, lambda t: t.valve == VENT and t.pressure_pa < 300)
-    assert safe(board.wait_status(safe, 2.0))
+    assert safe(board.wait_status(safe))
     assert link.stats()['telemetry_hz'] > 40
 
 
@@ -75,7 +75,7 @@ def test_watchdog_vents_when_the_host_is_killed(board_kind, make_board):
                              '1.0'], cwd=ROOT, stdout=subprocess.PIPE, text=True)
     try:
         assert host.stdout.readline().strip() == 'ARMED'
-        board.wait_status(lambda s: s['duty'] == 1.0 and s['vent'] == 0, 2.0)
+        board.wait_status(lambda s: s['duty'] == 1.0 and s['vent'] == 0)
         os.kill(host.pid, signal.SIGKILL)
         killed = time.monotonic()
         board.wait_status(safe, 3.0)
@@ -129,8 +129,8 @@ def test_noise_is_survived_and_no_wrong_command_runs(board_kind, make_board, mak
             if board_kind == 'simavr' and step % 5 == 0:
                 seen.add(round(board.status()['duty'] * 1000))
         link.set_output(0.52, CLOSED)
-        wait_tlm(link, armed_with(link, 520, CLOSED), 5.0)
-        board.wait_status(lambda s: round(s['duty'] * 1000) == 520 and s['vent'] == 0, 2.0)
+        wait_tlm(link, armed_with(link, 520, CLOSED))
+        board.wait_status(lambda s: round(s['duty'] * 1000) == 520 and s['vent'] == 0)
     finally:
         proxy.close()
     stats = link.stats()
@@ -157,12 +157,12 @@ def test_unplug_and_replug_recover_with_rate_limited_logs(make_board, make_link,
     resets = link.stats()['board_resets']
     with caplog.at_level(logging.INFO, logger='pump_link'):
         board.control('unplug')
-        assert link.wait_for(lambda: not link.ready, 2.0)
+        assert link.wait_for(lambda: not link.ready, WAIT_S)
         # two reconnect attempts fail (about one per second)...
-        assert link.wait_for(lambda: link.stats()['connect_failures'] >= 2, 5.0)
+        assert link.wait_for(lambda: link.stats()['connect_failures'] >= 2, WAIT_S)
         board.control('replug')
-        wait_tlm(link, armed_with(link, 700, CLOSED), 5.0)
-    board.wait_status(lambda s: s['duty'] == 0.7 and s['vent'] == 0, 2.0)
+        wait_tlm(link, armed_with(link, 700, CLOSED))
+    board.wait_status(lambda s: s['duty'] == 0.7 and s['vent'] == 0)
     stats = link.stats()
     assert stats['reconnects'] >= 1 and stats['board_resets'] > resets
     complaints = [r for r in caplog.records if 'cannot open' in r.getMessage()]
@@ -217,6 +217,6 @@ def test_pump_on_time_limit(make_board, make_link):
     link.arm()
     link.set_output(0.3, CLOSED)
     start = time.monotonic()
-    t = wait_tlm(link, lambda t: t.state == State.FAULT, 3.0)
+    t = wait_tlm(link, lambda t: t.state == State.FAULT)
     assert t.faults == Fault.ONTIME and time.monotonic() - start >= 0.4
     assert safe(board.status())

@@ -19,7 +19,9 @@ from worm_ros.qos import STATE_QOS
 from worm_ros.valve_controller import ValveControllerNode
 
 pytestmark = pytest.mark.ros
-TIMEOUT_S = 10.0
+TIMEOUT_S = 30.0
+#: The board's own watchdogs must have vented within this (4x its 500 ms link watchdog).
+VENT_DEADLINE_S = 2.0
 VENT, CLOSED = ActuatorCommand.VALVE_VENT, ActuatorCommand.VALVE_CLOSED
 
 
@@ -70,15 +72,15 @@ def test_inflate_hold_deflate_reach_the_valve_and_pressure_comes_back(ros, make_
     board = make_board('emu')
     c = Controller(ros, board.link)
     c.send(ValveCommand.INFLATE)
-    board.wait_status(pins(board, 0.8, 0), 3.0)
+    board.wait_status(pins(board, 0.8, 0))
     inflated = c.wait(lambda s: s.pressure > 2000 and s.valve == CLOSED, 'pressure from the board')
     assert inflated.backend == 'serial' and inflated.fault == 0
     c.send(ValveCommand.HOLD)
-    board.wait_status(pins(board, 0.0, 0), 3.0)
+    board.wait_status(pins(board, 0.0, 0))
     held = c.wait(lambda s: s.action == ValveCommand.HOLD and s.pump_duty == 0.0, 'holding')
     assert held.pressure > 2000
     c.send(ValveCommand.DEFLATE)
-    board.wait_status(pins(board, 0.0, 1), 3.0)
+    board.wait_status(pins(board, 0.0, 1))
     c.wait(lambda s: s.pressure < 300 and s.valve == VENT, 'the chamber vented')
     c.ros.wait_for(lambda: c.diagnostics, TIMEOUT_S, '/diagnostics')
     assert c.stat('telemetry_hz') > 40 and c.stat('crc_errors') == 0
@@ -98,7 +100,7 @@ def test_controller_killed_the_board_vents(board_kind, ros, make_board):
         commands.publish(ValveCommand(action=ValveCommand.INFLATE))
         board.wait_status(pins(board, 1.0, 0), TIMEOUT_S)
         os.kill(node.pid, signal.SIGKILL)
-        board.wait_status(lambda s: s['duty'] == 0 and s['vent'] == 1, 2.0)
+        board.wait_status(lambda s: s['duty'] == 0 and s['vent'] == 1, VENT_DEADLINE_S)
     finally:
         node.kill()
         node.wait()
@@ -109,9 +111,9 @@ def test_cable_cut_while_inflating_the_board_vents(board_kind, ros, make_board, 
     cable = NoisyProxy(board.link, tmp_path / 'cable', seed=0, rates=NoiseRates.none())
     c = Controller(ros, cable.link, command_timeout=30.0)
     c.send(ValveCommand.INFLATE)
-    board.wait_status(pins(board, 0.8, 0), 3.0)
+    board.wait_status(pins(board, 0.8, 0))
     cable.close()  # the board's pty closes under a running, still-inflating controller
-    board.wait_status(lambda s: s['duty'] == 0 and s['vent'] == 1, 2.0)
+    board.wait_status(lambda s: s['duty'] == 0 and s['vent'] == 1, VENT_DEADLINE_S)
     if board_kind == 'emu':
         assert board.status()['faults'] == 0x01  # its link watchdog did it (LINK)
     lost = c.wait(lambda s: not s.link_ok, 'the controller to report the link down')
@@ -128,7 +130,7 @@ def test_board_overpressure_trips_and_latches(board_kind, ros, make_board):
     tripped = c.wait(lambda s: s.fault & PumpStatus.FAULT_OVERPRESSURE, 'the board to trip')
     assert tripped.fault & PumpStatus.FAULT_BOARD and 'OVERPRESSURE' in tripped.fault_text
     assert tripped.pump_duty == 0.0 and tripped.valve == VENT
-    board.wait_status(lambda s: s['duty'] == 0 and s['vent'] == 1, 2.0)
+    board.wait_status(lambda s: s['duty'] == 0 and s['vent'] == 1, VENT_DEADLINE_S)
     c.send(ValveCommand.DEFLATE)
     c.wait(lambda s: s.pressure < 1000, 'the board to vent')
     still = c.last()
@@ -146,7 +148,7 @@ def test_noise_is_survived_at_topic_level(board_kind, ros, make_board, tmp_path)
             c.send(action)
             want = {ValveCommand.INFLATE: (0.8, 0), ValveCommand.HOLD: (0.0, 0),
                     ValveCommand.DEFLATE: (0.0, 1)}[action]
-            board.wait_status(pins(board, *want), 5.0)
+            board.wait_status(pins(board, *want))
             c.wait(lambda s: s.action == action and s.link_ok, f'action {action} in force')
         c.ros.wait_for(lambda: c.diagnostics and c.stat('crc_errors') > 0, TIMEOUT_S,
                        'corruption counted on /diagnostics')
@@ -167,7 +169,7 @@ def test_unplug_and_replug_recover_without_restarting_the_node(ros, make_board):
     board.control('replug')
     c.wait(lambda s: s.link_ok and s.fault == 0, 'the link back')
     c.send(ValveCommand.INFLATE)
-    board.wait_status(pins(board, 0.8, 0), 5.0)
+    board.wait_status(pins(board, 0.8, 0))
     c.ros.wait_for(lambda: c.diagnostics and c.stat('reconnects') >= 1, TIMEOUT_S,
                    'the reconnect on /diagnostics')
 
@@ -176,15 +178,16 @@ def test_estop_is_forwarded_to_the_board_until_reset(ros, make_board):
     board = make_board('emu')
     c = Controller(ros, board.link)
     c.send(ValveCommand.INFLATE)
-    board.wait_status(pins(board, 0.8, 0), 3.0)
+    board.wait_status(pins(board, 0.8, 0))
     assert c.call('/worm/estop').success
-    board.wait_status(lambda s: s['faults'] & 0x10 and s['duty'] == 0 and s['vent'] == 1, 2.0)
+    board.wait_status(lambda s: s['faults'] & 0x10 and s['duty'] == 0 and s['vent'] == 1,
+                      VENT_DEADLINE_S)
     c.send(ValveCommand.INFLATE)  # refused while latched
     c.wait(lambda s: s.fault & PumpStatus.FAULT_ESTOP, 'the e-stop on the status')
     assert board.status()['duty'] == 0
     c.call('/worm/reset')
     c.send(ValveCommand.INFLATE)
-    board.wait_status(pins(board, 0.8, 0), 3.0)
+    board.wait_status(pins(board, 0.8, 0))
 
 
 def test_board_faults_map_to_pump_status_bits():
