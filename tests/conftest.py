@@ -2,12 +2,16 @@
 process outlives the test that started it.
 
 Every test that touches ROS gets its own ``ROS_DOMAIN_ID`` (exported to child processes as
-well) and discovery limited to this machine, so tests never see each other's nodes.
+well) and discovery limited to this machine, so tests never see each other's nodes, not even
+those of another test session running beside this one: a domain is claimed with a lock file.
 """
 from __future__ import annotations
 
+import fcntl
 import itertools
 import os
+import tempfile
+from pathlib import Path
 
 import pytest
 
@@ -16,19 +20,39 @@ from tests import children
 #: A test's own finalizers stop what it started; this is how long they may take to be obeyed.
 EXIT_GRACE_S = 5.0
 
-# Domain IDs 1..100 are spread over pytest processes by PID, then advanced per test.
-_DOMAIN_IDS = itertools.count(1 + (os.getpid() % 10) * 10)
+DOMAIN_IDS = range(1, 101)
+# Each session starts at a point of its own and goes round, so consecutive tests never reuse a
+# domain whose participants may still be leaving.
+_NEXT_DOMAIN = itertools.count(os.getpid() % len(DOMAIN_IDS))
+_LOCK_DIR = Path(tempfile.gettempdir()) / 'worm-ros-test-domains'
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
 
 
+def _claim_domain():
+    """(domain id, open lock file) of a domain no other test session holds."""
+    _LOCK_DIR.mkdir(exist_ok=True)
+    for _ in DOMAIN_IDS:
+        domain_id = DOMAIN_IDS[next(_NEXT_DOMAIN) % len(DOMAIN_IDS)]
+        lock = open(_LOCK_DIR / f'{domain_id}.lock', 'w')
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.close()
+            continue
+        return domain_id, lock
+    raise RuntimeError(f'every ROS domain {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1} is held by '
+                       f'another test session (locks in {_LOCK_DIR})')
+
+
 @pytest.fixture
 def ros_domain(monkeypatch) -> int:
     """A ROS domain of this test's own, also set in the environment for subprocesses."""
-    domain_id = 1 + (next(_DOMAIN_IDS) - 1) % 100
+    domain_id, lock = _claim_domain()
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
-    return domain_id
+    yield domain_id
+    lock.close()  # releases the claim
 
 
 @pytest.fixture
