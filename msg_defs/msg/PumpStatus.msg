@@ -8,6 +8,7 @@ uint8 FAULT_LINK=8            # no fresh reading from the backend (lost link or 
 uint8 FAULT_SENSOR=16         # implausible pressure reading
 uint8 FAULT_PUMP_ON_TIME=32   # the pump ran longer than its on-time limit
 uint8 FAULT_BOARD=64          # the pump-driver board reports a fault of its own (see fault_text)
+uint8 FAULT_COMMANDER=128     # a node other than the commander writes /worm/valve_command: vented
 
 std_msgs/Header header
 float64 pressure       # Pa, gauge, measured (serial) or simulated (sim)
@@ -18,3 +19,4 @@ string backend         # "sim" or "serial"
 bool link_ok           # the backend delivers fresh readings
 uint8 fault            # FAULT_* bit flags, 0 = none
 string fault_text      # human-readable description of the active faults
+float64 max_pressure   # Pa, gauge: the controller's over-pressure limit in force

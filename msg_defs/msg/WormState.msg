@@ -18,3 +18,7 @@ bool rear_slipping        # the rear extreme slides over the ground
 string tier               # fidelity tier of the twin ("L0".."L3")
 bool stable               # false once the integration went unstable; see unstable_reason
 string unstable_reason
+bool actuator_timeout     # true while no /worm/actuator came within actuator_timeout (also
+                          # before the first): the twin holds its pump off and vents
+string[] warnings         # validity ranges the run has left (e.g. a pressure the bellows model
+                          # was not validated at); empty when every effect is in range
