@@ -12,6 +12,8 @@ only (the one closed-loop cycle that gives the period is in ``wall_time_s``).
 
 from __future__ import annotations
 
+import math
+import numbers
 import time
 from typing import NamedTuple
 
@@ -43,11 +45,17 @@ def gait_config(scene: Scene) -> GaitConfig:
 
 def run(scene: Scene, tier: str, cycles: int, control_dt_s: float = 0.01,
         max_step_s: float | None = None, increments: int = 2, closed_loop: bool | None = None) -> dict:
-    """Run ``cycles`` cycles; returns the JSON-ready report (see the CLI's ``run``)."""
-    if not isinstance(cycles, int) or cycles < 1:
-        raise ValueError(f"cycles: must be an integer >= 1, got {cycles!r}")
-    if not control_dt_s > 0:
-        raise ValueError(f"control_dt_s: must be > 0, got {control_dt_s!r}")
+    """Run ``cycles`` cycles; returns the JSON-ready report (see the CLI's ``run``).
+
+    A gait fault (a phase timed out) ends the run with ``fault`` set. The quasi-static tiers
+    then report no cycles: their per-cycle evaluation assumes the closed-loop cycle that sets
+    their clock reached the target pressure, and it did not. ``warnings`` lists every validity
+    range (:mod:`worm_sim.validity`) the scene or the run left.
+    """
+    _check_count("cycles", cycles)
+    _check_count("increments", increments)
+    if not (isinstance(control_dt_s, numbers.Real) and math.isfinite(control_dt_s) and control_dt_s > 0):
+        raise ValueError(f"control_dt_s: must be a finite number of seconds > 0, got {control_dt_s!r}")
     twin = Twin(scene, tier, max_step_s)
     if closed_loop is None:
         closed_loop = tier not in ("L0", "L1")
@@ -56,12 +64,16 @@ def run(scene: Scene, tier: str, cycles: int, control_dt_s: float = 0.01,
         reports, fault = _closed_loop(twin, cycles, control_dt_s)
         sim_time = twin.state.time_s
         cycle_wall = time.perf_counter() - start
+        warnings = twin.state.warnings
     else:
-        period, fault = _period(scene, tier, control_dt_s, max_step_s)
+        clock = Twin(scene, tier, max_step_s)
+        period, fault = _period(clock, control_dt_s)
         cycles_start = time.perf_counter()
-        reports = _quasi_static(twin, cycles, scene.gait["target_pressure_pa"], increments, period)
+        reports = [] if fault else _quasi_static(twin, cycles, scene.gait["target_pressure_pa"],
+                                                 increments, period)
         cycle_wall = time.perf_counter() - cycles_start
         sim_time = period * len(reports)
+        warnings = clock.state.warnings + twin.state.warnings
     wall = time.perf_counter() - start
     state = twin.state
     total = sum(r.displacement_mm for r in reports)
@@ -77,9 +89,15 @@ def run(scene: Scene, tier: str, cycles: int, control_dt_s: float = 0.01,
         "real_time_factor": sim_time / wall if wall > 0 else float("inf"),
         "cycles_per_s": len(reports) / cycle_wall if cycle_wall > 0 else float("inf"),
         "stable": state.stable, "unstable_reason": state.unstable_reason, "fault": fault,
+        "warnings": list(dict.fromkeys(warnings)),
         "settings": {"control_dt_s": control_dt_s, "max_step_s": twin.max_step_s,
                      "increments": increments, "scene": scene.to_dict()},
     }
+
+
+def _check_count(name: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+        raise ValueError(f"{name}: must be a whole number >= 1, got {value!r}")
 
 
 def _closed_loop(twin: Twin, cycles: int, dt: float) -> tuple[list[CycleReport], str]:
@@ -105,9 +123,9 @@ def _closed_loop(twin: Twin, cycles: int, dt: float) -> tuple[list[CycleReport],
     return reports, step.fault
 
 
-def _period(scene: Scene, tier: str, dt: float, max_step_s: float | None) -> tuple[float, str]:
-    """Duration [s] of one closed-loop cycle of ``tier`` (the quasi-static tiers' clock)."""
-    reports, fault = _closed_loop(Twin(scene, tier, max_step_s), 1, dt)
+def _period(clock: Twin, dt: float) -> tuple[float, str]:
+    """Duration [s] of one closed-loop cycle of ``clock`` (the quasi-static tiers' clock)."""
+    reports, fault = _closed_loop(clock, 1, dt)
     return (reports[0].duration_s if reports else 0.0), fault
 
 
@@ -118,6 +136,7 @@ def _quasi_static(twin: Twin, cycles: int, peak_pa: float, increments: int,
     reports = []
     for n in range(1, cycles + 1):
         disp, elong, b_ext, b_con = cycle(peak_pa, increments)
+        twin.validity.observe(peak_pa, elong)
         reports.append(CycleReport(n, disp * 1e3, elong * 1e3, b_ext * 1e3, b_con * 1e3,
                                    (free - elong) * 1e3, peak_pa * 1e-3, period))
         if not twin.tier.stable:

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from .effects.pneumatics import VALVE_CLOSED, VALVE_VENT
 from .scene import Scene, build_plant, load_scene
 from .tiers import tier_class
+from .validity import Monitor
 
 
 @dataclass(frozen=True)
@@ -31,6 +32,8 @@ class TwinState:
     force_n: float                # axial force of the body on the extremes, pushing > 0
     front_pad_clearance_m: float  # >= 0
     rear_pad_clearance_m: float   # >= 0
+    warnings: tuple[str, ...] = ()  # validity ranges left so far (worm_sim.validity), each naming
+                                    # the effect, the quantity, its extreme and the range
 
 
 class Twin:
@@ -39,6 +42,8 @@ class Twin:
     ``max_step_s`` bounds the internal step (default: the tier's); :meth:`step` splits any
     ``dt_s`` into equal internal steps no longer than that. A fixed-step tier (L3, MuJoCo)
     steps exactly ``max_step_s`` and carries the remainder of ``dt_s`` to the next call.
+    ``validity`` checks the scene against its effects' validity ranges at construction and
+    the pressure and elongation after every :meth:`step`; ``state.warnings`` carries the result.
     """
 
     def __init__(self, scene: Scene | str, tier: str = "L2", max_step_s: float | None = None) -> None:
@@ -54,6 +59,7 @@ class Twin:
         self.tier_name = tier
         self.plant = build_plant(scene)
         self.tier = cls(self.plant)
+        self.validity = Monitor(self.plant)
         if max_step_s is not None:
             self.tier.use_step(float(max_step_s))
         self.max_step_s = self.tier.default_step_s
@@ -84,6 +90,7 @@ class Twin:
             tier.advance(h, duty, valve)
             if not tier.stable:
                 break
+        self.validity.observe(tier.p, tier.xf - tier.xr - self.plant.rest_length)
         return self.state
 
     @property
@@ -93,4 +100,5 @@ class Twin:
         front_clear, rear_clear = t.pad_clearances()
         return TwinState(t.t, length, self.plant.rest_length, length - self.plant.rest_length, t.p,
                          t.xf, t.xr, t.front_anchor, t.rear_anchor, t.front_slipping,
-                         t.rear_slipping, t.stable, t.unstable_reason, t.force, front_clear, rear_clear)
+                         t.rear_slipping, t.stable, t.unstable_reason, t.force, front_clear, rear_clear,
+                         self.validity.warnings)

@@ -31,6 +31,10 @@ PARAMS = ParamGroup("bellows", (
     Param("damping_n_s_per_m", "N*s/m", 2.0,
           "viscous damping of the stack (assumption; damping ratio ~0.4 with the default masses)",
           lo=0.0),
+    Param("bellow_stroke_limit_m", "m", 12e3 * 9.5504e-3 / (8 * 3000.0),
+          "one bellow's largest validated elongation, the paper's FEA at 12 kPa (4.775 mm); "
+          "a run beyond count times it warns (the stack's end stop is not modelled)",
+          lo=0.0, lo_open=True),
 ), doc="the elastic pneumatic actuator")
 
 

@@ -13,8 +13,8 @@ import math
 from ..effects.friction import IDEAL_HOLD_N
 from ..effects.pneumatics import VALVE_VENT
 
-#: |position| [m] or |velocity| [m/s] beyond which a run is declared unstable
-POSITION_BOUND_M = 1e3
+#: |velocity| [m/s] beyond which a run is declared unstable (positions are unbounded: a crawl
+#: may go any distance, and a runaway shows in the velocity first)
 VELOCITY_BOUND_M_S = 1e2
 #: pad height [m] reported for a lifted end when the scene has no cellular effect (nominal)
 NOMINAL_LIFT_M = 1e-3
@@ -103,8 +103,6 @@ class Tier:
         values = (self.p, self.xf, self.xr, self.vf, self.vr, self.force)
         if not all(math.isfinite(v) for v in values):
             return self.fail("state is not finite (NaN or inf)")
-        if max(abs(self.xf), abs(self.xr)) > POSITION_BOUND_M:
-            return self.fail(f"position beyond {POSITION_BOUND_M} m")
         if max(abs(self.vf), abs(self.vr)) > VELOCITY_BOUND_M_S:
             return self.fail(f"velocity beyond {VELOCITY_BOUND_M_S} m/s")
         if self.p > 1.5 * self._pump_limit + 1.0:
