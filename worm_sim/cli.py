@@ -1,7 +1,9 @@
 """Command line: ``python -m worm_sim {model,poisson,run,bench,params,fea} ... [--json]``.
 
-Every command prints a human-readable summary, or one JSON object with ``--json``. Errors in
-scenes and parameters exit with status 2 and a message naming the key.
+Every command prints a human-readable summary, or one JSON object with ``--json``. Exit
+status: 0 done; 1 a run went unstable or its gait faulted; 2 bad input (a scene, a ``--set``
+value or an argument), with a message naming the key and the value. Results outside an
+effect's validity range carry ``warnings`` (and ``warning:`` lines in the text).
 """
 
 from __future__ import annotations
@@ -10,8 +12,23 @@ import argparse
 import json
 import sys
 
-from .params import SceneError
+from .params import Param, SceneError, output_dir
 from .scene import load_scene, parse_overrides
+from .static import poisson_ratio
+
+
+def _arg(kind: type, unit: str, lo: float | None = None, hi: float | None = None,
+         lo_open: bool = False):
+    """An argparse ``type`` that checks like a scene parameter (finite, whole, in range)."""
+    param = Param("", unit, None, "", kind=kind, lo=lo, hi=hi, lo_open=lo_open)
+
+    def parse(text: str):
+        try:
+            return param.convert(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    parse.__name__ = kind.__name__
+    return parse
 
 
 def _scene_args(p: argparse.ArgumentParser, default: str | None) -> None:
@@ -25,21 +42,26 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m worm_sim", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
     p = sub.add_parser("model", help="the paper's static model at one pressure")
-    p.add_argument("--pressure-kpa", type=float, required=True, help="static gauge pressure [kPa]")
+    p.add_argument("--pressure-kpa", type=_arg(float, "kPa", lo=0.0), required=True,
+                   help="static gauge pressure [kPa]")
     _scene_args(p, "flat")
     p.add_argument("--json", action="store_true")
     p = sub.add_parser("poisson", help="the paper's Poisson's-ratio fit and its inverse")
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--angle-deg", type=float, help="unit-cell interior angle [deg]")
-    g.add_argument("--ratio", type=float, help="Poisson's ratio (gives the angle)")
+    g.add_argument("--angle-deg", type=_arg(float, "deg", lo=0.0, hi=360.0, lo_open=True),
+                   help="unit-cell interior angle [deg], 0 to 360 (the fit: 120 to 240)")
+    g.add_argument("--ratio", type=_arg(float, "1", lo=poisson_ratio(360.0), hi=poisson_ratio(0.0)),
+                   help="Poisson's ratio (gives the angle)")
     p.add_argument("--json", action="store_true")
     p = sub.add_parser("run", help="crawl N cycles on a scene with one tier")
     _scene_args(p, None)
-    p.add_argument("--cycles", type=int, required=True)
+    p.add_argument("--cycles", type=_arg(int, "cycles", lo=1), required=True)
     p.add_argument("--tier", default="L2", choices=("L0", "L1", "L2", "L3"))
-    p.add_argument("--control-dt", type=float, default=0.01, help="gait control period [s]")
-    p.add_argument("--max-step", type=float, default=None, help="tier's internal step [s]")
-    p.add_argument("--increments", type=int, default=2,
+    p.add_argument("--control-dt", type=_arg(float, "s", lo=0.0, hi=1.0, lo_open=True), default=0.01,
+                   help="gait control period [s], up to 1 s")
+    p.add_argument("--max-step", type=_arg(float, "s", lo=0.0, hi=1.0, lo_open=True), default=None,
+                   help="tier's internal step [s], up to 1 s")
+    p.add_argument("--increments", type=_arg(int, "steps", lo=1, hi=100000), default=2,
                    help="L1 pressure steps per ramp (exact for monotone ramps; more only matter "
                         "if the anchors switch mid-ramp while an end slides)")
     p.add_argument("--closed-loop", action="store_true",
@@ -60,14 +82,18 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "fea":
         return _fea(argv[1:])
-    args = _parser().parse_args(argv)
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as exc:          # argparse: usage errors (2, message printed) or --help (0)
+        return int(exc.code or 0)
     try:
         result, text = _COMMANDS[args.command](args)
     except (SceneError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    text += "".join(f"\nwarning: {w}" for w in result.get("warnings", ()))
     print(json.dumps(result, indent=2) if args.json else text)
-    if args.command == "run" and not result["stable"]:
+    if args.command == "run" and (not result["stable"] or result["fault"]):
         return 1
     return 0
 
@@ -82,21 +108,33 @@ def _fea(rest: list[str]) -> int:
 
 
 def _model(args) -> tuple[dict, str]:
+    from .scene import build_plant
     from .static import static_model
+    from .validity import Monitor, bellows_pressure_range, operating_pressure_warning
 
-    res = static_model(load_scene(args.scene, parse_overrides(args.overrides)), args.pressure_kpa * 1e3)
+    scene = load_scene(args.scene, parse_overrides(args.overrides))
+    pressure_pa = args.pressure_kpa * 1e3
+    res = static_model(scene, pressure_pa)
     text = "\n".join(f"{k:26s} {v}" for k, v in res.items())
+    plant = build_plant(scene)
+    warnings = list(Monitor(plant).observe(pressure_pa, res["elongation_mm"] * 1e-3))
+    if pressure_pa < bellows_pressure_range(plant)[0]:     # above the range: observed already
+        warnings += filter(None, [operating_pressure_warning(plant, pressure_pa, "pressure_pa")])
+    res["warnings"] = warnings
     return res, text
 
 
 def _poisson(args) -> tuple[dict, str]:
-    from .static import poisson_angle, poisson_ratio
+    from .static import poisson_angle
+    from .validity import POISSON_FIT_ANGLE
 
     if args.angle_deg is not None:
         res = {"angle_deg": args.angle_deg, "poisson_ratio": poisson_ratio(args.angle_deg)}
     else:
         res = {"poisson_ratio": args.ratio, "angle_deg": poisson_angle(args.ratio)}
     res["fit"] = "v = -0.028 * angle_deg + 5.16538"
+    res["warnings"] = ([] if POISSON_FIT_ANGLE.contains(res["angle_deg"])
+                       else [POISSON_FIT_ANGLE.warning(res["angle_deg"])])
     return res, f"angle {res['angle_deg']:.3f} deg  <->  Poisson's ratio {res['poisson_ratio']:.5f}"
 
 
@@ -125,18 +163,25 @@ def _run(args) -> tuple[dict, str]:
 def _bench(args) -> tuple[dict, str]:
     from .bench import format_table, run_bench
 
-    res = run_bench(out_dir=args.out, quick=args.quick)
+    res = run_bench(out_dir=output_dir("--out", args.out), quick=args.quick)
     return res, format_table(res)
 
 
 def _params(args) -> tuple[dict, str]:
     from . import gait, robot
     from .effects import REGISTRY, effect_params
+    from .validity import PARAMETER_RANGES, ValidRange
 
     groups = [robot.PARAMS, gait.PARAMS] + [effect_params(n) for n in REGISTRY]
     rows = [row for g in groups for row in g.describe()]
     text = "\n".join(f"{r['key']:38s} {str(r['default']):>12s} {r['unit']:12s} {r['doc']}" for r in rows)
-    return {"params": rows}, text
+    ranges = [r.to_dict() for effect in REGISTRY for r in PARAMETER_RANGES[effect]]
+    text += "\n\nvalidated ranges (a scene outside them runs with a warning):\n" + "\n".join(
+        f"{r['effect']:11s} {r['key']:32s} {ValidRange(**r).span():22s} {r['basis']}" for r in ranges)
+    text += ("\nstate: the chamber pressure up to 12 kPa (bellows) and within 20 kPa of the "
+             "atmosphere (dynamic pneumatics); the elongation up to bellows.count x "
+             "bellows.bellow_stroke_limit_m")
+    return {"params": rows, "validated_ranges": ranges}, text
 
 
 _COMMANDS = {"model": _model, "poisson": _poisson, "run": _run, "bench": _bench, "params": _params}

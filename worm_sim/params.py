@@ -10,7 +10,9 @@ naming the offending key.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
+from pathlib import Path
 
 
 class SceneError(ValueError):
@@ -36,31 +38,52 @@ class Param:
     choices: tuple = ()
 
     def coerce(self, key: str, raw: object) -> object:
-        """Convert ``raw`` to this parameter's type and check its range; ``key`` is for errors."""
+        """:meth:`convert` ``raw``; a bad value raises SceneError naming ``key`` and the value."""
         try:
-            if self.kind is bool:
-                value = _to_bool(raw)
-            elif self.kind is str:
-                value = str(raw)
-            elif self.kind is int:
-                if isinstance(raw, float) and not raw.is_integer():
-                    raise ValueError(raw)
-                value = int(float(raw)) if isinstance(raw, str) else int(raw)
-            else:
-                value = float(raw)
-        except (TypeError, ValueError):
-            raise SceneError(f"{key}: expected {self.kind.__name__} [{self.unit}], got {raw!r}") from None
+            return self.convert(raw)
+        except ValueError as exc:
+            raise SceneError(f"{key}: {exc}") from None
+
+    def convert(self, raw: object) -> object:
+        """``raw`` (a YAML value or a ``--set`` string) as this parameter's type, range-checked.
+
+        Numbers must be finite; an ``int`` (a count) must be a whole number, ``2.5`` is refused
+        rather than truncated; ``True``/``False`` are not numbers; a ``str`` parameter takes
+        only text. Raises ValueError describing the problem and quoting ``raw``.
+        """
+        if self.kind is bool:
+            value = _to_bool(raw)
+        elif self.kind is str:
+            if not isinstance(raw, str):
+                raise ValueError(f"expected text, got {raw!r}")
+            value = raw
+        else:
+            value = self._number(raw)
         if self.kind in (float, int):
-            if not math.isfinite(value):
-                raise SceneError(f"{key}: must be finite, got {raw!r}")
             if self.lo is not None and (value < self.lo or (self.lo_open and value == self.lo)):
                 relation = ">" if self.lo_open else ">="
-                raise SceneError(f"{key}: must be {relation} {self.lo} {self.unit}, got {value}")
+                raise ValueError(f"must be {relation} {self.lo:g} {self.unit}, got {raw!r}")
             if self.hi is not None and value > self.hi:
-                raise SceneError(f"{key}: must be <= {self.hi} {self.unit}, got {value}")
+                raise ValueError(f"must be <= {self.hi:g} {self.unit}, got {raw!r}")
         if self.choices and value not in self.choices:
-            raise SceneError(f"{key}: must be one of {list(self.choices)}, got {value!r}")
+            raise ValueError(f"must be one of {list(self.choices)}, got {raw!r}")
         return value
+
+    def _number(self, raw: object) -> float | int:
+        expected = "an integer" if self.kind is int else "a number"
+        if isinstance(raw, bool) or not isinstance(raw, (str, numbers.Real)):
+            raise ValueError(f"expected {expected} [{self.unit}], got {raw!r}")
+        try:
+            value = float(raw.strip() if isinstance(raw, str) else raw)
+        except (ValueError, OverflowError):
+            raise ValueError(f"expected {expected} [{self.unit}], got {raw!r}") from None
+        if not math.isfinite(value):
+            raise ValueError(f"must be finite, got {raw!r}")
+        if self.kind is float:
+            return value
+        if not value.is_integer():
+            raise ValueError(f"must be a whole number (a count), got {raw!r}")
+        return int(raw) if isinstance(raw, numbers.Integral) else int(value)
 
 
 def _to_bool(raw: object) -> bool:
@@ -71,7 +94,7 @@ def _to_bool(raw: object) -> bool:
         return True
     if text in ("0", "false", "no", "off"):
         return False
-    raise ValueError(raw)
+    raise ValueError(f"expected true or false, got {raw!r}")
 
 
 @dataclass(frozen=True)
@@ -107,3 +130,15 @@ class ParamGroup:
             rows.append({"key": f"{self.section}.{p.name}", "unit": p.unit, "default": p.default,
                          "range": rng, "doc": p.doc})
         return rows
+
+
+def output_dir(option: str, path: str | Path) -> Path:
+    """Create folder ``path`` (and its parents) now, before a long computation writes into it;
+    a path that cannot be a folder raises SceneError naming ``option`` and the path."""
+    folder = Path(path)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SceneError(f"{option}: cannot use {str(path)!r} as an output folder: "
+                         f"{exc.strerror or exc}") from None
+    return folder

@@ -7,10 +7,14 @@ problem raises :class:`SceneError` naming the JSON key.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from .params import SceneError
+from .params import Param, SceneError
+
+_COUNT = Param("count", "1", 8, "bellows in the stack", kind=int, lo=1)
+_COMPLIANCE = Param("compliance_m_per_pa", "m/Pa", 0.0, "one bellow's compliance", lo=0.0, lo_open=True)
 
 SCHEMA = "worm_sim.reduced_model/1"
 
@@ -44,6 +48,8 @@ def _curve(obj: dict, xkey: str, ykey: str, where: str) -> Curve:
         raise SceneError(f"{where}.{exc.args[0]}: missing") from None
     except (TypeError, ValueError):
         raise SceneError(f"{where}: {xkey}/{ykey} must be lists of numbers") from None
+    if not all(math.isfinite(v) for v in xs + ys):
+        raise SceneError(f"{where}: {xkey}/{ykey} must be finite numbers")
     if len(xs) != len(ys) or len(xs) < 2:
         raise SceneError(f"{where}: {xkey} and {ykey} need the same length, at least 2")
     if any(b <= a for a, b in zip(xs, xs[1:])):
@@ -60,20 +66,18 @@ def load_reduced_model(path: str | Path) -> ReducedModel:
         raise SceneError(f"robot.reduced_model: cannot read {path}: {exc.strerror}") from None
     except json.JSONDecodeError as exc:
         raise SceneError(f"robot.reduced_model: {path} is not JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise SceneError(f"robot.reduced_model: {path} must hold a JSON object, got {data!r}")
     if data.get("schema") != SCHEMA:
         raise SceneError(f"schema: expected {SCHEMA!r}, got {data.get('schema')!r} in {path}")
     bellow = data.get("bellow")
     if not isinstance(bellow, dict):
         raise SceneError(f"bellow: missing in {path}")
     try:
-        count = int(bellow["count"])
-        compliance = float(bellow["compliance_m_per_pa"])
+        count = _COUNT.coerce("bellow.count", bellow["count"])
+        compliance = _COMPLIANCE.coerce("bellow.compliance_m_per_pa", bellow["compliance_m_per_pa"])
     except KeyError as exc:
         raise SceneError(f"bellow.{exc.args[0]}: missing in {path}") from None
-    if count < 1:
-        raise SceneError(f"bellow.count: must be >= 1, got {count}")
-    if not compliance > 0:
-        raise SceneError(f"bellow.compliance_m_per_pa: must be > 0, got {compliance}")
     bellow_curve = None
     if bellow.get("curve") is not None:
         bellow_curve = _curve(bellow["curve"], "pressure_pa", "elongation_m", "bellow.curve")

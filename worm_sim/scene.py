@@ -80,34 +80,34 @@ def load_scene(name_or_path: str, overrides: dict | None = None) -> Scene:
     """Load, override and validate a scene. Raises SceneError naming the bad key."""
     path = find_scene(name_or_path)
     try:
-        data = yaml.safe_load(path.read_text()) or {}
+        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError(f"scene {path}: cannot read: {exc}") from None
     except yaml.YAMLError as exc:
         raise SceneError(f"scene {path}: not valid YAML: {exc}") from None
     if not isinstance(data, dict):
-        raise SceneError(f"scene {path}: expected a mapping at the top level")
+        raise SceneError(f"scene {path}: expected a mapping at the top level, got {data!r}")
     return build_scene(data, overrides, base_dir=path.parent, default_name=path.stem)
+
+
+TOP_LEVEL_KEYS = ("name", "description", "robot", "gait", "effects")
 
 
 def build_scene(data: dict, overrides: dict | None = None, base_dir: Path = Path("."),
                 default_name: str = "scene") -> Scene:
     """Validate a scene given as data (the YAML's content)."""
-    unknown = set(data) - {"name", "description", "robot", "gait", "effects"}
+    if not isinstance(data, dict):
+        raise SceneError(f"scene: expected a mapping at the top level, got {data!r}")
+    unknown = sorted(str(key) for key in data if key not in TOP_LEVEL_KEYS)
     if unknown:
-        raise SceneError(f"{sorted(unknown)[0]}: unknown top-level scene key "
-                         "(known: name, description, robot, gait, effects)")
-    raw_effects = data.get("effects") or {}
-    if isinstance(raw_effects, list):
-        raw_effects = {name: {} for name in raw_effects}
-    if not isinstance(raw_effects, dict):
-        raise SceneError("effects: expected a mapping of effect name -> parameters")
-    sections = {"robot": dict(data.get("robot") or {}), "gait": dict(data.get("gait") or {})}
-    effects_raw = {}
-    for name, values in raw_effects.items():
-        if name not in REGISTRY:
-            raise SceneError(f"effects.{name}: unknown effect (known: {', '.join(REGISTRY)})")
-        effects_raw[name] = dict(values or {})
+        raise SceneError(f"{unknown[0]}: unknown top-level scene key (known: {', '.join(TOP_LEVEL_KEYS)})")
+    name = _text(data, "name", default_name)
+    description = _text(data, "description", "")
+    sections = {section: _mapping(section, data.get(section)) for section in ("robot", "gait")}
+    effects_raw = {effect: _mapping(f"effects.{effect}", values)
+                   for effect, values in _effect_entries(data.get("effects")).items()}
     for key, value in (overrides or {}).items():
-        section, _, param = key.partition(".")
+        section, _, param = str(key).partition(".")
         if not param:
             raise SceneError(f"{key}: expected section.key")
         if section in sections:
@@ -117,28 +117,72 @@ def build_scene(data: dict, overrides: dict | None = None, base_dir: Path = Path
         else:
             raise SceneError(f"{key}: unknown section {section!r} "
                              f"(known: robot, gait, {', '.join(REGISTRY)})")
-    effects = {name: effect_params(name).resolve(values) for name, values in effects_raw.items()}
-    scene = Scene(str(data.get("name", default_name)), str(data.get("description", "")),
-                  robot.PARAMS.resolve(sections["robot"]), gait.PARAMS.resolve(sections["gait"]),
-                  effects, base_dir)
+    effects = {effect: effect_params(effect).resolve(values) for effect, values in effects_raw.items()}
+    scene = Scene(name, description, robot.PARAMS.resolve(sections["robot"]),
+                  gait.PARAMS.resolve(sections["gait"]), effects, base_dir)
     _cross_check(scene)
     return scene
+
+
+def _text(data: dict, key: str, default: str) -> str:
+    value = data.get(key)
+    if value is None:
+        return default
+    if not isinstance(value, str):
+        raise SceneError(f"{key}: expected text, got {value!r}")
+    return value
+
+
+def _mapping(where: str, values) -> dict:
+    """A section's parameters as a fresh dict; ``None`` (an empty YAML section) is ``{}``."""
+    if values is None:
+        return {}
+    if not isinstance(values, dict):
+        raise SceneError(f"{where}: expected a mapping of parameters, got {values!r}")
+    return dict(values)
+
+
+def _effect_entries(raw) -> dict:
+    """The ``effects`` section as {name: parameters}; a list names effects with defaults."""
+    if raw is None:
+        return {}
+    if isinstance(raw, list):
+        for i, name in enumerate(raw):
+            if not isinstance(name, str):
+                raise SceneError(f"effects[{i}]: expected an effect name, got {name!r}")
+        raw = {name: {} for name in raw}
+    if not isinstance(raw, dict):
+        raise SceneError(f"effects: expected a mapping of effect name -> parameters, got {raw!r}")
+    for name in raw:
+        if name not in REGISTRY:
+            raise SceneError(f"effects.{name}: unknown effect (known: {', '.join(REGISTRY)})")
+    return raw
 
 
 def _cross_check(scene: Scene) -> None:
     if "bellows" not in scene.effects:
         raise SceneError("effects.bellows: every scene needs the bellows effect")
-    target = scene.gait["target_pressure_pa"]
+    target, vent = scene.gait["target_pressure_pa"], scene.gait["vent_pressure_pa"]
+    if vent >= target:
+        raise SceneError(f"gait.vent_pressure_pa: {vent:g} Pa must be below "
+                         f"gait.target_pressure_pa = {target:g} Pa")
     pneu = scene.effects.get("pneumatics")
     if pneu is not None:
         if target > pneu["pump_stall_pa"]:
-            raise SceneError(f"gait.target_pressure_pa: {target} Pa is above the pump's stall "
-                             f"pressure pneumatics.pump_stall_pa = {pneu['pump_stall_pa']} Pa")
+            raise SceneError(f"gait.target_pressure_pa: {target:g} Pa is above the pump's stall "
+                             f"pressure pneumatics.pump_stall_pa = {pneu['pump_stall_pa']:g} Pa")
         supply, lag = pneu["ideal_pressure_pa"], pneu["ideal_time_constant_s"]
         if pneu["model"] == "ideal" and (target > supply or (target == supply and lag > 0)):
-            raise SceneError(f"gait.target_pressure_pa: {target} Pa cannot be reached by the ideal "
-                             f"supply pneumatics.ideal_pressure_pa = {supply} Pa (a lag approaches "
+            raise SceneError(f"gait.target_pressure_pa: {target:g} Pa cannot be reached by the ideal "
+                             f"supply pneumatics.ideal_pressure_pa = {supply:g} Pa (a lag approaches "
                              "its supply pressure only asymptotically)")
+    friction = scene.effects.get("friction")
+    if friction is not None:
+        for surface in ("pad", "casing"):
+            mu_s, mu_k = friction[f"mu_static_{surface}"], friction[f"mu_kinetic_{surface}"]
+            if mu_k > mu_s:
+                raise SceneError(f"friction.mu_kinetic_{surface}: {mu_k:g} must not exceed "
+                                 f"friction.mu_static_{surface} = {mu_s:g}")
     if "contact3d" in scene.effects and scene.effects.get("friction", {}).get("model") != "coulomb":
         raise SceneError("effects.contact3d: needs the friction effect with model coulomb")
 

@@ -1,7 +1,8 @@
 """Command line of the FEA module: ``python -m worm_sim fea {reduce,bench,study} ...``.
 
 ``main(argv)`` is called by the ``worm_sim`` CLI with the arguments after ``fea`` and
-returns a process exit code (0 success, 1 failure, 2 usage error).
+returns a process exit code (0 success, 1 failure, 2 usage error: a bad option, or an output
+path that cannot be written, found before any computation starts).
 """
 
 from __future__ import annotations
@@ -9,6 +10,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
+
+from ..params import SceneError, output_dir
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -33,6 +37,14 @@ def main(argv: list[str]) -> int:
         args = _parser().parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
+    try:
+        if args.command == "reduce":
+            output_dir("--out", Path(args.out).parent)
+        elif args.command == "bench":
+            output_dir("--out-dir", args.out_dir)
+    except SceneError as exc:
+        print(f"fea {args.command}: {exc}", file=sys.stderr)
+        return 2
     if args.command == "reduce":
         from .reduce import reduce, write
 
