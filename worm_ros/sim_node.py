@@ -89,7 +89,8 @@ class WormSimNode(Node):
             rear_anchor=WormState.ANCHOR_ENGAGED if state.rear_anchor
             else WormState.ANCHOR_RELEASED,
             front_slipping=state.front_slipping, rear_slipping=state.rear_slipping,
-            tier=self._twin.tier_name, stable=state.stable, unstable_reason=state.unstable_reason)
+            tier=self._twin.tier_name, stable=state.stable, unstable_reason=state.unstable_reason,
+            warnings=list(state.warnings))
         msg.header.stamp = stamp
         msg.header.frame_id = 'world'
         self._state_pub.publish(msg)

@@ -18,3 +18,5 @@ bool rear_slipping        # the rear extreme slides over the ground
 string tier               # fidelity tier of the twin ("L0".."L3")
 bool stable               # false once the integration went unstable; see unstable_reason
 string unstable_reason
+string[] warnings         # validity ranges the twin has left (worm_sim.validity), each naming the
+                          # effect, the quantity, its extreme and the range; empty when in range
