@@ -1,8 +1,10 @@
 """worm_recorder: records the worm's topics into a rosbag2 bag (MCAP by default).
 
 Messages are taken serialized (raw) from the subscriptions and written unchanged, stamped with
-the node's ROS time at reception (sim time under ``use_sim_time``). The bag is closed, and so
-made readable, when the node is destroyed, whatever stops it.
+the node's ROS time at reception (sim time under ``use_sim_time``). The bag is closed when the
+node is destroyed. Until then it is flushed to disk every ``flush_period`` seconds and stays
+readable, so a killed recorder (SIGKILL, power cut) loses at most about that much; see
+``worm_ros.bag`` and ``worm_ros.bag_repair``.
 """
 from __future__ import annotations
 
@@ -12,8 +14,9 @@ from pathlib import Path
 
 from rclpy.node import Node
 
-from worm_ros.bag import STORAGE_PLUGINS, WORM_TOPICS, BagWriter, worm_typestore
-from worm_ros.params import (ParameterError, declare_choice, declare_string,
+from worm_ros.bag import (DEFAULT_FLUSH_PERIOD_S, STORAGE_PLUGINS, WORM_TOPICS, BagWriter,
+                          worm_typestore)
+from worm_ros.params import (ParameterError, declare_choice, declare_float, declare_string,
                              declare_string_list)
 from worm_ros.qos import RECORD_QOS, REPORT_QOS
 from worm_ros.runtime import run_node
@@ -34,6 +37,10 @@ class RecorderNode(Node):
                                 'bag folder to create; empty = runs/<UTC time>/bag')
         storage = declare_choice(self, 'storage', 'mcap', 'rosbag2 storage plugin',
                                  tuple(STORAGE_PLUGINS))
+        flush_period_s = declare_float(
+            self, 'flush_period', DEFAULT_FLUSH_PERIOD_S,
+            's between flushes of the bag to disk: the most a crash of the recorder loses',
+            0.01, 1.0)
         topics = declare_string_list(self, 'topics', list(WORM_TOPICS), 'topics to record')
         unknown = [t for t in topics if t not in WORM_TOPICS]
         if unknown:
@@ -42,7 +49,7 @@ class RecorderNode(Node):
         path = Path(output or f'runs/{time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())}/bag')
         try:
             self._bag = BagWriter(path, storage, {t: WORM_TOPICS[t] for t in topics},
-                                  worm_typestore())
+                                  worm_typestore(), flush_period_s)
         except (FileExistsError, ValueError) as error:
             raise ParameterError(str(error)) from None
         self._closed = False
@@ -52,7 +59,8 @@ class RecorderNode(Node):
                 message_class(WORM_TOPICS[topic]), topic,
                 lambda data, t=topic: self._bag.write(t, self.get_clock().now().nanoseconds,
                                                       data), qos, raw=True)
-        self.get_logger().info(f'recording {len(topics)} topic(s) to {path} ({storage})')
+        self.get_logger().info(f'recording {len(topics)} topic(s) to {path} ({storage}), '
+                               f'flushed every {flush_period_s:g} s')
 
     @property
     def count(self) -> int:

@@ -1,0 +1,136 @@
+"""A recorder killed with SIGKILL keeps its bag.
+
+The recorder runs as its own process while the probe publishes ``/worm/gait`` at a steady rate,
+each message carrying a counter (``cycle``) and the wall time it was sent (``header.stamp``).
+After the SIGKILL, what the bag holds is compared with what was sent: the seconds lost are the
+send time of the last message published before the kill minus that of the last one in the bag.
+"""
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+from worm_msgs.msg import GaitStatus
+
+from worm_ros.bag_repair import repair
+from worm_ros.qos import RECORD_QOS
+
+pytestmark = pytest.mark.ros
+ROOT = Path(__file__).resolve().parents[2]
+RATE_HZ = 100.0
+MAX_LOSS_S = 1.0
+#: Messages sent while the recorder listens before it is killed (3 s at RATE_HZ).
+SENT_BEFORE_KILL = 300
+
+
+class StampedGait:
+    """Publishes GaitStatus at ``RATE_HZ`` with an increasing ``cycle`` and the send time."""
+
+    def __init__(self, ros) -> None:
+        self._ros = ros
+        self._lock = threading.Lock()
+        self.sent: list[float] = []  # wall time (s) at which message ``cycle == i`` was sent
+        self.listened_from = None  # index of the first message sent while the recorder listened
+        self._publisher = ros.probe.create_publisher(GaitStatus, '/worm/gait', RECORD_QOS)
+        self._timer = ros.probe.create_timer(1.0 / RATE_HZ, self._publish)
+
+    def _publish(self) -> None:
+        with self._lock:
+            now_s = time.time()
+            msg = GaitStatus(cycle=len(self.sent))
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(time.time_ns(), 10**9)
+            if self.listened_from is None and self._publisher.get_subscription_count() > 0:
+                self.listened_from = len(self.sent)
+            self._publisher.publish(msg)
+            self.sent.append(now_s)
+
+    def sent_while_listened(self) -> int:
+        with self._lock:
+            return 0 if self.listened_from is None else len(self.sent) - self.listened_from
+
+    def stop(self) -> None:
+        with self._lock:
+            self._timer.cancel()
+
+
+def stamp_s(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def read_with_anyreader(bag: Path) -> list:
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic == '/worm/gait']
+        return [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(conns)]
+
+
+def read_with_mcap(bag: Path) -> list:
+    [mcap_file] = bag.glob('*.mcap')
+    with mcap_file.open('rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        return [msg for _, _, _, msg in reader.iter_decoded_messages(topics=['/worm/gait'])]
+
+
+def record_and_kill(ros, bag: Path, storage: str) -> float:
+    """Record with a recorder process, SIGKILL it; return the send time (s) of the last message
+    published before the kill."""
+    gait = StampedGait(ros)
+    recorder = subprocess.Popen(
+        [sys.executable, '-m', 'worm_ros.recorder', '--ros-args',
+         '-p', f'output:={bag}', '-p', f'storage:={storage}'],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        ros.wait_for(lambda: gait.sent_while_listened() >= SENT_BEFORE_KILL
+                     or recorder.poll() is not None, 60.0,
+                     f'{SENT_BEFORE_KILL} messages sent to the recording recorder')
+        assert recorder.poll() is None, recorder.stderr.read()
+        last_sent_s = time.time()
+        os.kill(recorder.pid, signal.SIGKILL)
+        assert recorder.wait(timeout=10.0) == -signal.SIGKILL
+    finally:
+        gait.stop()
+        if recorder.poll() is None:
+            recorder.kill()
+            recorder.wait(timeout=10.0)
+        recorder.stderr.close()
+    return max(t for t in gait.sent if t <= last_sent_s)
+
+
+def assert_kept(messages: list, last_sent_s: float) -> float:
+    """The bag's messages are an unbroken run of the counter; return the seconds lost."""
+    cycles = [m.cycle for m in messages]
+    assert cycles, 'the bag holds no /worm/gait message'
+    assert cycles == list(range(cycles[0], cycles[-1] + 1))
+    lost_s = last_sent_s - stamp_s(messages[-1])
+    assert lost_s <= MAX_LOSS_S, f'{lost_s:.3f} s of messages lost'
+    return lost_s
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_sigkilled_recorder_loses_at_most_a_second_and_both_readers_open_the_bag(
+        ros, tmp_path, storage):
+    bag = tmp_path / 'bag'
+    last_sent_s = record_and_kill(ros, bag, storage)
+
+    # Readable as the kill left it ...
+    direct = read_with_anyreader(bag)
+    lost_s = assert_kept(direct, last_sent_s)
+    if storage == 'mcap':
+        assert [m.cycle for m in read_with_mcap(bag)] == [m.cycle for m in direct]
+
+    # ... and the repair (what worm_bringup runs over a damaged bag) finishes it without loss.
+    report = repair(bag)
+    assert report.repaired and report.messages >= len(direct)
+    repaired = read_with_anyreader(bag)
+    assert [m.cycle for m in repaired[:len(direct)]] == [m.cycle for m in direct]
+    assert_kept(repaired, last_sent_s)
+    if storage == 'mcap':
+        assert [m.cycle for m in read_with_mcap(bag)] == [m.cycle for m in repaired]
+    assert not repair(bag).repaired, 'a repaired bag needs no second repair'
+    print(f'{storage}: {lost_s:.3f} s lost, {len(direct)} messages kept')
