@@ -15,6 +15,9 @@ NODES = {
     'worm_recorder': 'worm_ros.recorder',
     'worm_bringup': 'worm_ros.bringup',
 }
+TOOLS = {
+    'worm_bag_repair': 'worm_ros.bag_repair',
+}
 
 setup(
     name=PACKAGE,
@@ -32,6 +35,7 @@ setup(
     ],
     install_requires=['numpy', 'scipy', 'pyserial', 'rosbags', 'pyyaml'],
     entry_points={
-        'console_scripts': [f'{name} = {module}:main' for name, module in NODES.items()],
+        'console_scripts': [f'{name} = {module}:main' for name, module in
+                            {**NODES, **TOOLS}.items()],
     },
 )

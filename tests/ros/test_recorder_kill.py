@@ -1,4 +1,4 @@
-"""A recorder killed with SIGKILL keeps its bag.
+"""A recorder killed with SIGKILL keeps its bag, and ``worm_bag_repair`` finishes it.
 
 The recorder runs as its own process while the probe publishes ``/worm/gait`` at a steady rate,
 each message carrying a counter (``cycle``) and the wall time it was sent (``header.stamp``).
@@ -6,6 +6,7 @@ After the SIGKILL, what the bag holds is compared with what was sent: the second
 send time of the last message published before the kill minus that of the last one in the bag.
 """
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -19,7 +20,11 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from worm_msgs.msg import GaitStatus
 
-from worm_ros.bag_repair import repair
+from rclpy.serialization import serialize_message
+
+from worm_ros.bag import STORAGE_PLUGINS, BagInUseError, BagWriter, DurableWriter, worm_typestore
+from worm_ros.bag_repair import main as repair_main
+from worm_ros.bag_repair import repair, repair_runs
 from worm_ros.qos import RECORD_QOS
 
 pytestmark = pytest.mark.ros
@@ -134,3 +139,115 @@ def test_sigkilled_recorder_loses_at_most_a_second_and_both_readers_open_the_bag
         assert [m.cycle for m in read_with_mcap(bag)] == [m.cycle for m in repaired]
     assert not repair(bag).repaired, 'a repaired bag needs no second repair'
     print(f'{storage}: {lost_s:.3f} s lost, {len(direct)} messages kept')
+
+
+# The repair itself, on bags whose crash is simulated by copying the folder while the writer is
+# open (the copy is what the disk holds at that instant, with no writer's lock on it).
+
+def gait_bytes(cycle: int) -> bytes:
+    return serialize_message(GaitStatus(cycle=cycle))
+
+
+def open_writer(bag: Path, storage: str):
+    writer = DurableWriter(bag, STORAGE_PLUGINS[storage])
+    writer.open()
+    connection = writer.add_connection('/worm/gait', 'worm_msgs/msg/GaitStatus',
+                                       typestore=worm_typestore())
+    writer.flush()
+    return writer, connection
+
+
+def write_gait(writer, connection, cycles) -> None:
+    for cycle in cycles:
+        writer.write(connection, 1_000 + cycle, gait_bytes(cycle))
+
+
+def test_repair_drops_a_chunk_cut_short_and_keeps_every_whole_one(tmp_path):
+    writer, gait = open_writer(tmp_path / 'live', 'mcap')
+    try:
+        write_gait(writer, gait, range(10))
+        writer.flush()
+        last_chunk_at = writer.storage.bio.tell()  # where the next chunk overwrites the tail
+        write_gait(writer, gait, range(10, 20))
+        writer.flush()
+        shutil.copytree(tmp_path / 'live', tmp_path / 'bag')
+    finally:
+        writer.close()
+    [mcap_file] = (tmp_path / 'bag').glob('*.mcap')
+    os.truncate(mcap_file, last_chunk_at + 40)  # the crash cut the second chunk short
+
+    report = repair(tmp_path / 'bag')
+    assert report.repaired and report.messages == 10 and report.dropped_bytes == 40
+    assert report.end_ns == 1_009
+    assert [m.cycle for m in read_with_anyreader(tmp_path / 'bag')] == list(range(10))
+    assert [m.cycle for m in read_with_mcap(tmp_path / 'bag')] == list(range(10))
+
+
+def test_repair_rolls_back_the_transaction_a_crash_interrupted(tmp_path):
+    writer, gait = open_writer(tmp_path / 'live', 'sqlite3')
+    try:
+        write_gait(writer, gait, range(10))
+        writer.flush()
+        write_gait(writer, gait, range(10, 15))  # inserted, not committed: a hot journal
+        shutil.copytree(tmp_path / 'live', tmp_path / 'bag')
+    finally:
+        writer.close()
+    assert list((tmp_path / 'bag').glob('*.db3-journal'))
+
+    report = repair(tmp_path / 'bag')
+    assert report.repaired and report.messages == 10
+    assert any('rolled back' in action for action in report.actions)
+    assert [m.cycle for m in read_with_anyreader(tmp_path / 'bag')] == list(range(10))
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_a_cleanly_closed_bag_is_left_untouched(tmp_path, storage):
+    bag = tmp_path / 'bag'
+    writer = BagWriter(bag, storage, {'/worm/gait': 'worm_msgs/msg/GaitStatus'},
+                       worm_typestore())
+    for cycle in range(5):
+        writer.write('/worm/gait', 1_000 + cycle, gait_bytes(cycle))
+    writer.close()
+    before = {p.name: p.read_bytes() for p in bag.iterdir()}
+
+    report = repair(bag)
+    assert not report.repaired and report.messages == 5 and report.end_ns == 1_004
+    assert {p.name: p.read_bytes() for p in bag.iterdir()} == before
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_a_bag_being_recorded_is_refused(tmp_path, storage):
+    writer = BagWriter(tmp_path / 'bag', storage, {'/worm/gait': 'worm_msgs/msg/GaitStatus'},
+                       worm_typestore())
+    try:
+        with pytest.raises(BagInUseError, match='running recorder'):
+            repair(tmp_path / 'bag')
+    finally:
+        writer.close()
+    assert not repair(tmp_path / 'bag').repaired
+
+
+def test_repair_runs_finishes_damaged_bags_and_names_what_it_cannot(tmp_path, capsys):
+    runs = tmp_path / 'runs'
+    writer, gait = open_writer(tmp_path / 'live', 'mcap')
+    try:
+        write_gait(writer, gait, range(3))
+        writer.flush()
+        shutil.copytree(tmp_path / 'live', runs / 'killed' / 'bag')
+    finally:
+        writer.close()
+    shutil.copytree(tmp_path / 'live', runs / 'closed' / 'bag')
+    (runs / 'empty' / 'bag').mkdir(parents=True)
+
+    reports = {r.path.parent.name: r for r in repair_runs(runs)}
+    assert set(reports) == {'killed', 'closed', 'empty'}
+    assert reports['killed'].repaired and reports['killed'].messages == 3
+    assert not reports['closed'].repaired and not reports['closed'].problem
+    assert 'expected one .mcap or .db3 file' in reports['empty'].problem
+    assert not repair_runs(runs)[1].repaired  # the killed run's bag is finished now
+
+    assert repair_main([str(runs / 'killed' / 'bag')]) == 0
+    assert 'closed cleanly' in capsys.readouterr().out
+    assert repair_main([str(runs)]) == 1  # the empty bag folder
+    assert repair_main([str(tmp_path / 'nope')]) == 1
+    assert 'nope: no such folder' in capsys.readouterr().err
