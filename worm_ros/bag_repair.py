@@ -34,8 +34,8 @@ from rosbags.rosbag2.storage_mcap import McapReader
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 
 from worm_ros.bag import (BAG_VERSION, MCAP_MAGIC, BagInUseError, bag_metadata,
-                          finished_mcap_tail, lock_bag, metadata_text, unlock_bag,
-                          write_metadata_yaml)
+                          finished_mcap_tail, lock_bag, metadata_text, provisional_mcap_tail,
+                          unlock_bag, write_metadata_yaml)
 
 STORAGE_SUFFIXES = {'.mcap': 'mcap', '.db3': 'sqlite3'}
 #: Opcodes a writer puts in an MCAP data section (header, schema, channel, message, chunk,
@@ -164,7 +164,7 @@ def _repair_mcap(bag: Path, file: Path) -> RepairReport | None:
     # can leave a record's length written but not all of its bytes), drop records from the end.
     while True:
         keep = starts[-1]
-        _end_mcap(file, keep, finished_mcap_tail(keep, ''))
+        _end_mcap(file, keep, provisional_mcap_tail())
         reader = McapReader(file)
         try:
             reader.open()
@@ -199,12 +199,7 @@ def _repair_sqlite3(bag: Path, file: Path) -> RepairReport | None:
         (check,) = database.execute('PRAGMA integrity_check').fetchone()
         if check != 'ok':
             raise BagRepairError(f'{file}: sqlite3 integrity check failed: {check}')
-        reader = Sqlite3Reader(file)
-        reader.open()
-        try:
-            connections, start, duration, end = _contents(reader, _old_digests(bag))
-        finally:
-            reader.close()
+        connections, start, duration, end = _read_storage('sqlite3', file, _old_digests(bag))
         info = bag_metadata('sqlite3', file.name, connections, start, duration)
         database.execute('DELETE FROM metadata')
         database.execute('INSERT INTO metadata(metadata_version, metadata) VALUES(?, ?)',
@@ -219,15 +214,30 @@ def _repair_sqlite3(bag: Path, file: Path) -> RepairReport | None:
                          'rewrote metadata.yaml'))
 
 
-def _clean_report(bag: Path, storage: str, file: Path) -> RepairReport:
+def _read_storage(storage: str, file: Path, digests: dict[tuple[str, str], str]):
+    """``_contents`` of a finished storage file."""
     reader = (McapReader if storage == 'mcap' else Sqlite3Reader)(file)
     reader.open()
     try:
-        meta = reader.metadata
-        return RepairReport(bag, storage, False, meta.message_count,
-                            meta.end_time - 1 if meta.message_count else 0)
+        return _contents(reader, digests)
     finally:
         reader.close()
+
+
+def _closed_report(bag: Path, storage: str, file: Path) -> RepairReport:
+    """The report on a bag whose storage was closed cleanly, from its ``metadata.yaml``; one
+    that is missing (the writer died between the two) is written from the storage."""
+    try:
+        info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+        count = info['message_count']
+        end = info['starting_time']['nanoseconds_since_epoch'] + info['duration']['nanoseconds']
+        return RepairReport(bag, storage, False, count, end if count else 0)
+    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        pass
+    connections, start, duration, end = _read_storage(storage, file, {})
+    info = bag_metadata(storage, file.name, connections, start, duration)
+    write_metadata_yaml(bag, info)
+    return RepairReport(bag, storage, True, info['message_count'], end, ('rewrote metadata.yaml',))
 
 
 def repair(path: Path | str) -> RepairReport:
@@ -241,12 +251,7 @@ def repair(path: Path | str) -> RepairReport:
     lock = lock_bag(bag)
     try:
         report = (_repair_mcap if storage == 'mcap' else _repair_sqlite3)(bag, file)
-        if report is None:
-            report = _clean_report(bag, storage, file)
-            if not (bag / 'metadata.yaml').exists():  # killed between storage and metadata
-                raise BagRepairError(f'{bag}: the storage was closed but metadata.yaml is '
-                                     'missing')
-        return report
+        return report or _closed_report(bag, storage, file)
     finally:
         unlock_bag(lock)
 

@@ -82,9 +82,9 @@ def read_with_mcap(bag: Path) -> list:
         return [msg for _, _, _, msg in reader.iter_decoded_messages(topics=['/worm/gait'])]
 
 
-def record_and_kill(ros, bag: Path, storage: str) -> float:
-    """Record with a recorder process, SIGKILL it; return the send time (s) of the last message
-    published before the kill."""
+def record_and_kill(ros, bag: Path, storage: str, signum: int = signal.SIGKILL) -> float:
+    """Record with a recorder process, send it ``signum``; return the send time (s) of the last
+    message published before the signal."""
     gait = StampedGait(ros)
     recorder = subprocess.Popen(
         [sys.executable, '-m', 'worm_ros.recorder', '--ros-args',
@@ -96,8 +96,8 @@ def record_and_kill(ros, bag: Path, storage: str) -> float:
                      f'{SENT_BEFORE_KILL} messages sent to the recording recorder')
         assert recorder.poll() is None, recorder.stderr.read()
         last_sent_s = time.time()
-        os.kill(recorder.pid, signal.SIGKILL)
-        assert recorder.wait(timeout=10.0) == -signal.SIGKILL
+        os.kill(recorder.pid, signum)
+        assert recorder.wait(timeout=10.0) == (-signum if signum == signal.SIGKILL else 0)
     finally:
         gait.stop()
         if recorder.poll() is None:
@@ -139,6 +139,14 @@ def test_sigkilled_recorder_loses_at_most_a_second_and_both_readers_open_the_bag
         assert [m.cycle for m in read_with_mcap(bag)] == [m.cycle for m in repaired]
     assert not repair(bag).repaired, 'a repaired bag needs no second repair'
     print(f'{storage}: {lost_s:.3f} s lost, {len(direct)} messages kept')
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_sigterm_closes_the_bag_cleanly(ros, tmp_path, storage):
+    bag = tmp_path / 'bag'
+    last_sent_s = record_and_kill(ros, bag, storage, signal.SIGTERM)
+    assert_kept(read_with_anyreader(bag), last_sent_s)
+    assert not repair(bag).repaired
 
 
 # The repair itself, on bags whose crash is simulated by copying the folder while the writer is
@@ -200,19 +208,32 @@ def test_repair_rolls_back_the_transaction_a_crash_interrupted(tmp_path):
     assert [m.cycle for m in read_with_anyreader(tmp_path / 'bag')] == list(range(10))
 
 
-@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_a_cleanly_closed_bag_is_left_untouched(tmp_path, storage):
-    bag = tmp_path / 'bag'
+def closed_bag(bag: Path, storage: str, count: int) -> Path:
     writer = BagWriter(bag, storage, {'/worm/gait': 'worm_msgs/msg/GaitStatus'},
                        worm_typestore())
-    for cycle in range(5):
+    for cycle in range(count):
         writer.write('/worm/gait', 1_000 + cycle, gait_bytes(cycle))
     writer.close()
+    return bag
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_a_cleanly_closed_bag_is_left_untouched(tmp_path, storage):
+    bag = closed_bag(tmp_path / 'bag', storage, 5)
     before = {p.name: p.read_bytes() for p in bag.iterdir()}
 
     report = repair(bag)
     assert not report.repaired and report.messages == 5 and report.end_ns == 1_004
     assert {p.name: p.read_bytes() for p in bag.iterdir()} == before
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_a_closed_bag_that_lost_its_metadata_yaml_gets_it_back(tmp_path, storage):
+    bag = closed_bag(tmp_path / 'bag', storage, 5)
+    (bag / 'metadata.yaml').unlink()  # the writer died after closing the storage
+    report = repair(bag)
+    assert report.repaired and report.actions == ('rewrote metadata.yaml',)
+    assert [m.cycle for m in read_with_anyreader(bag)] == list(range(5))
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
