@@ -4,13 +4,15 @@ The worm_msgs definitions are registered from the installed ``.msg`` files of th
 package (the copies of ``msg_defs/msg`` that its build installs), so every bag stores its own
 message definitions and standard rosbag2 and MCAP tools can decode it.
 
-A bag is written so that a SIGKILL or a power cut loses at most one flush period of messages:
-every ``flush_period_s`` the pending messages go to disk (an MCAP chunk, or an sqlite3 commit),
-the file is synced, and ``metadata.yaml`` is rewritten. An MCAP file always ends in a valid
+A bag is written so that a SIGKILL or a power cut loses about one flush period of messages (plus
+their delivery latency): every ``flush_period_s`` the pending messages go to disk (an MCAP
+chunk, or an sqlite3 commit), the file is synced, and ``metadata.yaml`` is rewritten. An MCAP file always ends in a valid
 footer between flushes: each chunk is followed by a provisional Data End and Footer record
 (with no summary section, which MCAP allows), overwritten by the next chunk. Readers that find
 no summary scan the file, so the bag opens as the kill left it; ``worm_ros.bag_repair`` then
-trims anything a kill cut in half and finishes the bag (see there).
+trims anything a kill cut in half and finishes the bag (see there). The storages extend
+rosbags' own (``McapWriter``'s pending chunk and ``close_chunk``, ``Sqlite3Writer``'s
+connection), as of rosbags 0.11; tests/ros/test_recorder_kill.py checks them.
 """
 from __future__ import annotations
 

@@ -158,7 +158,12 @@ def _repair_mcap(bag: Path, file: Path) -> RepairReport | None:
     if _mcap_finished(file):
         return None
     starts = _mcap_record_starts(file)
-    size = file.stat().st_size
+    with file.open('rb') as stream:
+        stream.seek(starts[-1])
+        rest = stream.read(len(provisional_mcap_tail()) + 1)
+    # Past the last complete record: the recorder's provisional tail, or what a crash cut short.
+    complete_end = starts[-1]
+    dropped = 0 if rest == provisional_mcap_tail() else file.stat().st_size - complete_end
     digests = _old_digests(bag)
     # Keep every complete record; should the last complete one still not read (a power cut
     # can leave a record's length written but not all of its bytes), drop records from the end.
@@ -182,7 +187,7 @@ def _repair_mcap(bag: Path, file: Path) -> RepairReport | None:
     info = bag_metadata('mcap', file.name, connections, start, duration)
     _end_mcap(file, keep, finished_mcap_tail(keep, metadata_text(info)))
     write_metadata_yaml(bag, info)
-    dropped = max(0, size - keep)
+    dropped += complete_end - keep  # whole records that did not read
     actions = ((f'dropped {dropped} B that the crash left unfinished',) if dropped else ())
     return RepairReport(bag, 'mcap', True, info['message_count'], end,
                         (*actions, 'ended the MCAP file with its metadata and a footer',

@@ -263,6 +263,7 @@ def test_repair_runs_finishes_damaged_bags_and_names_what_it_cannot(tmp_path, ca
     reports = {r.path.parent.name: r for r in repair_runs(runs)}
     assert set(reports) == {'killed', 'closed', 'empty'}
     assert reports['killed'].repaired and reports['killed'].messages == 3
+    assert reports['killed'].dropped_bytes == 0  # it ended in the recorder's provisional tail
     assert not reports['closed'].repaired and not reports['closed'].problem
     assert 'expected one .mcap or .db3 file' in reports['empty'].problem
     assert not repair_runs(runs)[1].repaired  # the killed run's bag is finished now
