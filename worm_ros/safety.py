@@ -6,9 +6,12 @@ that are actually commanded, and which faults are active. Rules, in priority ord
 1. e-stop latched (until ``reset``): pump off, vent.
 2. no fresh reading from the backend: pump off, vent (FAULT_LINK).
 3. implausible reading or a fault the board latched: pump off, vent.
-4. over-pressure (``pressure > max_pressure_pa``): pump off, and vent (or hold, as configured)
+4. a writer of valve commands other than the commander: pump off, vent (FAULT_COMMANDER), and
+   the command in force is dropped, so only a new command restarts anything once it is gone.
+   A commander that leaves drops its command too (vent, no fault).
+5. over-pressure (``pressure > max_pressure_pa``): pump off, and vent (or hold, as configured)
    until the pressure is below ``max_pressure_pa * rearm_fraction``.
-5. command watchdog: INFLATE or HOLD not renewed within ``command_timeout_s``: vent
+6. command watchdog: INFLATE or HOLD not renewed within ``command_timeout_s``: vent
    (FAULT_WATCHDOG). DEFLATE is already the safe state and needs no renewal.
 Before the first command the controller vents, with no fault.
 """
@@ -16,6 +19,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum
+
+from worm_ros.bits import flag_names
 
 # Mirrors of the worm_msgs constants, so this module stays free of ROS imports.
 VALVE_CLOSED, VALVE_VENT = 0, 1
@@ -39,6 +44,12 @@ class Fault(IntEnum):
     SENSOR = 16
     PUMP_ON_TIME = 32
     BOARD = 64
+    COMMANDER = 128
+
+
+def fault_names(bits: int) -> str:
+    """``ESTOP|LINK`` for PumpStatus FAULT_* bits; an unknown bit is named by its value."""
+    return flag_names(bits, Fault)
 
 
 SAFE_FAULTS = Fault.LINK | Fault.SENSOR | Fault.PUMP_ON_TIME | Fault.BOARD
@@ -85,23 +96,37 @@ class SafetySupervisor:
         self._requested_at_s = 0.0
         self._estop = False
         self._overpressure = False
+        self._intruders: tuple[str, ...] = ()
 
     @property
     def estopped(self) -> bool:
         return self._estop
 
+    def writers(self, foreign: tuple[str, ...], commander_lost: bool) -> None:
+        """Who writes valve commands now: ``foreign`` names every writer that is not the
+        commander, ``commander_lost`` says the commander has just left; either drops the
+        command in force."""
+        if foreign or commander_lost:
+            self._requested = None
+        self._intruders = tuple(foreign)
+
     def command(self, action: Action, now_s: float) -> None:
-        """Record a valve command received at monotonic time ``now_s`` (s)."""
-        self._requested, self._requested_at_s = Action(action), now_s
+        """Record a valve command received at monotonic time ``now_s`` (s); refused while a
+        foreign writer is on the topic, since it cannot be told from the commander's."""
+        if not self._intruders:
+            self._requested, self._requested_at_s = Action(action), now_s
 
     def estop(self) -> None:
         """Latch the emergency stop."""
         self._estop = True
 
-    def reset(self) -> None:
-        """Clear the e-stop latch; the gait must command again before anything moves."""
+    def reset(self) -> list[str]:
+        """Clear the e-stop latch; the gait must command again before anything moves. Returns
+        what this cleared (empty if nothing was latched here)."""
+        cleared = ['e-stop'] if self._estop else []
         self._estop = False
         self._requested = None
+        return cleared
 
     def decide(self, now_s: float, pressure_pa: float, link_ok: bool,
                backend_fault: int = 0, backend_fault_text: str = '') -> Decision:
@@ -118,6 +143,10 @@ class SafetySupervisor:
             return self._vent(Fault.LINK | backend_fault, 'no fresh reading', backend_fault_text)
         if backend_fault & SAFE_FAULTS:
             return self._vent(backend_fault, '', backend_fault_text)
+        if self._intruders:
+            return self._vent(Fault.COMMANDER | backend_fault,
+                              f'valve commands refused: {", ".join(self._intruders)} is not '
+                              'the commander', backend_fault_text)
         if self._requested is None:
             return Decision(0.0, VALVE_VENT, Action.DEFLATE, backend_fault, backend_fault_text)
 

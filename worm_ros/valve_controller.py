@@ -5,11 +5,19 @@ Subscribes ``/worm/valve_command`` (worm_msgs/ValveCommand); publishes ``/worm/a
 and, when the backend has link statistics, ``/diagnostics``. Services ``/worm/estop`` and
 ``/worm/reset`` (std_srvs/Trigger). The safety policy is ``worm_ros.safety``; the watchdog runs
 on the steady clock, so it still fires when sim time or the commanding node stops.
+
+Only the node named by ``commander`` may write ``/worm/valve_command``: rclpy's message info
+carries no publisher identity, so the ROS graph is watched instead, and any other writer on the
+topic makes the controller refuse every command and vent (FAULT_COMMANDER) while it is there.
+Every exit (SIGINT, SIGTERM, an exception, ``destroy_node``) ends with pump off and vent, sent
+to the plant and published on ``/worm/actuator`` before the node goes away.
 """
 from __future__ import annotations
 
 import threading
 import time
+
+from rclpy.duration import Duration
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
@@ -18,12 +26,18 @@ from std_srvs.srv import Trigger
 from worm_msgs.msg import ActuatorCommand, PumpStatus, ValveCommand
 
 from worm_ros.backends import BACKEND_NAMES, backend_class
-from worm_ros.params import declare_bool, declare_choice, declare_float
+from worm_ros.params import (ParameterError, declare_bool, declare_choice, declare_float,
+                             declare_string)
 from worm_ros.qos import STATE_QOS
 from worm_ros.runtime import run_node
-from worm_ros.safety import Action, SafetyLimits, SafetySupervisor
+from worm_ros.safety import VALVE_VENT, Action, SafetyLimits, SafetySupervisor
 
 VALID_ACTIONS = {int(a) for a in Action}
+VALVE_COMMAND_TOPIC = '/worm/valve_command'
+#: s (steady) between looks at who writes VALVE_COMMAND_TOPIC.
+WRITER_CHECK_PERIOD_S = 0.1
+#: s: how long the last vent may take to be acknowledged by the plant's subscribers at exit.
+EXIT_ACK_TIMEOUT_S = 1.0
 
 
 class ValveControllerNode(Node):
@@ -46,6 +60,14 @@ class ValveControllerNode(Node):
                 'over max_pressure: vent (true) or hold the air (false)'))
         control_period_s = declare_float(
             self, 'control_period', 0.01, 's (steady clock) between safety checks', 0.001, 1.0)
+        self._commander = declare_string(
+            self, 'commander', '/worm_gait_manager',
+            f'fully qualified name of the only node whose {VALVE_COMMAND_TOPIC} is obeyed')
+        if not self._commander.startswith('/'):
+            raise ParameterError(f'commander: {self._commander!r} must be a fully qualified '
+                                 'node name, such as /worm_gait_manager')
+        self._commander_seen = False
+        self._limits = limits
         self._supervisor = SafetySupervisor(limits)
         self._lock = threading.Lock()
 
@@ -57,23 +79,25 @@ class ValveControllerNode(Node):
         self._actuator_pub = self.create_publisher(ActuatorCommand, '/worm/actuator', STATE_QOS)
         self._status_pub = self.create_publisher(PumpStatus, '/worm/pump_status', STATE_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(ValveCommand, '/worm/valve_command', self._on_command,
-                                 STATE_QOS)
+        self.create_subscription(ValveCommand, VALVE_COMMAND_TOPIC, self._on_command, STATE_QOS)
         self.create_service(Trigger, '/worm/estop', self._on_estop)
         self.create_service(Trigger, '/worm/reset', self._on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(control_period_s, self._control_step, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self.create_timer(WRITER_CHECK_PERIOD_S, self._check_writers, clock=steady)
         self._backend.on_reading = self._control_step
         self.get_logger().info(
             f'backend {backend_name}, max_pressure {limits.max_pressure_pa:g} Pa, '
-            f'command_timeout {limits.command_timeout_s:g} s')
+            f'command_timeout {limits.command_timeout_s:g} s, commander {self._commander}')
 
     def _on_command(self, msg: ValveCommand) -> None:
         if msg.action not in VALID_ACTIONS:
             self.get_logger().error(
-                f'valve_command: unknown action {msg.action}, ignored (expected 0, 1 or 2)')
+                f'valve_command: unknown action {msg.action}, ignored (expected 0, 1 or 2)',
+                throttle_duration_sec=1.0)
             return
+        self._check_writers()  # who is writing, before the command counts
         with self._lock:
             self._supervisor.command(Action(msg.action), time.monotonic())
         self._control_step()
@@ -87,14 +111,38 @@ class ValveControllerNode(Node):
         response.success, response.message = True, 'e-stop latched'
         return response
 
+    def _check_writers(self) -> None:
+        """Refuse commands while a node other than the commander writes them; drop the
+        command in force when the commander leaves the graph."""
+        writers = {f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                   for info in self.get_publishers_info_by_topic(VALVE_COMMAND_TOPIC)}
+        foreign = tuple(sorted(writers - {self._commander}))
+        present = self._commander in writers
+        lost = self._commander_seen and not present
+        self._commander_seen = present
+        if foreign:
+            self.get_logger().error(
+                f'{VALVE_COMMAND_TOPIC} is also written by {", ".join(foreign)}; only '
+                f'{self._commander} may command the pump: refusing every command, venting',
+                throttle_duration_sec=5.0)
+        if lost:
+            self.get_logger().warning(f'commander {self._commander} left: venting')
+        with self._lock:
+            self._supervisor.writers(foreign, lost)
+
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
         with self._lock:
-            was_latched = self._supervisor.estopped
-            self._supervisor.reset()
-        self._backend.reset()
+            cleared = self._supervisor.reset()
+        plant = self._backend.reset()
         self._control_step()
-        response.success = True
-        response.message = 'e-stop cleared' if was_latched else 'nothing was latched'
+        cleared += plant.cleared
+        not_cleared = list(plant.not_cleared)
+        response.success = not not_cleared
+        parts = [f'cleared: {", ".join(cleared)}' if cleared else 'nothing was latched here']
+        if not_cleared:
+            parts.append(f'not cleared: {"; ".join(not_cleared)}')
+        response.message = '; '.join(parts)
+        self.get_logger().info(f'/worm/reset: {response.message}')
         return response
 
     def _control_step(self) -> None:
@@ -112,7 +160,8 @@ class ValveControllerNode(Node):
             status = PumpStatus(
                 pressure=reading.pressure_pa, pump_duty=decision.pump_duty,
                 valve=decision.valve, action=int(decision.action), backend=self._backend.name,
-                link_ok=reading.link_ok, fault=decision.fault, fault_text=decision.fault_text)
+                link_ok=reading.link_ok, fault=decision.fault, fault_text=decision.fault_text,
+                max_pressure=self._limits.max_pressure_pa)
             status.header.stamp = stamp
             self._status_pub.publish(status)
 
@@ -129,9 +178,18 @@ class ValveControllerNode(Node):
         self._diagnostics_pub.publish(array)
 
     def destroy_node(self) -> None:
-        """Leave the pump off and the chamber vented, whatever ends the node."""
+        """Leave the pump off and the chamber vented, whatever ends the node: the plant is told
+        (the board vents and disarms before its port closes), and the last ``/worm/actuator``
+        message, which the twin obeys, is the vent, acknowledged before the node goes away."""
         self._backend.on_reading = None
-        self._backend.safe_stop()
+        with self._lock:
+            self._backend.safe_stop()
+            command = ActuatorCommand(pump_duty=0.0, valve=VALVE_VENT)
+            command.header.stamp = self.get_clock().now().to_msg()
+            self._actuator_pub.publish(command)
+        if not self._actuator_pub.wait_for_all_acked(Duration(seconds=EXIT_ACK_TIMEOUT_S)):
+            self.get_logger().warning('exit: the final vent on /worm/actuator was not '
+                                      f'acknowledged within {EXIT_ACK_TIMEOUT_S:g} s')
         self._backend.close()
         super().destroy_node()
 

@@ -83,3 +83,31 @@ def test_bad_limits_name_the_parameter(key, value):
     name = key.removesuffix('_pa').removesuffix('_s')
     with pytest.raises(ValueError, match=name):
         SafetyLimits(**{**LIMITS.__dict__, key: value})
+
+
+def test_a_foreign_writer_vents_and_its_commands_never_count():
+    s = supervisor()
+    s.command(Action.INFLATE, 0.0)
+    s.writers(('/intruder',), commander_lost=False)
+    s.command(Action.INFLATE, 0.1)                      # cannot be told from the commander's
+    d = s.decide(0.2, 1000.0, link_ok=True)
+    assert (d.pump_duty, d.valve) == (0.0, VALVE_VENT) and d.fault & Fault.COMMANDER
+    assert '/intruder' in d.fault_text
+    s.writers((), commander_lost=False)                  # gone: nothing restarts by itself
+    d = s.decide(0.3, 1000.0, link_ok=True)
+    assert (d.pump_duty, d.valve, d.fault) == (0.0, VALVE_VENT, 0)
+
+
+def test_a_lost_commander_drops_its_command():
+    s = supervisor()
+    s.command(Action.INFLATE, 0.0)
+    s.writers((), commander_lost=True)
+    d = s.decide(0.1, 1000.0, link_ok=True)
+    assert (d.pump_duty, d.valve, d.fault) == (0.0, VALVE_VENT, 0)
+
+
+def test_reset_reports_what_it_cleared():
+    s = supervisor()
+    assert s.reset() == []
+    s.estop()
+    assert s.reset() == ['e-stop']

@@ -1,8 +1,10 @@
 """Topic-level tests of worm_valve_controller on the sim backend, with a scripted twin."""
+import signal
 import subprocess
 import sys
 
 import pytest
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 from worm_msgs.msg import ActuatorCommand, PumpStatus, ValveCommand, WormState
@@ -13,6 +15,7 @@ from worm_ros.valve_controller import ValveControllerNode
 
 pytestmark = pytest.mark.ros
 TIMEOUT_S = 30.0
+PROBE_COMMANDS = Parameter('commander', value='/test_probe')  # the test's probe is the commander
 
 
 class ScriptedTwin:
@@ -32,7 +35,7 @@ def controller(ros):
     twin = ScriptedTwin(ros)
     node = ros.add(ValveControllerNode, parameter_overrides=[
         Parameter('command_timeout', value=0.3), Parameter('max_pressure', value=12000.0),
-        Parameter('inflate_duty', value=0.6)])
+        Parameter('inflate_duty', value=0.6), PROBE_COMMANDS])
     status = ros.record(PumpStatus, '/worm/pump_status')
     actuator = ros.record(ActuatorCommand, '/worm/actuator')
     commands = ros.probe.create_publisher(ValveCommand, '/worm/valve_command', STATE_QOS)
@@ -92,7 +95,7 @@ def test_estop_latches_until_reset(ros, controller):
     seen = len(status)
     ros.wait_for(lambda: len(status) > seen + 20, TIMEOUT_S, 'more statuses')
     assert all(s.fault & PumpStatus.FAULT_ESTOP and s.pump_duty == 0.0 for s in status[seen:])
-    assert call(ros, '/worm/reset').message == 'e-stop cleared'
+    assert call(ros, '/worm/reset').message == 'cleared: e-stop'
     ros.wait_for(lambda: not last(status).fault & PumpStatus.FAULT_ESTOP, TIMEOUT_S, 'reset')
     assert last(status).action == ValveCommand.DEFLATE
     send(commands, ValveCommand.INFLATE)
@@ -129,3 +132,100 @@ def test_limits_cannot_change_behind_the_controllers_back(ros, controller):
     [result] = node.set_parameters([Parameter('max_pressure', value=50000.0)])
     assert not result.successful
     assert node.get_parameter('max_pressure').value == 12000.0
+
+
+def test_reset_with_nothing_latched_says_so(ros, controller):
+    reply = call(ros, '/worm/reset')
+    assert reply.success and reply.message == 'nothing was latched here'
+
+
+def test_status_carries_the_limit_in_force(ros, controller):
+    _, _, status, _, _ = controller
+    assert last(status).max_pressure == 12000.0
+
+
+def test_destroy_node_publishes_the_vent_last(ros, controller):
+    node, _, status, actuator, commands = controller
+    send(commands, ValveCommand.INFLATE)
+    ros.wait_for(lambda: last(actuator).pump_duty > 0.0, TIMEOUT_S, 'the pump on')
+    ros.remove(node)
+    ros.wait_for(lambda: last(actuator).pump_duty == 0.0, TIMEOUT_S, 'the final command')
+    assert last(actuator).valve == ActuatorCommand.VALVE_VENT
+
+
+@pytest.mark.parametrize('signum', [signal.SIGTERM, signal.SIGINT, signal.SIGHUP])
+def test_a_signalled_controller_vents_before_it_exits(ros, signum):
+    """A controller process stopped by a signal mid-inflation: its last /worm/actuator
+    message, the one the twin keeps obeying, is pump off and vent."""
+    ScriptedTwin(ros)
+    actuator = ros.record(ActuatorCommand, '/worm/actuator')
+    commands = ros.probe.create_publisher(ValveCommand, '/worm/valve_command', STATE_QOS)
+    node = subprocess.Popen(
+        [sys.executable, '-m', 'worm_ros.valve_controller', '--ros-args',
+         '-p', 'commander:=/test_probe', '-p', 'command_timeout:=30.0'],
+        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        ros.wait_for(lambda: ros.probe.count_subscribers('/worm/valve_command') > 0, TIMEOUT_S,
+                     'the controller process to subscribe')
+        for _ in range(50):
+            commands.publish(ValveCommand(action=7))  # unknown: refused, logged once a second
+        send(commands, ValveCommand.INFLATE)
+        ros.wait_for(lambda: actuator and last(actuator).pump_duty == 1.0, TIMEOUT_S,
+                     'the pump on')
+        node.send_signal(signum)
+        _, stderr = node.communicate(timeout=TIMEOUT_S)
+    finally:
+        node.kill()
+        node.wait()
+    assert node.returncode == 0, stderr
+    ros.wait_for(lambda: last(actuator).pump_duty == 0.0, TIMEOUT_S, 'the final command')
+    assert last(actuator).valve == ActuatorCommand.VALVE_VENT
+    assert 1 <= stderr.count('unknown action 7') <= 2, stderr
+
+
+def test_a_second_writer_is_refused_and_named(ros, controller):
+    _, _, status, actuator, commands = controller
+    send(commands, ValveCommand.INFLATE)
+    ros.wait_for(lambda: last(status).pump_duty > 0.0, TIMEOUT_S, 'the pump on')
+    intruder = ros.add(Node, node_name='intruder')
+    rogue = intruder.create_publisher(ValveCommand, '/worm/valve_command', STATE_QOS)
+    ros.wait_for(lambda: last(status).fault & PumpStatus.FAULT_COMMANDER, TIMEOUT_S,
+                 'the commander fault')
+    for _ in range(3):
+        rogue.publish(ValveCommand(action=ValveCommand.INFLATE))
+        send(commands, ValveCommand.INFLATE)
+    seen = len(status)
+    ros.wait_for(lambda: len(status) > seen + 10, TIMEOUT_S, 'more statuses')
+    refused = status[seen:]
+    assert all(s.pump_duty == 0.0 and s.valve == ActuatorCommand.VALVE_VENT for s in refused)
+    assert all(s.fault & PumpStatus.FAULT_COMMANDER for s in refused)
+    assert '/intruder' in last(status).fault_text
+    ros.remove(intruder)
+    ros.wait_for(lambda: not last(status).fault & PumpStatus.FAULT_COMMANDER, TIMEOUT_S,
+                 'the intruder gone')
+    assert last(status).pump_duty == 0.0            # nothing restarts by itself
+    send(commands, ValveCommand.INFLATE)            # the commander's next command is obeyed
+    ros.wait_for(lambda: last(status).pump_duty > 0.0, TIMEOUT_S, 'the pump on again')
+
+
+def test_a_lost_commander_vents_before_the_watchdog(ros):
+    ScriptedTwin(ros)
+    ros.add(ValveControllerNode, parameter_overrides=[
+        Parameter('command_timeout', value=60.0), Parameter('commander', value='/gait')])
+    status = ros.record(PumpStatus, '/worm/pump_status')
+    gait = ros.add(Node, node_name='gait')
+    commands = gait.create_publisher(ValveCommand, '/worm/valve_command', STATE_QOS)
+    ros.wait_for(lambda: gait.count_subscribers('/worm/valve_command') > 0, TIMEOUT_S,
+                 'the controller to subscribe')
+    commands.publish(ValveCommand(action=ValveCommand.INFLATE))
+    ros.wait_for(lambda: status and last(status).pump_duty > 0.0, TIMEOUT_S, 'the pump on')
+    ros.remove(gait)
+    ros.wait_for(lambda: last(status).valve == ActuatorCommand.VALVE_VENT, TIMEOUT_S,
+                 'the vent after the commander left')
+    assert not last(status).fault & PumpStatus.FAULT_WATCHDOG
+
+
+def test_unknown_fault_bits_are_named_by_value():
+    from worm_ros.safety import fault_names
+    assert fault_names(PumpStatus.FAULT_ESTOP | 0x100) == 'ESTOP|0x100'
+    assert fault_names(0) == 'none'

@@ -29,7 +29,7 @@ def serial_params(port, **extra) -> list[Parameter]:
     # The controller's own watchdog is tested on the sim backend; here a single command must
     # stay in force however slowly a loaded machine moves the emulated chamber.
     values = {'backend': 'serial', 'serial_port': str(port), 'command_timeout': 30.0,
-              'inflate_duty': 0.8, 'max_pressure': 12000.0, **extra}
+              'inflate_duty': 0.8, 'max_pressure': 12000.0, 'commander': '/test_probe', **extra}
     return [Parameter(k, value=v) for k, v in values.items()]
 
 
@@ -91,7 +91,8 @@ def test_controller_killed_the_board_vents(board_kind, ros, make_board):
     node = subprocess.Popen(  # inherits this test's ROS_DOMAIN_ID
         [sys.executable, '-m', 'worm_ros.valve_controller', '--ros-args',
          '-p', 'backend:=serial', '-p', f'serial_port:={board.link}',
-         '-p', 'command_timeout:=30.0', '-p', 'inflate_duty:=1.0'],
+         '-p', 'command_timeout:=30.0', '-p', 'inflate_duty:=1.0',
+         '-p', 'commander:=/test_probe'],
         cwd=ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         commands = ros.probe.create_publisher(ValveCommand, '/worm/valve_command', STATE_QOS)
@@ -135,8 +136,24 @@ def test_board_overpressure_trips_and_latches(board_kind, ros, make_board):
     c.wait(lambda s: s.pressure < 1000, 'the board to vent')
     still = c.last()
     assert still.fault & PumpStatus.FAULT_OVERPRESSURE, 'the board cleared its latch by itself'
-    c.call('/worm/reset')
+    reply = c.call('/worm/reset')
+    assert reply.success and 'cleared: board fault OVERPRESSURE' in reply.message, reply.message
     c.wait(lambda s: s.fault == 0 and s.link_ok, 'the fault cleared')
+
+
+def test_reset_says_what_the_board_would_not_clear(ros, make_board):
+    board = make_board('emu')
+    c = Controller(ros, board.link)
+    board.control('sensor 0')  # a shorted sensor: implausible, so SENSOR latches
+    c.wait(lambda s: s.fault & PumpStatus.FAULT_SENSOR, 'the board to latch SENSOR')
+    refused = c.call('/worm/reset')
+    assert not refused.success
+    assert 'not cleared: board fault SENSOR' in refused.message, refused.message
+    assert c.last().fault & PumpStatus.FAULT_SENSOR
+    board.control('sensor auto')
+    cleared = c.call('/worm/reset')
+    assert cleared.success and 'cleared: board fault SENSOR' in cleared.message, cleared.message
+    c.wait(lambda s: s.fault == 0, 'the fault cleared')
 
 
 def test_noise_is_survived_at_topic_level(board_kind, ros, make_board, tmp_path):

@@ -1,7 +1,7 @@
 """Pump backends of the valve controller: the simulated plant and the pump-driver board."""
 from importlib import import_module
 
-from worm_ros.backends.base import BackendReading, PumpBackend
+from worm_ros.backends.base import BackendReading, PumpBackend, ResetOutcome
 
 _BACKEND_MODULES = {
     'sim': ('worm_ros.backends.sim_backend', 'SimBackend'),
@@ -22,4 +22,4 @@ def backend_class(name: str) -> type[PumpBackend]:
     return getattr(import_module(module_name), class_name)
 
 
-__all__ = ['BACKEND_NAMES', 'BackendReading', 'PumpBackend', 'backend_class']
+__all__ = ['BACKEND_NAMES', 'BackendReading', 'PumpBackend', 'ResetOutcome', 'backend_class']

@@ -33,6 +33,14 @@ class BackendReading:
 
 
 @dataclass(frozen=True)
+class ResetOutcome:
+    """What a reset cleared on the plant, and what it could not clear, each with why."""
+
+    cleared: tuple[str, ...] = ()
+    not_cleared: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
 class BackendDiagnostics:
     """Key/value link statistics for ``/diagnostics``; ``level`` is a DiagnosticStatus level."""
 
@@ -78,8 +86,9 @@ class PumpBackend(ABC):
         """Forward an emergency stop: pump off and vent, latched on the plant where it can be."""
 
     @abstractmethod
-    def reset(self) -> None:
-        """Clear an emergency stop or latched fault on the plant, where there is one."""
+    def reset(self) -> ResetOutcome:
+        """Clear an emergency stop or latched fault on the plant, where there is one; may wait
+        briefly for the plant to confirm."""
 
     @abstractmethod
     def safe_stop(self) -> None:

@@ -13,7 +13,8 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from worm_msgs.msg import ActuatorCommand, PumpStatus
 
-from worm_ros.backends.base import BackendDiagnostics, BackendReading, PumpBackend
+from worm_ros.backends.base import (BackendDiagnostics, BackendReading, PumpBackend,
+                                    ResetOutcome)
 from worm_ros.params import ParameterError, declare_float, declare_int, declare_string
 from worm_ros.pump_link import Fault, LinkConfig, PumpLink, State
 from worm_ros.pump_link.link import fault_names
@@ -45,6 +46,9 @@ class _RosLog:
 
 class SerialBackend(PumpBackend):
     name = 'serial'
+
+    #: s: how long ``reset`` waits for telemetry showing the board's faults cleared.
+    RESET_CONFIRM_S = 1.0
 
     def __init__(self, config: LinkConfig, logger=None) -> None:
         self._link = PumpLink(config, logger, on_telemetry=lambda _: self.notify_reading())
@@ -113,8 +117,24 @@ class SerialBackend(PumpBackend):
     def estop(self) -> None:
         self._link.estop()
 
-    def reset(self) -> None:
+    def reset(self) -> ResetOutcome:
+        """Clear the board's latched faults and wait for its telemetry to confirm."""
+        latched = self._board_faults()
         self._link.clear()
+        if not latched:
+            return ResetOutcome()
+        self._link.wait_for(lambda: not self._board_faults(), self.RESET_CONFIRM_S)
+        left = self._board_faults()
+        cleared = latched & ~left
+        return ResetOutcome(
+            cleared=(f'board fault {fault_names(cleared)}',) if cleared else (),
+            not_cleared=(f'board fault {fault_names(left)}: the board refused CLEAR (it keeps a '
+                         'fault while its condition lasts, e.g. pressure at or above 90 % of '
+                         'its limit, or an implausible sensor)',) if left else ())
+
+    def _board_faults(self) -> Fault:
+        tlm, _ = self._link.latest()
+        return tlm.faults if tlm is not None else Fault(0)
 
     def safe_stop(self) -> None:
         self._link.set_output(0.0, ActuatorCommand.VALVE_VENT)

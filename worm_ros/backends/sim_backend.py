@@ -13,7 +13,7 @@ import time
 from rclpy.node import Node
 from worm_msgs.msg import ActuatorCommand, PumpStatus, WormState
 
-from worm_ros.backends.base import BackendReading, PumpBackend
+from worm_ros.backends.base import BackendReading, PumpBackend, ResetOutcome
 from worm_ros.params import declare_float
 from worm_ros.qos import CONTROL_QOS
 
@@ -69,8 +69,9 @@ class SimBackend(PumpBackend):
     def estop(self) -> None:
         """Nothing to forward: the node commands the safe state on ``/worm/actuator``."""
 
-    def reset(self) -> None:
+    def reset(self) -> ResetOutcome:
         """The twin latches nothing."""
+        return ResetOutcome()
 
     def safe_stop(self) -> None:
         self.apply(0.0, ActuatorCommand.VALVE_VENT)

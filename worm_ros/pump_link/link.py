@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import serial
 
+from worm_ros.bits import flag_names
 from worm_ros.pump_link import codec
 from worm_ros.pump_link.codec import Fault, FrameEvent, State
 
@@ -569,4 +570,5 @@ class PumpLink:
 
 
 def fault_names(faults: Fault) -> str:
-    return '|'.join(f.name for f in Fault if f in faults) or 'none'
+    """``OVERPRESSURE|ESTOP``; a bit no ``Fault`` names is given by its value (``0x40``)."""
+    return flag_names(faults, Fault)
