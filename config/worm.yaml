@@ -11,7 +11,7 @@ worm_sim_node:
 worm_valve_controller:
   ros__parameters:
     backend: sim                # sim (the twin) or serial (the pump-driver board)
-    max_pressure: 12000.0       # Pa: above it the pump stops and the chamber vents
+    max_pressure: 15000.0       # Pa: above it the pump stops and the chamber vents
     vent_on_overpressure: true  # false: hold the air instead of venting
     command_timeout: 1.0        # s (steady): INFLATE/HOLD not renewed within it vents
     inflate_duty: 1.0           # pump duty while inflating
@@ -21,7 +21,9 @@ worm_valve_controller:
 worm_gait_manager:
   ros__parameters:
     target_pressure_pa: 3000.0  # Pa: default inflation target (a goal's pressure overrides it)
-    max_goal_pressure: 12000.0  # Pa: goals asking for more are rejected
+    max_goal_pressure: 12000.0  # Pa: goals asking for more are rejected (at most 80 % of max_pressure)
+    feedback_timeout: 1.0       # s (steady): state, pump status or clock silent for longer aborts
+    start_timeout: 10.0         # s (steady): a goal waits this long for a fault-free pump status
     command_period: 0.1         # s (steady) between renewals of the valve command
 
 worm_recorder:

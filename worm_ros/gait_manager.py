@@ -7,10 +7,20 @@ from ``/worm/state``, on ROS time (so it runs under sim time), and turns its dec
 every ``command_period``, and one ``/worm/cycle`` (CycleReport) per completed cycle. Valve
 commands are renewed on the steady clock every ``command_period`` so the valve controller's
 watchdog sees a live commander.
+
+The crawl is tied to the safety state. A goal ends at once (aborted, with a message naming the
+cause) on any ``PumpStatus`` fault, on ``/worm/state`` or ``/worm/pump_status`` older than
+``feedback_timeout`` or a ROS clock that stopped advancing for as long (all on the steady clock),
+on a twin that reports itself unstable, and on a phase that outlasts its timeout on either clock.
+Nothing is commanded between goals, so after an e-stop and ``/worm/reset`` the pump stays off
+until a new goal is accepted. Goals above ``GOAL_PRESSURE_MARGIN`` of the controller's
+``max_pressure`` (read from ``/worm/pump_status``) are rejected.
 """
 from __future__ import annotations
 
 import dataclasses
+import time
+
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -23,6 +33,7 @@ from worm_sim.gait import GaitConfig, GaitSequencer, Phase, ValveAction
 from worm_ros.params import ParameterError, declare_float
 from worm_ros.qos import CONTROL_QOS, REPORT_QOS, STATE_QOS
 from worm_ros.runtime import run_node
+from worm_ros.safety import GOAL_PRESSURE_MARGIN, Fault, fault_names
 
 
 # The valve controller owns the pump duty; the offline runner's inflate_duty is not a gait
@@ -49,7 +60,7 @@ def declare_gait_config(node: Node) -> GaitConfig:
 
 
 class _Run:
-    """One accepted goal in progress."""
+    """One accepted goal in progress; times ``*_s`` are monotonic (steady) seconds."""
 
     def __init__(self, goal_handle, config: GaitConfig) -> None:
         self.goal_handle = goal_handle
@@ -58,6 +69,9 @@ class _Run:
         self.result = Crawl.Result()
         self.last_feedback: tuple[int, int] | None = None
         self.started = False
+        self.accepted_s = time.monotonic()
+        self.phase = Phase.IDLE
+        self.phase_entered_s = self.accepted_s
 
 
 class GaitManagerNode(Node):
@@ -72,8 +86,25 @@ class GaitManagerNode(Node):
         command_period_s = declare_float(
             self, 'command_period', 0.1, 's (steady clock) between renewals of the valve command',
             0.005, 10.0)
+        self._feedback_timeout_s = declare_float(
+            self, 'feedback_timeout', 1.0,
+            's (steady clock): /worm/state, /worm/pump_status or the ROS clock standing still '
+            'for longer aborts the crawl', 0.05, 60.0)
+        self._start_timeout_s = declare_float(
+            self, 'start_timeout', 10.0,
+            's (steady clock) a goal waits for a fault-free /worm/pump_status before aborting',
+            0.1, 600.0)
+        self._wall_timeout_scale = declare_float(
+            self, 'wall_timeout_scale', 1.0,
+            '1: phase timeouts on the steady clock are this many times the sim-time ones (set '
+            'it to 1/real_time_factor when the twin runs slower than real time)', 1.0, 1000.0)
         self._run: _Run | None = None
         self._state: WormState | None = None
+        self._state_s: float | None = None
+        self._status: PumpStatus | None = None
+        self._status_s: float | None = None
+        self._clock_ns: int | None = None
+        self._clock_moved_s = time.monotonic()
         self._action = ValveAction.DEFLATE
 
         self._valve_pub = self.create_publisher(ValveCommand, '/worm/valve_command', STATE_QOS)
@@ -82,7 +113,7 @@ class GaitManagerNode(Node):
         self.create_subscription(WormState, '/worm/state', self._on_state, CONTROL_QOS)
         self.create_subscription(PumpStatus, '/worm/pump_status', self._on_pump_status,
                                  CONTROL_QOS)
-        self.create_timer(command_period_s, self._renew_command,
+        self.create_timer(command_period_s, self._tick,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._action_server = ActionServer(
             self, Crawl, '/worm/crawl', execute_callback=self._execute,
@@ -97,7 +128,16 @@ class GaitManagerNode(Node):
         if not 0.0 < pressure <= self._max_goal_pressure_pa:
             raise ValueError(f'pressure {pressure:g} Pa outside (0, '
                              f'{self._max_goal_pressure_pa:g}] Pa')
+        self._check_against_controller(pressure)
         return dataclasses.replace(self._config, target_pressure_pa=pressure)
+
+    def _check_against_controller(self, pressure_pa: float) -> None:
+        """ValueError if the controller's limit (when known) would trip at ``pressure_pa``."""
+        limit = self._status.max_pressure if self._status is not None else 0.0
+        if limit > 0.0 and pressure_pa > GOAL_PRESSURE_MARGIN * limit:
+            raise ValueError(
+                f'pressure {pressure_pa:g} Pa is above {GOAL_PRESSURE_MARGIN:.0%} of the valve '
+                f'controller\'s max_pressure {limit:g} Pa: the overshoot would trip it')
 
     def _on_goal(self, goal: Crawl.Goal) -> GoalResponse:
         try:
@@ -111,7 +151,11 @@ class GaitManagerNode(Node):
 
     async def _execute(self, goal_handle) -> Crawl.Result:
         """Runs as a coroutine on the executor; the feedback callbacks drive the goal."""
-        config = self._goal_config(goal_handle.request)
+        try:
+            config = self._goal_config(goal_handle.request)
+        except ValueError as error:  # the controller's limit became known after acceptance
+            goal_handle.abort()
+            return Crawl.Result(success=False, message=f'goal refused: {error}')
         run = _Run(goal_handle, config)
         if self._run is not None:
             goal_handle.abort()
@@ -124,27 +168,33 @@ class GaitManagerNode(Node):
 
     # Feedback from the plant -----------------------------------------------------------------
     def _on_state(self, msg: WormState) -> None:
-        self._state = msg
+        self._state, self._state_s = msg, time.monotonic()
 
     def _on_pump_status(self, msg: PumpStatus) -> None:
-        state = self._state
-        run = self._run
-        if run is None or state is None:
+        self._status, self._status_s = msg, time.monotonic()
+        run, state = self._run, self._state
+        if run is None or self._stopped_by_safety(run):
             return
-        now_s = self.get_clock().now().nanoseconds * 1e-9
+        if state is None:
+            return
+        now_ns = self.get_clock().now().nanoseconds
         if not run.started:
-            run.sequencer.start(now_s, state.front_position, state.rear_position)
+            try:
+                self._check_against_controller(run.sequencer.config.target_pressure_pa)
+            except ValueError as error:
+                self._finish(run, 'abort', str(error))
+                return
+            run.sequencer.start(now_ns * 1e-9, state.front_position, state.rear_position)
             run.started = True
-        if run.goal_handle.is_cancel_requested:
-            self._finish(run, 'canceled', 'cancelled by the client')
-            return
-        step = run.sequencer.update(now_s, msg.pressure, state.elongation, state.front_position,
-                                    state.rear_position)
+        step = run.sequencer.update(now_ns * 1e-9, msg.pressure, state.elongation,
+                                    state.front_position, state.rear_position)
         self._command(step.action)
         run.result.cycles_completed = step.cycle
         run.result.distance = step.distance_m
         if step.cycle_record is not None:
             self._publish_cycle(step.cycle_record)
+        if step.phase != run.phase:
+            run.phase, run.phase_entered_s = step.phase, time.monotonic()
         if (step.cycle, int(step.phase)) != run.last_feedback:
             run.last_feedback = (step.cycle, int(step.phase))
             self._publish_gait(run)
@@ -154,6 +204,58 @@ class GaitManagerNode(Node):
             self._finish(run, 'abort', step.fault)
         elif step.done:
             self._finish(run, 'succeed', '')
+
+    def _stopped_by_safety(self, run: _Run) -> bool:
+        """End ``run`` if the client cancelled it or the safety state says stop; True if so.
+        Checked on every pump status and on the steady-clock tick, so it holds when no
+        feedback comes at all."""
+        if run.goal_handle.is_cancel_requested:
+            self._finish(run, 'canceled', 'cancelled by the client')
+            return True
+        cause = self._safety_cause(run)
+        if cause is not None:
+            self._finish(run, 'abort', cause)
+            return True
+        return False
+
+    def _safety_cause(self, run: _Run) -> str | None:
+        """Why ``run`` must stop now, or None."""
+        now_s = time.monotonic()
+        status, state = self._status, self._state
+        if not run.started:
+            # Before the first command, a link still coming up is waited for; any other fault
+            # (an e-stop, a board fault) ends the goal at once.
+            if status is not None and status.fault & ~Fault.LINK:
+                return self._fault_cause(status)
+            if now_s - run.accepted_s > self._start_timeout_s:
+                why = self._fault_cause(status) if status is not None else \
+                    'no /worm/pump_status (is the valve controller running?)'
+                return f'not started within {self._start_timeout_s:g} s: {why}'
+            return None
+        if status.fault:
+            return self._fault_cause(status)
+        if state is not None and not state.stable:
+            return f'twin unstable: {state.unstable_reason}'
+        timeout_s = self._feedback_timeout_s
+        for topic, stamp_s, source in (('/worm/pump_status', self._status_s, 'valve controller'),
+                                       ('/worm/state', self._state_s, 'twin')):
+            if now_s - stamp_s > timeout_s:
+                return (f'no {topic} for {now_s - stamp_s:.1f} s (more than feedback_timeout '
+                        f'{timeout_s:g} s): the {source} is lost')
+        if now_s - self._clock_moved_s > timeout_s:
+            return (f'the ROS clock has not advanced for {now_s - self._clock_moved_s:.1f} s '
+                    f'(more than feedback_timeout {timeout_s:g} s): is /clock stopped?')
+        phase_limit_s = run.sequencer.config.timeout(run.phase) * self._wall_timeout_scale \
+            if run.phase != Phase.IDLE else float('inf')
+        if now_s - run.phase_entered_s > phase_limit_s:
+            return (f'timeout in phase {run.phase.name} after {phase_limit_s:g} s on the steady '
+                    'clock')
+        return None
+
+    @staticmethod
+    def _fault_cause(status: PumpStatus) -> str:
+        text = f': {status.fault_text}' if status.fault_text else ''
+        return f'pump fault {fault_names(status.fault)}{text}'
 
     def _finish(self, run: _Run, outcome: str, message: str) -> None:
         self._command(ValveAction.DEFLATE)
@@ -173,9 +275,15 @@ class GaitManagerNode(Node):
         if changed:
             self._send(action)
 
-    def _renew_command(self) -> None:
-        if self._run is not None:
-            self._send(self._action)
+    def _tick(self) -> None:
+        """Steady-clock tick: watch the clock and the safety state, renew the command."""
+        now_ns = self.get_clock().now().nanoseconds
+        if now_ns != self._clock_ns:
+            self._clock_ns, self._clock_moved_s = now_ns, time.monotonic()
+        run = self._run
+        if run is not None and not self._stopped_by_safety(run):
+            if run.started:
+                self._send(self._action)
         self._publish_gait(self._run)
 
     def _send(self, action: ValveAction) -> None:
@@ -203,6 +311,9 @@ class GaitManagerNode(Node):
         self._cycle_pub.publish(msg)
 
     def destroy_node(self) -> None:
+        """Deflate, and end a running goal so that its client gets a result."""
+        if self._run is not None:
+            self._finish(self._run, 'abort', 'the gait manager is shutting down')
         self._send(ValveAction.DEFLATE)
         self._action_server.destroy()
         super().destroy_node()

@@ -52,6 +52,21 @@ def fault_names(bits: int) -> str:
     return flag_names(bits, Fault)
 
 
+#: A crawl goal may ask for at most this fraction of the controller's ``max_pressure``: the
+#: rest absorbs the overshoot of the pressure past the target before the pump stops.
+GOAL_PRESSURE_MARGIN = 0.8
+
+
+def check_goal_pressure_margin(max_goal_pressure_pa: float, max_pressure_pa: float) -> None:
+    """ValueError naming both parameters if goals could ask for a pressure that trips the
+    controller's limit (``max_goal_pressure`` above GOAL_PRESSURE_MARGIN of ``max_pressure``)."""
+    if max_goal_pressure_pa > GOAL_PRESSURE_MARGIN * max_pressure_pa:
+        raise ValueError(
+            f'max_goal_pressure: {max_goal_pressure_pa:g} Pa is above {GOAL_PRESSURE_MARGIN:.0%} '
+            f'of the valve controller\'s max_pressure ({max_pressure_pa:g} Pa); lower it to '
+            f'{GOAL_PRESSURE_MARGIN * max_pressure_pa:g} Pa or raise max_pressure')
+
+
 SAFE_FAULTS = Fault.LINK | Fault.SENSOR | Fault.PUMP_ON_TIME | Fault.BOARD
 
 

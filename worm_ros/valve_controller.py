@@ -48,7 +48,7 @@ class ValveControllerNode(Node):
         backend_name = declare_choice(self, 'backend', 'sim', 'pump driver', BACKEND_NAMES)
         limits = SafetyLimits(
             max_pressure_pa=declare_float(
-                self, 'max_pressure', 12000.0, 'Pa gauge: above it the pump stops', 100.0,
+                self, 'max_pressure', 15000.0, 'Pa gauge: above it the pump stops', 100.0,
                 150000.0),
             command_timeout_s=declare_float(
                 self, 'command_timeout', 1.0,

@@ -69,7 +69,7 @@ class SerialBackend(PumpBackend):
         declare_float(node, 'serial_reconnect_period', 1.0,
                       's between attempts to reopen a lost port', 0.1, 60.0)
         declare_int(node, 'serial_telemetry_rate', 50, 'Hz of board telemetry', 1, 200)
-        declare_float(node, 'serial_board_max_pressure', 15000.0,
+        declare_float(node, 'serial_board_max_pressure', 18000.0,
                       'Pa: the board vents on its own above it (set above max_pressure)',
                       500.0, 40000.0)
         declare_float(node, 'serial_pump_on_time_limit', 10.0,
