@@ -66,7 +66,7 @@ def test_arming_and_setpoints_reach_the_pins(board_kind, make_board, make_link):
     link.set_output(0.0, VENT)                                         # deflate
     wait_tlm(link, lambda t: t.valve == VENT and t.pressure_pa < 300)
     assert safe(board.wait_status(safe))
-    assert link.stats()['telemetry_hz'] > 40
+    assert link.stats()['telemetry_hz_board'] > 40  # none of the 50 Hz lost
 
 
 def test_watchdog_vents_when_the_host_is_killed(board_kind, make_board):

@@ -83,7 +83,7 @@ def test_inflate_hold_deflate_reach_the_valve_and_pressure_comes_back(ros, make_
     board.wait_status(pins(board, 0.0, 1))
     c.wait(lambda s: s.pressure < 300 and s.valve == VENT, 'the chamber vented')
     c.ros.wait_for(lambda: c.diagnostics, TIMEOUT_S, '/diagnostics')
-    assert c.stat('telemetry_hz') > 40 and c.stat('crc_errors') == 0
+    assert c.stat('telemetry_hz_board') > 40 and c.stat('crc_errors') == 0
 
 
 def test_controller_killed_the_board_vents(board_kind, ros, make_board):

@@ -139,6 +139,7 @@ class PumpLink:
         self._counts = dict.fromkeys(COUNTERS, 0)
         self._rtt, self._cmd_to_tlm = _Stat(), _Stat()
         self._tlm_times: deque[float] = deque(maxlen=400)
+        self._tlm_uptimes_ms: deque[int] = deque(maxlen=400)
         self._set_sent: dict[int, float] = {}
         self._last_fault_text = ''
         # I/O thread only
@@ -236,8 +237,15 @@ class PumpLink:
             out.update(self._rtt.summary('rtt'))
             out.update(self._cmd_to_tlm.summary('cmd_to_telemetry'))
             times = list(self._tlm_times)
+            uptimes_ms = list(self._tlm_uptimes_ms)
         if len(times) > 1 and times[-1] > times[0]:
             out['telemetry_hz'] = (len(times) - 1) / (times[-1] - times[0])
+        if len(uptimes_ms) > 1 and uptimes_ms[-1] > uptimes_ms[0]:
+            # Frames per second of the board's own clock: below the configured rate only if
+            # frames were lost. (A simulated board may run slower than the wall clock, which
+            # lowers telemetry_hz but not this.)
+            span_s = (uptimes_ms[-1] - uptimes_ms[0]) * 1e-3
+            out['telemetry_hz_board'] = (len(uptimes_ms) - 1) / span_s
         return out
 
     # ---- internals ------------------------------------------------------------------------
@@ -398,8 +406,11 @@ class PumpLink:
         if previous is not None and tlm.uptime_ms < previous.uptime_ms and self._phase != 'hello':
             self._board_reset('board uptime went backwards')
         with self._changed:
+            if previous is not None and tlm.uptime_ms < previous.uptime_ms:
+                self._tlm_uptimes_ms.clear()  # a new boot: its clock starts again
             self._telemetry, self._telemetry_s = tlm, now
             self._tlm_times.append(now)
+            self._tlm_uptimes_ms.append(tlm.uptime_ms)
             self._counts['telemetry'] += 1
             sent = self._set_sent.pop(tlm.last_seq, None)
             if sent is not None:
