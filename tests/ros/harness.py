@@ -28,28 +28,39 @@ DEFAULT_TIMEOUT_S = 30.0
 
 
 class _Spinner:
-    """One node spinning on its own single-threaded executor, on its own thread."""
+    """One node spinning on its own single-threaded executor, on its own thread.
+
+    The thread spins in short slices until told to stop, as ``run_node`` does, and the executor
+    is shut down only after the thread has left it: shutting an executor down from another
+    thread while it spins races in rclpy (a handler made after the shutdown triggers a guard
+    condition that is already gone).
+    """
+
+    SLICE_S = 0.05
 
     def __init__(self, node: Node, context: Context) -> None:
         self.node = node
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(node)
+        self._stop = threading.Event()
         self.thread = threading.Thread(target=self._spin, name=f'spin {node.get_name()}',
                                        daemon=True)
         self.thread.start()
 
     def _spin(self) -> None:
         try:
-            self.executor.spin()
+            while not self._stop.is_set():
+                self.executor.spin_once(timeout_sec=self.SLICE_S)
         except ExternalShutdownException:
             pass
 
     def stop(self) -> None:
         """Stop spinning and wait for the thread; the node is left to its owner to destroy."""
-        self.executor.shutdown(timeout_sec=5.0)
+        self._stop.set()
         self.thread.join(timeout=5.0)
         if self.thread.is_alive():
             raise RuntimeError(f'{self.node.get_name()}: executor thread did not stop in 5 s')
+        self.executor.shutdown(timeout_sec=0.0)
 
 
 class RosHarness:
