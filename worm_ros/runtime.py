@@ -1,6 +1,13 @@
-"""The one ``main()`` every node shares: init, build, spin, and a clean, fail-safe exit."""
+"""The one ``main()`` every node shares: init, build, spin, and a clean, fail-safe exit.
+
+Also what every process of the system does before it joins ROS: discovery is limited to this
+host unless the environment opens it (``limit_discovery``), and a node started by
+``worm_bringup`` stops on its own when bringup dies (``SUPERVISOR_PID_ENV``).
+"""
 from __future__ import annotations
 
+import ctypes
+import os
 import signal
 import sys
 import threading
@@ -15,21 +22,68 @@ from worm_ros.params import ParameterError
 
 
 SPIN_PERIOD_S = 0.1
+#: The signals that stop a node (and bringup): Ctrl-C, supervisors' stop, a closed terminal.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+#: Set by ``worm_bringup`` in its nodes' environment to its own pid: such a node stops when
+#: bringup is gone. A node started by hand has no such variable and runs until it is stopped.
+SUPERVISOR_PID_ENV = 'WORM_BRINGUP_PID'
+DISCOVERY_RANGE_ENV = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def limit_discovery() -> str:
+    """Keep DDS discovery on this host (``LOCALHOST``) unless the environment already chose a
+    range; return the range in force. Must run before ``rclpy.init``."""
+    return os.environ.setdefault(DISCOVERY_RANGE_ENV, 'LOCALHOST')
+
+
+def supervisor_pid() -> int | None:
+    """The pid of the ``worm_bringup`` that started this process, None if started by hand.
+
+    On Linux the kernel is also asked to send SIGTERM to this process when that parent dies
+    (``prctl(PR_SET_PDEATHSIG)``); the caller must compare ``os.getppid()`` with the returned
+    pid right after, since the parent may have died before the request was made. The signal
+    is tied to the parent *thread* that forked this process; bringup starts its nodes from its
+    main thread, whose end is the end of bringup.
+    """
+    value = os.environ.get(SUPERVISOR_PID_ENV)
+    if not value:
+        return None
+    try:
+        pid = int(value)
+    except ValueError:
+        raise SystemExit(f'{sys.argv[0]}: {SUPERVISOR_PID_ENV}={value!r} is not a process id')
+    if sys.platform.startswith('linux'):
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+            print(f'{sys.argv[0]}: prctl(PR_SET_PDEATHSIG) failed '
+                  f'({os.strerror(ctypes.get_errno())}); watching the parent pid only',
+                  file=sys.stderr)
+    return pid
 
 
 def run_node(make_node: Callable[..., Node], args: Sequence[str] | None = None) -> int:
-    """Create the node, spin it until SIGINT, SIGTERM or shutdown, then destroy it.
+    """Create the node, spin it until SIGINT, SIGTERM, SIGHUP, shutdown or (when started by
+    ``worm_bringup``) the death of bringup, then destroy it.
 
     A node whose parameters are refused exits with status 2 and a message naming the
     parameter. Nodes spin on one thread (rclpy's multi-threaded executor costs more than the
-    work of these nodes), so their callbacks never run concurrently. SIGINT and SIGTERM end
-    the spin within ``SPIN_PERIOD_S`` but leave the context valid, so ``destroy_node`` can still publish its last
-    command: the valve controller brings the pump to its safe state there, on every exit path.
+    work of these nodes), so their callbacks never run concurrently. A stop signal ends the
+    spin within ``SPIN_PERIOD_S`` but leaves the context valid, so ``destroy_node`` can still
+    publish its last command: the valve controller brings the pump to its safe state there, on
+    every exit path. A node whose bringup died gets SIGTERM from the kernel (parent-death
+    signal) and, should that be lost, sees its parent pid change within ``SPIN_PERIOD_S``.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
+    for signum in STOP_SIGNALS:
         signal.signal(signum, lambda *_: stop.set())
+    parent = supervisor_pid()
+    if parent is not None and os.getppid() != parent:
+        print(f'{sys.argv[0]}: worm_bringup (pid {parent}) is already gone, not starting',
+              file=sys.stderr)
+        return 1
+    limit_discovery()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         node = make_node()
@@ -37,6 +91,9 @@ def run_node(make_node: Callable[..., Node], args: Sequence[str] | None = None) 
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+            if parent is not None and os.getppid() != parent:
+                node.get_logger().warning(f'worm_bringup (pid {parent}) is gone: stopping')
+                break
     except ParameterError as error:
         print(f'{sys.argv[0]}: bad parameter: {error}', file=sys.stderr)
         return 2
