@@ -7,6 +7,7 @@ worm_sim_node:
     step_period: 0.005          # s of sim time per published state
     real_time_factor: 1.0       # sim s per wall s
     publish_clock: false        # true: the twin is the /clock source (sim time)
+    actuator_timeout: 0.5       # s (steady): no /worm/actuator for longer stops the pump, vents
 
 worm_valve_controller:
   ros__parameters:

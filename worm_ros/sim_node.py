@@ -5,8 +5,16 @@ Subscribes ``/worm/actuator`` (worm_msgs/ActuatorCommand) and publishes ``/worm/
 ``publish_clock`` is true. It steps on its own steady clock: one step of ``step_period`` sim
 seconds every ``step_period / real_time_factor`` wall seconds. With real hardware it runs as a
 shadow twin, fed by the same actuator commands as the pump.
+
+It fails safe like the pump-driver board: with no valid ``/worm/actuator`` message for
+``actuator_timeout`` seconds of steady clock (and before the first), the simulated pump stops
+and the valve vents, and ``WormState.actuator_timeout`` is true. It measures the real-time
+factor it reaches over each second of wall time and warns when that falls below
+``RTF_WARN_FRACTION`` of the request.
 """
 from __future__ import annotations
+
+import time
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -21,10 +29,14 @@ from worm_ros.config import scene_reference
 from worm_ros.params import (ParameterError, declare_bool, declare_choice, declare_float,
                              declare_string, declare_string_list)
 from worm_ros.qos import CONTROL_QOS, STATE_QOS
+from worm_ros.real_time import RealTimeFactorMeter
 from worm_ros.runtime import run_node
 
 TIERS = tuple(worm_sim.tiers.TIERS)
 VALVES = (ActuatorCommand.VALVE_CLOSED, ActuatorCommand.VALVE_VENT)
+#: A second of wall time below this fraction of the requested real-time factor is reported.
+RTF_WARN_FRACTION = 0.9
+WARN_THROTTLE_S = 5.0
 
 
 class WormSimNode(Node):
@@ -38,8 +50,11 @@ class WormSimNode(Node):
         tier = declare_choice(self, 'tier', 'L2', 'fidelity tier of the twin', TIERS)
         self._step_s = declare_float(self, 'step_period', 0.005,
                                      's of sim time advanced per tick and published', 1e-4, 0.1)
-        real_time_factor = declare_float(self, 'real_time_factor', 1.0,
-                                         '1: sim seconds per wall second', 0.01, 1000.0)
+        self._real_time_factor = declare_float(self, 'real_time_factor', 1.0,
+                                               '1: sim seconds per wall second', 0.01, 1000.0)
+        self._actuator_timeout_s = declare_float(
+            self, 'actuator_timeout', 0.5,
+            's (steady clock): no /worm/actuator for longer stops the pump and vents', 0.01, 60.0)
         publish_clock = declare_bool(self, 'publish_clock', False,
                                      'publish /clock from the twin (sim time)')
         try:
@@ -53,15 +68,18 @@ class WormSimNode(Node):
             raise ParameterError(f'scene: {error}') from None
         self._duty = 0.0
         self._valve = ActuatorCommand.VALVE_VENT
+        self._actuator_stamp_s: float | None = None  # steady clock of the last valid command
+        self._rtf_meter = RealTimeFactorMeter(window_s=1.0)
 
         self._state_pub = self.create_publisher(WormState, '/worm/state', STATE_QOS)
         self._clock_pub = self.create_publisher(ClockMsg, '/clock', 10) if publish_clock else None
         self.create_subscription(ActuatorCommand, '/worm/actuator', self._on_actuator,
                                  CONTROL_QOS)
-        self.create_timer(self._step_s / real_time_factor, self._tick,
+        self.create_timer(self._step_s / self._real_time_factor, self._tick,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'scene {scene_name}, tier {tier}, step {self._step_s:g} s, '
-                               f'real-time factor {real_time_factor:g}')
+                               f'real-time factor {self._real_time_factor:g}, actuator_timeout '
+                               f'{self._actuator_timeout_s:g} s')
 
     def _on_actuator(self, msg: ActuatorCommand) -> None:
         if not 0.0 <= msg.pump_duty <= 1.0 or msg.valve not in VALVES:
@@ -70,10 +88,37 @@ class WormSimNode(Node):
                 '(duty must be in [0, 1], valve 0 or 1)', throttle_duration_sec=1.0)
             return
         self._duty, self._valve = float(msg.pump_duty), int(msg.valve)
+        self._actuator_stamp_s = time.monotonic()
+
+    def _actuator_timed_out(self, now_s: float) -> bool:
+        """Whether the watchdog holds the pump off: no valid command yet, or none lately."""
+        if self._actuator_stamp_s is None:
+            return True
+        silent_s = now_s - self._actuator_stamp_s
+        if silent_s <= self._actuator_timeout_s:
+            return False
+        self.get_logger().warning(
+            f'no /worm/actuator for {silent_s:.2f} s (actuator_timeout '
+            f'{self._actuator_timeout_s:g} s): pump stopped, valve venting',
+            throttle_duration_sec=WARN_THROTTLE_S)
+        return True
+
+    def _check_real_time_factor(self, now_s: float, sim_s: float) -> None:
+        achieved = self._rtf_meter.sample(now_s, sim_s)
+        if achieved is not None and achieved < RTF_WARN_FRACTION * self._real_time_factor:
+            self.get_logger().warning(
+                f'real-time factor {achieved:.2f} reached over the last '
+                f'{self._rtf_meter.window_s:g} s, {self._real_time_factor:g} requested',
+                throttle_duration_sec=WARN_THROTTLE_S)
 
     def _tick(self) -> None:
+        now_s = time.monotonic()
+        timed_out = self._actuator_timed_out(now_s)
         if self._twin.state.stable:
-            self._twin.step(self._step_s, self._duty, self._valve)
+            duty, valve = (0.0, ActuatorCommand.VALVE_VENT) if timed_out else (self._duty,
+                                                                              self._valve)
+            self._twin.step(self._step_s, duty, valve)
+            self._check_real_time_factor(now_s, self._twin.state.time_s)
         state = self._twin.state
         if self._clock_pub is not None:
             stamp = Time(nanoseconds=round(state.time_s * 1e9)).to_msg()
@@ -90,7 +135,7 @@ class WormSimNode(Node):
             else WormState.ANCHOR_RELEASED,
             front_slipping=state.front_slipping, rear_slipping=state.rear_slipping,
             tier=self._twin.tier_name, stable=state.stable, unstable_reason=state.unstable_reason,
-            warnings=list(state.warnings))
+            actuator_timeout=timed_out, warnings=list(state.warnings))
         msg.header.stamp = stamp
         msg.header.frame_id = 'world'
         self._state_pub.publish(msg)

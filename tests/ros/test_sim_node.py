@@ -1,0 +1,109 @@
+"""The twin as a node: its own actuator watchdog, and the real-time factor it reaches."""
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from rcl_interfaces.msg import Log
+from rclpy.parameter import Parameter
+from worm_msgs.msg import ActuatorCommand, WormState
+
+from worm_ros.qos import STATE_QOS
+from worm_ros.real_time import RealTimeFactorMeter
+from worm_ros.sim_node import RTF_WARN_FRACTION, WormSimNode
+
+pytestmark = pytest.mark.ros
+ACTUATOR_TIMEOUT_S = 0.5  # the default, as on the board
+FEED_PERIOD_S = 0.02
+
+
+def test_twin_stops_the_pump_and_vents_when_the_actuator_commands_stop(ros):
+    states = ros.record(WormState, '/worm/state')
+    twin = ros.add(WormSimNode)
+    assert twin.get_parameter('actuator_timeout').value == ACTUATOR_TIMEOUT_S
+    publisher = ros.probe.create_publisher(ActuatorCommand, '/worm/actuator', STATE_QOS)
+    sent = []  # system time of every command sent (the twin stamps its states in system time)
+
+    def feed() -> None:
+        publisher.publish(ActuatorCommand(pump_duty=1.0, valve=ActuatorCommand.VALVE_CLOSED))
+        sent.append(time.time())
+
+    ros.wait_for(lambda: states, what='the first /worm/state')
+    assert states[0].actuator_timeout, 'before any command the twin must hold the pump off'
+    feeder = ros.probe.create_timer(FEED_PERIOD_S, feed)
+    ros.wait_for(lambda: not states[-1].actuator_timeout and states[-1].pressure > 1000.0,
+                 what='the fed pump raising the pressure past 1 kPa')
+    feeder.cancel()
+    stopped_at = len(states)
+    last_sent_s = sent[-1]
+    ros.wait_for(lambda: any(s.actuator_timeout for s in states[stopped_at:]),
+                 what='the twin watchdog tripping')
+    tripped_at = next(i for i in range(stopped_at, len(states)) if states[i].actuator_timeout)
+    stamp = states[tripped_at].header.stamp
+    silent_s = stamp.sec + stamp.nanosec * 1e-9 - last_sent_s
+    # It heard the last command after it was sent, so it cannot trip sooner than this; the
+    # upper bound allows for delivery and a tick on a loaded machine.
+    assert ACTUATOR_TIMEOUT_S < silent_s < ACTUATOR_TIMEOUT_S + 0.5, silent_s
+    peak_pa = states[tripped_at - 1].pressure
+    ros.wait_for(lambda: states[-1].pressure < 0.5 * peak_pa,
+                 what='the vent halving the pressure')
+    after_trip = states[tripped_at:]
+    assert all(s.actuator_timeout for s in after_trip)
+    # Pump off: from the trip on the pressure never again exceeds its value when it tripped.
+    assert max(s.pressure for s in after_trip) <= peak_pa * (1 + 1e-6)
+
+    resumed_at = len(states)
+    feeder.reset()
+    ros.wait_for(lambda: any(not s.actuator_timeout for s in states[resumed_at:]),
+                 what='actuator_timeout clearing once commands resume')
+    feeder.cancel()
+
+
+def test_twin_warns_when_it_falls_short_of_the_requested_real_time_factor(ros):
+    """A factor no machine reaches (one 5 ms step every 50 us of wall time): the warning names
+    the request and an achieved factor that agrees with the twin's /clock as the probe sees it."""
+    requested = 100.0
+    logs = ros.record(Log, '/rosout')
+    clock_samples = []  # (probe's steady clock s, twin's sim time s)
+    ros.probe.create_subscription(
+        WormState, '/worm/state',
+        lambda s: clock_samples.append((time.monotonic(),
+                                        s.header.stamp.sec + s.header.stamp.nanosec * 1e-9)),
+        STATE_QOS)
+    twin = subprocess.Popen([sys.executable, '-m', 'worm_ros.sim_node', '--ros-args',
+                             '-p', f'real_time_factor:={requested}', '-p', 'publish_clock:=true'],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        def warning():
+            return next((m for m in logs if m.name == 'worm_sim_node' and m.level == Log.WARN
+                         and 'real-time factor' in m.msg), None)
+        ros.wait_for(lambda: warning() is not None, what='the real-time factor warning')
+        message = warning().msg
+        assert f'{requested:g} requested' in message, message
+        achieved = float(re.search(r'real-time factor ([0-9.]+) reached', message).group(1))
+        assert achieved < RTF_WARN_FRACTION * requested
+        (wall0, sim0), (wall1, sim1) = clock_samples[0], clock_samples[-1]
+        seen = (sim1 - sim0) / (wall1 - wall0)
+        assert 0.5 * seen < achieved < 2.0 * seen, (achieved, seen)
+    finally:
+        twin.send_signal(signal.SIGTERM)
+        twin.wait(timeout=10.0)
+    assert twin.returncode == 0
+
+
+def test_real_time_factor_meter_reports_each_window_and_the_whole_run():
+    meter = RealTimeFactorMeter(window_s=1.0)
+    # 0.5 sim s per wall s for 1 s, then 2 sim s per wall s for 1 s, sampled every 0.1 s.
+    windows = []
+    for tick in range(21):
+        wall = 0.1 * tick
+        sim = 0.5 * min(wall, 1.0) + 2.0 * max(wall - 1.0, 0.0)
+        factor = meter.sample(wall, sim)
+        if factor is not None:
+            windows.append(factor)
+    assert windows == pytest.approx([0.5, 2.0])
+    assert meter.achieved == pytest.approx((0.5 + 2.0) / 2.0)
+    with pytest.raises(ValueError, match='window_s'):
+        RealTimeFactorMeter(window_s=0.0)
