@@ -3,12 +3,30 @@ crawl N cycles through the ``/worm/crawl`` action, print a per-cycle table, stop
 
 Each node runs as its own process (as a launch file would start them), all on sim time from the
 twin's ``/clock``. The run folder ``runs/<run>/`` receives the bag (``bag/``) and
-``summary.json``. With ``--cycles 0`` the system keeps serving the action until SIGINT.
+``summary.json``. With ``--cycles 0`` the system keeps serving the action until stopped.
+
+Stopping: SIGINT (Ctrl-C, also when the shell started bringup with SIGINT ignored), SIGTERM and
+SIGHUP stop every node in a fixed order: the valve controller first (it vents on exit), then the
+gait manager and the twin, then the recorder (so the bag is closed last and holds the vent),
+each given ``STAGE_GRACE_S`` before it is killed; then ``summary.json`` is written with
+``"interrupted": true`` and the signal as ``"reason"``. A second signal cuts the remaining
+graces to ``ESCALATED_GRACE_S``, a third to none; the summary is written in every case. The
+nodes run in sessions of their own, so a terminal's Ctrl-C reaches bringup alone and the order
+holds. Should bringup itself be killed (SIGKILL), every node stops on its own within
+``worm_ros.runtime.SPIN_PERIOD_S`` (parent-death signal, parent-pid watch), the controller
+venting. A bag whose recorder had to be killed is repaired (``worm_ros.bag_repair``) before the
+summary is written, and so is any damaged bag of an earlier run in the runs folder at start-up.
+
+Exit status: 0 for a completed crawl, and for a serving bringup (``--cycles 0``) stopped by a
+signal; 128 + the signal number for a crawl a signal cut short; 1 when a node died or the goal
+failed. Discovery stays on this host unless ``--discovery-range subnet`` (or the environment's
+``ROS_AUTOMATIC_DISCOVERY_RANGE``) opens it.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -22,16 +40,30 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
+from rosbags.rosbag2.errors import ReaderError
 from worm_msgs.action import Crawl
 from worm_msgs.msg import CycleReport
 
 from worm_sim.tiers import TIERS
 from worm_ros.backends import BACKEND_NAMES
-from worm_ros.bag import STORAGE_PLUGINS, WORM_TOPICS
+from worm_ros.bag import STORAGE_PLUGINS, WORM_TOPICS, BagInUseError
+from worm_ros.bag_repair import BagRepairError, repair, repair_runs
 from worm_ros.config import default_params_file
 from worm_ros.qos import REPORT_QOS
+from worm_ros.real_time import RealTimeFactorMeter
+from worm_ros.runtime import (DISCOVERY_RANGE_ENV, STOP_SIGNALS, SUPERVISOR_PID_ENV,
+                              limit_discovery)
 
-STOP_TIMEOUT_S = 5.0
+#: Node groups in the order they are stopped: vent first, close the bag last.
+STOP_STAGES = (('worm_valve_controller',), ('worm_gait_manager', 'worm_sim_node'),
+               ('worm_recorder',))
+#: s each stage may take to exit after SIGINT before it is killed; the three stages and
+#: bringup's own reaction (< 0.2 s) stay within the 5 s a stop may take.
+STAGE_GRACE_S = 1.5
+#: s left to each remaining stage after a second stop signal; a third kills at once.
+ESCALATED_GRACE_S = 0.5
+SPIN_PERIOD_S = 0.1
+DISCOVERY_RANGES = ('localhost', 'subnet')
 TABLE_HEADER = (f'{"cycle":>5}  {"elongation mm":>13}  {"displacement mm":>15}  '
                 f'{"peak pressure kPa":>17}  {"duration s":>10}')
 
@@ -59,10 +91,18 @@ class CycleRow:
                 f'{self.peak_pressure_kpa:>17.3f}  {self.duration_s:>10.3f}')
 
 
+def emit(text: str, stream=None) -> None:
+    """Print a line, ignoring a terminal that is gone (after SIGHUP writes fail with EIO)."""
+    try:
+        print(text, file=stream or sys.stdout, flush=True)
+    except OSError:
+        pass
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog='worm_bringup', description=__doc__.split('\n\n')[0])
     parser.add_argument('--cycles', type=int, required=True,
-                        help='cycles to crawl; 0 = serve the action until SIGINT')
+                        help='cycles to crawl; 0 = serve the action until stopped')
     parser.add_argument('--pressure-kpa', type=float, default=3.0,
                         help='inflation target, kPa gauge (default 3)')
     parser.add_argument('--real-time-factor', type=float, default=1.0,
@@ -75,6 +115,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument('--storage', default='mcap', choices=tuple(STORAGE_PLUGINS))
     parser.add_argument('--runs-dir', type=Path, default=Path('runs'))
     parser.add_argument('--run-name', default=None, help='default: UTC time')
+    parser.add_argument('--discovery-range', default=None, choices=DISCOVERY_RANGES,
+                        help='where bringup and its nodes discover ROS peers: localhost (this '
+                             'host only) or subnet (the network); default: '
+                             f'{DISCOVERY_RANGE_ENV} of the environment, else localhost')
     parser.add_argument('--node-arg', action='append', default=[], metavar='NODE:NAME:=VALUE',
                         help='extra parameter for one node, e.g. worm_valve_controller:'
                              'serial_port:=/dev/ttyACM0 (repeatable)')
@@ -88,8 +132,54 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return args
 
 
+def apply_discovery_range(choice: str | None) -> str:
+    """Set the discovery range of bringup and of the nodes it starts; return it."""
+    if choice is not None:
+        os.environ[DISCOVERY_RANGE_ENV] = choice.upper()
+    return limit_discovery()
+
+
+class StopRequest:
+    """The stop signals bringup received, in order. The handlers only record them: the
+    stop itself runs in the main flow, so a signal can never interrupt it half-way."""
+
+    def __init__(self) -> None:
+        self.signals: list[str] = []
+
+    def install(self) -> None:
+        """Handle every stop signal explicitly, also one inherited as ignored (a background
+        job of a non-interactive shell starts with SIGINT ignored)."""
+        for signum in STOP_SIGNALS:
+            signal.signal(signum, self._on_signal)
+
+    def _on_signal(self, signum: int, _frame) -> None:
+        self.signals.append(signal.Signals(signum).name)
+
+    @property
+    def requested(self) -> bool:
+        return bool(self.signals)
+
+    @property
+    def reason(self) -> str | None:
+        """The first stop signal's name, None if none came."""
+        return self.signals[0] if self.signals else None
+
+    def grace_s(self) -> float:
+        """What a stage that has not exited yet is given after SIGINT, given the signals so far."""
+        return {0: STAGE_GRACE_S, 1: STAGE_GRACE_S, 2: ESCALATED_GRACE_S}.get(len(self.signals),
+                                                                               0.0)
+
+
+class Interrupted(Exception):
+    """A stop signal arrived while bringup was waiting on the system."""
+
+
 class NodeProcesses:
-    """The four node processes, started together and stopped with SIGINT (then harder)."""
+    """The four node processes, started together and stopped stage by stage (``STOP_STAGES``).
+
+    Each runs in a session of its own, so a terminal's Ctrl-C or hang-up reaches bringup only,
+    and carries bringup's pid in ``SUPERVISOR_PID_ENV``, so it stops when bringup dies.
+    """
 
     MODULES = {
         'worm_sim_node': 'worm_ros.sim_node',
@@ -100,12 +190,14 @@ class NodeProcesses:
 
     def __init__(self, params_file: Path, overrides: dict[str, list[str]]) -> None:
         self.processes: dict[str, subprocess.Popen] = {}
+        self.killed: list[str] = []
+        env = {**os.environ, SUPERVISOR_PID_ENV: str(os.getpid())}
         for name, module in self.MODULES.items():
             command = [sys.executable, '-m', module, '--ros-args', '--params-file',
                        str(params_file)]
             for item in overrides.get(name, []):
                 command += ['-p', item]
-            self.processes[name] = subprocess.Popen(command)
+            self.processes[name] = subprocess.Popen(command, env=env, start_new_session=True)
 
     def first_exited(self) -> tuple[str, int] | None:
         for name, process in self.processes.items():
@@ -113,23 +205,30 @@ class NodeProcesses:
                 return name, process.returncode
         return None
 
-    def stop(self) -> dict[str, int]:
-        """SIGINT every node, wait, escalate to SIGTERM and SIGKILL; return the exit codes."""
-        for process in self.processes.values():
-            if process.poll() is None:
-                process.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + STOP_TIMEOUT_S
-        for name, process in self.processes.items():
-            try:
-                process.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                print(f'worm_bringup: {name} ignored SIGINT, terminating', file=sys.stderr)
-                process.terminate()
+    def stop(self, request: StopRequest) -> dict[str, int]:
+        """Stop the stages in order: SIGINT, then SIGKILL whatever outlives its grace (which
+        further signals shorten); return every node's exit code."""
+        for stage in STOP_STAGES:
+            started = time.monotonic()
+            running = [self.processes[name] for name in stage]
+            for process in running:
+                if process.poll() is None:
+                    process.send_signal(signal.SIGINT)
+            while True:
+                running = [p for p in running if p.poll() is None]
+                if not running or time.monotonic() - started >= request.grace_s():
+                    break
                 try:
-                    process.wait(timeout=STOP_TIMEOUT_S)
+                    running[0].wait(timeout=0.02)
                 except subprocess.TimeoutExpired:
+                    pass
+            for name in stage:
+                process = self.processes[name]
+                if process.poll() is None:
+                    emit(f'worm_bringup: {name} did not stop in time, killing it', sys.stderr)
                     process.kill()
                     process.wait()
+                    self.killed.append(name)
         return {name: process.returncode for name, process in self.processes.items()}
 
 
@@ -151,6 +250,19 @@ def node_overrides(args: argparse.Namespace, bag_path: Path) -> dict[str, list[s
     return overrides
 
 
+class ClockMeter(RealTimeFactorMeter):
+    """The real-time factor ``/clock`` reaches, as seen by bringup's node (on sim time)."""
+
+    def __init__(self, node: Node) -> None:
+        super().__init__()
+        self._clock = node.get_clock()
+
+    def sample_now(self) -> None:
+        sim_ns = self._clock.now().nanoseconds
+        if sim_ns:  # 0 until the first /clock arrives
+            self.sample(time.monotonic(), sim_ns * 1e-9)
+
+
 class CrawlClient:
     """Sends one Crawl goal and collects the cycle reports while it runs."""
 
@@ -169,14 +281,19 @@ class CrawlClient:
     def _on_cycle(self, msg: CycleReport) -> None:
         row = CycleRow.from_report(msg)
         self.rows.append(row)
-        print(row.line(), flush=True)
+        emit(row.line())
 
-    def run(self, executor, cycles: int, pressure_pa: float, processes: NodeProcesses):
-        """Return the action result; raises RuntimeError if a node dies or the goal fails."""
-        def spin_until(done, what: str, timeout_s: float) -> None:
+    def run(self, executor, cycles: int, pressure_pa: float, processes: NodeProcesses,
+            request: StopRequest, meter: ClockMeter):
+        """Return the action result; raises RuntimeError if a node dies or the goal fails,
+        Interrupted on a stop signal. ``meter`` is sampled while the goal runs."""
+        def spin_until(done, what: str, timeout_s: float, each=lambda: None) -> None:
             deadline = time.monotonic() + timeout_s
             while not done():
-                executor.spin_once(timeout_sec=0.1)
+                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+                each()
+                if request.requested:
+                    raise Interrupted(what)
                 exited = processes.first_exited()
                 if exited:
                     raise RuntimeError(f'{exited[0]} exited with status {exited[1]} {what}')
@@ -190,9 +307,10 @@ class CrawlClient:
         goal = sent.result()
         if not goal.accepted:
             raise RuntimeError('the gait manager rejected the goal (see its log)')
-        print(TABLE_HEADER, flush=True)
+        emit(TABLE_HEADER)
+        meter.sample_now()
         finished = goal.get_result_async()
-        spin_until(finished.done, 'during the crawl', float('inf'))
+        spin_until(finished.done, 'during the crawl', float('inf'), meter.sample_now)
         result = finished.result().result
         # The last cycle report and the result travel on different topics, in either order.
         spin_until(lambda: len(self.rows) >= result.cycles_completed,
@@ -200,15 +318,30 @@ class CrawlClient:
         return result
 
 
+def repair_bag(bag: Path) -> str:
+    """Finish the bag of a recorder that had to be killed; return what was done."""
+    try:
+        return str(repair(bag))
+    except (BagRepairError, BagInUseError, OSError, ReaderError) as error:
+        return f'{bag}: not repaired: {error}'
+
+
 def main(argv: list[str] | None = None) -> int:
+    request = StopRequest()
+    request.install()
     args = parse_args(argv)
     run_name = args.run_name or time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())
     run_dir = args.runs_dir / run_name
     if run_dir.exists():
         raise SystemExit(f'worm_bringup: run folder {run_dir} already exists')
+    overrides = node_overrides(args, run_dir / 'bag')
+    for report in repair_runs(args.runs_dir) if args.runs_dir.is_dir() else []:
+        if report.repaired or report.problem:
+            emit(f'worm_bringup: earlier run: {report}', sys.stderr)
     run_dir.mkdir(parents=True)
     params_file = args.params_file or default_params_file()
-    processes = NodeProcesses(params_file, node_overrides(args, run_dir / 'bag'))
+    apply_discovery_range(args.discovery_range)
+    processes = NodeProcesses(params_file, overrides)
 
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)  # argv is ours, not rcl's
     node = Node('worm_bringup', parameter_overrides=[Parameter('use_sim_time', value=True)])
@@ -216,50 +349,71 @@ def main(argv: list[str] | None = None) -> int:
     executor.add_node(node)
     status = 0
     result = None
+    reason = 'completed'
     client = CrawlClient(node)
+    meter = ClockMeter(node)
     started = time.monotonic()
     try:
         if args.cycles == 0:
-            print('worm_bringup: serving /worm/crawl; Ctrl-C stops every node', flush=True)
-            while processes.first_exited() is None:
-                executor.spin_once(timeout_sec=0.2)
-            name, code = processes.first_exited()
-            print(f'worm_bringup: {name} exited with status {code}', file=sys.stderr)
-            status = 1
-        else:
-            result = client.run(executor, args.cycles, args.pressure_kpa * 1e3, processes)
-            if not result.success:
-                print(f'worm_bringup: crawl failed: {result.message}', file=sys.stderr)
+            emit('worm_bringup: serving /worm/crawl; Ctrl-C stops every node')
+            while not request.requested and processes.first_exited() is None:
+                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+                meter.sample_now()
+            if not request.requested:
+                name, code = processes.first_exited()
+                reason = f'{name} exited with status {code}'
                 status = 1
-    except KeyboardInterrupt:
-        print('worm_bringup: interrupted, stopping the nodes', file=sys.stderr)
+        else:
+            result = client.run(executor, args.cycles, args.pressure_kpa * 1e3, processes,
+                                request, meter)
+            if not result.success:
+                reason = f'crawl failed: {result.message}'
+                status = 1
+    except Interrupted:
+        pass
     except RuntimeError as error:
-        print(f'worm_bringup: {error}', file=sys.stderr)
+        reason = str(error)
         status = 1
     finally:
+        meter.sample_now()
+        if request.requested:
+            emit(f'worm_bringup: {request.reason}: stopping the nodes', sys.stderr)
+        exit_codes = processes.stop(request)
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-        exit_codes = processes.stop()
+    if request.requested:
+        reason = request.reason
+        status = 0 if args.cycles == 0 else 128 + signal.Signals[request.reason].value
+    elif status:
+        emit(f'worm_bringup: {reason}', sys.stderr)
+    bag_repair = repair_bag(run_dir / 'bag') if 'worm_recorder' in processes.killed else None
     wall_s = time.monotonic() - started
     summary = {
         'run': run_name,
         'settings': {'cycles': args.cycles, 'pressure_kpa': args.pressure_kpa,
                      'real_time_factor': args.real_time_factor, 'scene': args.scene,
                      'tier': args.tier, 'backend': args.backend, 'storage': args.storage,
-                     'params_file': str(params_file)},
+                     'params_file': str(params_file),
+                     'discovery_range': os.environ[DISCOVERY_RANGE_ENV]},
+        'achieved_real_time_factor': meter.achieved,
+        'interrupted': request.requested,
+        'reason': reason,
+        'signals': request.signals,
         'cycles': [asdict(row) for row in client.rows],
         'result': None if result is None else {
             'success': result.success, 'cycles_completed': result.cycles_completed,
             'distance_mm': result.distance * 1e3, 'message': result.message},
         'wall_time_s': wall_s,
         'bag': 'bag',
+        'bag_repair': bag_repair,
         'node_exit_codes': exit_codes,
+        'nodes_killed': processes.killed,
     }
     (run_dir / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
     if result is not None:
-        print(f'total: {result.cycles_completed} cycle(s), {result.distance * 1e3:.3f} mm in '
-              f'{wall_s:.1f} s wall; bag and summary in {run_dir}')
+        emit(f'total: {result.cycles_completed} cycle(s), {result.distance * 1e3:.3f} mm in '
+             f'{wall_s:.1f} s wall; bag and summary in {run_dir}')
     return status
 
 

@@ -1,17 +1,24 @@
 """The system as its users start it: worm_bringup and four node processes on their own domain."""
 import json
+import os
 import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 from rosbags.highlevel import AnyReader
 from worm_msgs.action import Crawl
-from worm_msgs.msg import GaitStatus, PumpStatus, ValveCommand
+from worm_msgs.msg import ActuatorCommand, GaitStatus, PumpStatus, ValveCommand
 
+from tests.children import alive, command_line, live_descendants, wait_gone
 from tests.ros.crawl_checks import assert_anchoring_and_progress, assert_phase_sequence
+from worm_ros.bringup import NodeProcesses, apply_discovery_range
+from worm_ros.qos import RECORD_QOS
+from worm_ros.runtime import DISCOVERY_RANGE_ENV, SUPERVISOR_PID_ENV
 
 pytestmark = pytest.mark.ros
 CYCLES = 3
@@ -83,3 +90,108 @@ def test_serving_bringup_gives_feedback_cancels_and_stops_on_sigint(ros, tmp_pat
     assert serving.returncode == 0, err[-3000:]
     summary = json.loads((tmp_path / 'run' / 'summary.json').read_text())
     assert all(code == 0 for code in summary['node_exit_codes'].values()), summary
+
+
+#: How bringup is stopped: the signals sent, and whether it may still write its summary.
+STOPS = {
+    'SIGINT': [signal.SIGINT],
+    'SIGTERM': [signal.SIGTERM],
+    'SIGHUP': [signal.SIGHUP],
+    'double SIGINT': [signal.SIGINT, signal.SIGINT],
+    'SIGINT inherited as ignored': [signal.SIGINT],
+    'SIGKILL': [signal.SIGKILL],
+}
+STOP_DEADLINE_S = 5.0  # every node gone after a stop signal to bringup
+ORPHAN_DEADLINE_S = 2.0  # every node gone after bringup was killed
+
+
+def is_vent(msg: ActuatorCommand) -> bool:
+    return msg.pump_duty == 0.0 and msg.valve == ActuatorCommand.VALVE_VENT
+
+
+def node_processes(bringup_pid: int) -> dict[str, int]:
+    """Node name -> pid of bringup's children, from /proc."""
+    found = {}
+    for pid in live_descendants(bringup_pid):
+        name = next((n for n, module in NodeProcesses.MODULES.items()
+                     if f'-m {module} ' in command_line(pid)), None)
+        if name:
+            found[name] = pid
+    return found
+
+
+def environment(pid: int) -> dict[str, str]:
+    raw = Path(f'/proc/{pid}/environ').read_bytes()
+    return dict(item.split('=', 1) for item in raw.decode().split('\0') if '=' in item)
+
+
+@pytest.mark.parametrize('stop', list(STOPS))
+def test_every_stop_of_bringup_vents_and_leaves_no_node(ros, tmp_path, monkeypatch, stop):
+    """Stopped mid-inflation, bringup vents first and takes every node with it, in time; a
+    killed bringup's nodes stop on their own. Prints the seconds from the signal to the vent
+    and to the last node gone (``pytest -rP`` shows them)."""
+    monkeypatch.delenv(DISCOVERY_RANGE_ENV)  # bringup must limit discovery by itself
+    actuator = []  # (probe's steady clock s, message)
+    ros.probe.create_subscription(ActuatorCommand, '/worm/actuator',
+                                  lambda msg: actuator.append((time.monotonic(), msg)),
+                                  RECORD_QOS)
+    command = bringup(tmp_path, '--cycles', '1000', '--real-time-factor', '4')
+    if stop == 'SIGINT inherited as ignored':  # as a background job of a script starts it
+        command = ['sh', '-c', 'trap "" INT; exec "$0" "$@"', *command]
+    signals = STOPS[stop]
+    with open(tmp_path / 'bringup.log', 'w') as log:
+        process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+    nodes = {}
+    try:
+        ros.wait_for(lambda: actuator and actuator[-1][1].pump_duty > 0.0, 60.0,
+                     'the pump inflating during the crawl')
+        nodes = node_processes(process.pid)
+        assert set(nodes) == set(NodeProcesses.MODULES), nodes
+        for pid in nodes.values():
+            env = environment(pid)
+            assert env[SUPERVISOR_PID_ENV] == str(process.pid)
+            assert env[DISCOVERY_RANGE_ENV] == 'LOCALHOST'
+        stopped_s = time.monotonic()
+        process.send_signal(signals[0])
+        if len(signals) > 1:  # the second Ctrl-C comes while the first stop is under way
+            assert not wait_gone({nodes['worm_valve_controller']}, STOP_DEADLINE_S)
+            process.send_signal(signals[1])
+        deadline_s = ORPHAN_DEADLINE_S if signals[0] == signal.SIGKILL else STOP_DEADLINE_S
+        left = wait_gone(set(nodes.values()), deadline_s)
+        gone_s = time.monotonic() - stopped_s
+        assert not left, f'still running {deadline_s} s after {stop}: ' + ', '.join(
+            name for name, pid in nodes.items() if pid in left)
+        process.wait(timeout=STOP_DEADLINE_S)
+    finally:
+        for pid in alive(set(nodes.values()) | {process.pid}):
+            os.kill(pid, signal.SIGKILL)
+        process.wait()
+
+    assert actuator and is_vent(actuator[-1][1]), \
+        f'last /worm/actuator after {stop}: {actuator[-1][1] if actuator else None}'
+    last_on = max(i for i, (_, msg) in enumerate(actuator) if not is_vent(msg))
+    vent_s = actuator[last_on + 1][0] - stopped_s
+    print(f'{stop}: vent {vent_s:.3f} s, every node gone {gone_s:.3f} s after the signal')
+
+    summary_path = tmp_path / 'run' / 'summary.json'
+    if signals[0] == signal.SIGKILL:
+        assert process.returncode == -signal.SIGKILL and not summary_path.exists()
+    else:
+        assert process.returncode == 128 + signals[0], (tmp_path / 'bringup.log').read_text()
+        summary = json.loads(summary_path.read_text())
+        assert summary['interrupted'] is True
+        assert summary['reason'] == signals[0].name
+        assert summary['signals'] == [s.name for s in signals]
+        assert summary['achieved_real_time_factor'] > 0.0
+    bag = read_bag(tmp_path / 'run' / 'bag')
+    if signals[0] != signal.SIGKILL:  # stopped in order: the bag closed after the vent
+        assert is_vent(bag['/worm/actuator'][-1])
+
+
+def test_discovery_stays_on_this_host_unless_opened(monkeypatch):
+    monkeypatch.delenv(DISCOVERY_RANGE_ENV)
+    assert apply_discovery_range(None) == 'LOCALHOST'
+    monkeypatch.setenv(DISCOVERY_RANGE_ENV, 'SUBNET')
+    assert apply_discovery_range(None) == 'SUBNET'  # the environment's choice is kept
+    monkeypatch.delenv(DISCOVERY_RANGE_ENV)
+    assert apply_discovery_range('subnet') == os.environ[DISCOVERY_RANGE_ENV] == 'SUBNET'
