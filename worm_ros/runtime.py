@@ -12,6 +12,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable, Sequence
+from typing import NoReturn
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -62,9 +63,26 @@ def supervisor_pid() -> int | None:
     return pid
 
 
-def run_node(make_node: Callable[..., Node], args: Sequence[str] | None = None) -> int:
-    """Create the node, spin it until SIGINT, SIGTERM, SIGHUP, shutdown or (when started by
-    ``worm_bringup``) the death of bringup, then destroy it.
+def end_process(status: int) -> NoReturn:
+    """End the process now, its output flushed, without the interpreter's teardown.
+
+    Once a node is destroyed and rclpy shut down nothing is left to do, but the teardown
+    (module finalisers of numpy, scipy and Fast DDS) takes 0.2 to 0.8 s on a loaded two-core
+    machine, per process; bringup stops its nodes one stage after another within 5 s.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed terminal, a closed stream
+            pass
+    ctypes.CDLL(None).fflush(None)  # C stdio buffers (rcutils logging) as well
+    os._exit(status)
+
+
+def run_node(make_node: Callable[..., Node], args: Sequence[str] | None = None) -> NoReturn:
+    """Run one node as the whole program: create it, spin it until SIGINT, SIGTERM, SIGHUP,
+    shutdown or (when started by ``worm_bringup``) the death of bringup, destroy it, and end
+    the process (``end_process``) with status 0, 1 if bringup was gone at the start, or 2.
 
     A node whose parameters are refused exits with status 2 and a message naming the
     parameter. Nodes spin on one thread (rclpy's multi-threaded executor costs more than the
@@ -74,6 +92,10 @@ def run_node(make_node: Callable[..., Node], args: Sequence[str] | None = None) 
     every exit path. A node whose bringup died gets SIGTERM from the kernel (parent-death
     signal) and, should that be lost, sees its parent pid change within ``SPIN_PERIOD_S``.
     """
+    end_process(_spin_node(make_node, args))
+
+
+def _spin_node(make_node: Callable[..., Node], args: Sequence[str] | None) -> int:
     stop = threading.Event()
     for signum in STOP_SIGNALS:
         signal.signal(signum, lambda *_: stop.set())
@@ -97,7 +119,7 @@ def run_node(make_node: Callable[..., Node], args: Sequence[str] | None = None) 
     except ParameterError as error:
         print(f'{sys.argv[0]}: bad parameter: {error}', file=sys.stderr)
         return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
         if node is not None:

@@ -19,6 +19,10 @@ ACTUATOR_TIMEOUT_S = 0.5  # the default, as on the board
 FEED_PERIOD_S = 0.02
 
 
+def seconds(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
 def test_twin_stops_the_pump_and_vents_when_the_actuator_commands_stop(ros):
     states = ros.record(WormState, '/worm/state')
     twin = ros.add(WormSimNode)
@@ -41,8 +45,7 @@ def test_twin_stops_the_pump_and_vents_when_the_actuator_commands_stop(ros):
     ros.wait_for(lambda: any(s.actuator_timeout for s in states[stopped_at:]),
                  what='the twin watchdog tripping')
     tripped_at = next(i for i in range(stopped_at, len(states)) if states[i].actuator_timeout)
-    stamp = states[tripped_at].header.stamp
-    silent_s = stamp.sec + stamp.nanosec * 1e-9 - last_sent_s
+    silent_s = seconds(states[tripped_at].header.stamp) - last_sent_s
     # It heard the last command after it was sent, so it cannot trip sooner than this; the
     # upper bound allows for delivery and a tick on a loaded machine.
     assert ACTUATOR_TIMEOUT_S < silent_s < ACTUATOR_TIMEOUT_S + 0.5, silent_s
@@ -63,15 +66,14 @@ def test_twin_stops_the_pump_and_vents_when_the_actuator_commands_stop(ros):
 
 def test_twin_warns_when_it_falls_short_of_the_requested_real_time_factor(ros):
     """A factor no machine reaches (one 5 ms step every 50 us of wall time): the warning names
-    the request and an achieved factor that agrees with the twin's /clock as the probe sees it."""
+    the request and an achieved factor that agrees with the sim time of the states the probe
+    received in the second before the warning."""
     requested = 100.0
     logs = ros.record(Log, '/rosout')
-    clock_samples = []  # (probe's steady clock s, twin's sim time s)
+    clock_samples = []  # (system time of reception s, the state's sim time s)
     ros.probe.create_subscription(
         WormState, '/worm/state',
-        lambda s: clock_samples.append((time.monotonic(),
-                                        s.header.stamp.sec + s.header.stamp.nanosec * 1e-9)),
-        STATE_QOS)
+        lambda s: clock_samples.append((time.time(), seconds(s.header.stamp))), STATE_QOS)
     twin = subprocess.Popen([sys.executable, '-m', 'worm_ros.sim_node', '--ros-args',
                              '-p', f'real_time_factor:={requested}', '-p', 'publish_clock:=true'],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -84,8 +86,10 @@ def test_twin_warns_when_it_falls_short_of_the_requested_real_time_factor(ros):
         assert f'{requested:g} requested' in message, message
         achieved = float(re.search(r'real-time factor ([0-9.]+) reached', message).group(1))
         assert achieved < RTF_WARN_FRACTION * requested
-        (wall0, sim0), (wall1, sim1) = clock_samples[0], clock_samples[-1]
-        seen = (sim1 - sim0) / (wall1 - wall0)
+        logged_s = seconds(warning().stamp)
+        window = [(wall, sim) for wall, sim in clock_samples if logged_s - 1.0 <= wall <= logged_s]
+        assert len(window) > 10, 'too few states received in the window the warning measured'
+        seen = (window[-1][1] - window[0][1]) / (window[-1][0] - window[0][0])
         assert 0.5 * seen < achieved < 2.0 * seen, (achieved, seen)
     finally:
         twin.send_signal(signal.SIGTERM)
