@@ -9,8 +9,9 @@ Stopping: SIGINT (Ctrl-C, also when the shell started bringup with SIGINT ignore
 SIGHUP stop every node in a fixed order: the valve controller first (it vents on exit), then the
 gait manager and the twin, then the recorder (so the bag is closed last and holds the vent),
 each given ``STAGE_GRACE_S`` before it is killed; then ``summary.json`` is written with
-``"interrupted": true`` and the signal as ``"reason"``. A second signal cuts the remaining
-graces to ``ESCALATED_GRACE_S``, a third to none; the summary is written in every case. The
+``"interrupted": true`` and the signal as ``"reason"``. A second signal cuts the graces of the
+stages after the controller's to ``ESCALATED_GRACE_S``, a third to none (the controller always
+gets its grace to vent); the summary is written in every case. The
 nodes run in sessions of their own, so a terminal's Ctrl-C reaches bringup alone and the order
 holds. Should bringup itself be killed (SIGKILL), every node stops on its own within
 ``worm_ros.runtime.SPIN_PERIOD_S`` (parent-death signal, parent-pid watch), the controller
@@ -54,13 +55,14 @@ from worm_ros.real_time import RealTimeFactorMeter
 from worm_ros.runtime import (DISCOVERY_RANGE_ENV, STOP_SIGNALS, SUPERVISOR_PID_ENV,
                               limit_discovery)
 
-#: Node groups in the order they are stopped: vent first, close the bag last.
+#: Node groups in the order they are stopped: vent first (the valve controller vents on exit),
+#: close the bag last.
 STOP_STAGES = (('worm_valve_controller',), ('worm_gait_manager', 'worm_sim_node'),
                ('worm_recorder',))
 #: s each stage may take to exit after SIGINT before it is killed; the three stages and
 #: bringup's own reaction (< 0.2 s) stay within the 5 s a stop may take.
 STAGE_GRACE_S = 1.5
-#: s left to each remaining stage after a second stop signal; a third kills at once.
+#: s left to each later stage after a second stop signal; a third kills them at once.
 ESCALATED_GRACE_S = 0.5
 SPIN_PERIOD_S = 0.1
 DISCOVERY_RANGES = ('localhost', 'subnet')
@@ -164,8 +166,11 @@ class StopRequest:
         """The first stop signal's name, None if none came."""
         return self.signals[0] if self.signals else None
 
-    def grace_s(self) -> float:
-        """What a stage that has not exited yet is given after SIGINT, given the signals so far."""
+    def grace_s(self, venting: bool) -> float:
+        """How long a stage may take to exit after SIGINT, given the signals so far. Further
+        signals never shorten the venting stage's: its orderly exit is the vent."""
+        if venting:
+            return STAGE_GRACE_S
         return {0: STAGE_GRACE_S, 1: STAGE_GRACE_S, 2: ESCALATED_GRACE_S}.get(len(self.signals),
                                                                                0.0)
 
@@ -209,6 +214,7 @@ class NodeProcesses:
         """Stop the stages in order: SIGINT, then SIGKILL whatever outlives its grace (which
         further signals shorten); return every node's exit code."""
         for stage in STOP_STAGES:
+            venting = stage is STOP_STAGES[0]
             started = time.monotonic()
             running = [self.processes[name] for name in stage]
             for process in running:
@@ -216,7 +222,7 @@ class NodeProcesses:
                     process.send_signal(signal.SIGINT)
             while True:
                 running = [p for p in running if p.poll() is None]
-                if not running or time.monotonic() - started >= request.grace_s():
+                if not running or time.monotonic() - started >= request.grace_s(venting):
                     break
                 try:
                     running[0].wait(timeout=0.02)

@@ -55,6 +55,9 @@ def test_bringup_crawls_prints_the_table_and_records_the_bag(ros_domain, tmp_pat
     assert [round(c['displacement_mm'], 3) for c in summary['cycles']] == \
         [float(row[2]) for row in table]
     assert summary['settings']['pressure_kpa'] == 3.0 and summary['result']['success']
+    assert summary['interrupted'] is False and summary['reason'] == 'completed'
+    # The twin paces itself on a timer, so it can fall short of the request but not exceed it.
+    assert 0.0 < summary['achieved_real_time_factor'] <= 1.1 * 4.0
     assert all(code == 0 for code in summary['node_exit_codes'].values())
 
     bag = read_bag(tmp_path / 'run' / 'bag')
@@ -125,67 +128,103 @@ def environment(pid: int) -> dict[str, str]:
     return dict(item.split('=', 1) for item in raw.decode().split('\0') if '=' in item)
 
 
+class StoppedRun:
+    """A bringup crawling until the probe saw the pump on, then stopped by ``signals``."""
+
+    def __init__(self, ros, tmp_path, signals, *, wrap=(), second_after_vent=False) -> None:
+        self.actuator = []  # (probe's steady clock s, message)
+        ros.probe.create_subscription(ActuatorCommand, '/worm/actuator',
+                                      lambda msg: self.actuator.append((time.monotonic(), msg)),
+                                      RECORD_QOS)
+        self.run_dir = tmp_path / 'run'
+        self.log = tmp_path / 'bringup.log'
+        with open(self.log, 'w') as log:
+            self.process = subprocess.Popen(
+                [*wrap, *bringup(tmp_path, '--cycles', '1000', '--real-time-factor', '4')],
+                stdout=log, stderr=subprocess.STDOUT)
+        self.nodes = {}
+        try:
+            ros.wait_for(lambda: self.actuator and self.actuator[-1][1].pump_duty > 0.0, 60.0,
+                         'the pump inflating during the crawl')
+            self.nodes = node_processes(self.process.pid)
+            assert set(self.nodes) == set(NodeProcesses.MODULES), self.nodes
+            self.environments = {name: environment(pid) for name, pid in self.nodes.items()}
+            self.stopped_s = time.monotonic()
+            if second_after_vent:  # the second Ctrl-C comes while the first stop is under way
+                self.process.send_signal(signals[0])
+                assert not wait_gone({self.nodes['worm_valve_controller']}, STOP_DEADLINE_S)
+                self.process.send_signal(signals[1])
+            else:
+                for signum in signals:
+                    self.process.send_signal(signum)
+            deadline_s = ORPHAN_DEADLINE_S if signals[0] == signal.SIGKILL else STOP_DEADLINE_S
+            left = wait_gone(set(self.nodes.values()), deadline_s)
+            self.gone_s = time.monotonic() - self.stopped_s
+            assert not left, f'still running {deadline_s} s after the stop: ' + ', '.join(
+                name for name, pid in self.nodes.items() if pid in left)
+            self.process.wait(timeout=STOP_DEADLINE_S)
+        finally:
+            for pid in alive(set(self.nodes.values()) | {self.process.pid}):
+                os.kill(pid, signal.SIGKILL)
+            self.process.wait()
+
+    def vent_s(self) -> float:
+        """s from the stop to the first of the final run of pump-off-and-vent messages."""
+        assert self.actuator and is_vent(self.actuator[-1][1]), \
+            f'last /worm/actuator: {self.actuator[-1][1] if self.actuator else None}'
+        last_on = max(i for i, (_, msg) in enumerate(self.actuator) if not is_vent(msg))
+        return self.actuator[last_on + 1][0] - self.stopped_s
+
+    def summary(self) -> dict:
+        return json.loads((self.run_dir / 'summary.json').read_text())
+
+
 @pytest.mark.parametrize('stop', list(STOPS))
 def test_every_stop_of_bringup_vents_and_leaves_no_node(ros, tmp_path, monkeypatch, stop):
     """Stopped mid-inflation, bringup vents first and takes every node with it, in time; a
     killed bringup's nodes stop on their own. Prints the seconds from the signal to the vent
     and to the last node gone (``pytest -rP`` shows them)."""
     monkeypatch.delenv(DISCOVERY_RANGE_ENV)  # bringup must limit discovery by itself
-    actuator = []  # (probe's steady clock s, message)
-    ros.probe.create_subscription(ActuatorCommand, '/worm/actuator',
-                                  lambda msg: actuator.append((time.monotonic(), msg)),
-                                  RECORD_QOS)
-    command = bringup(tmp_path, '--cycles', '1000', '--real-time-factor', '4')
-    if stop == 'SIGINT inherited as ignored':  # as a background job of a script starts it
-        command = ['sh', '-c', 'trap "" INT; exec "$0" "$@"', *command]
     signals = STOPS[stop]
-    with open(tmp_path / 'bringup.log', 'w') as log:
-        process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
-    nodes = {}
-    try:
-        ros.wait_for(lambda: actuator and actuator[-1][1].pump_duty > 0.0, 60.0,
-                     'the pump inflating during the crawl')
-        nodes = node_processes(process.pid)
-        assert set(nodes) == set(NodeProcesses.MODULES), nodes
-        for pid in nodes.values():
-            env = environment(pid)
-            assert env[SUPERVISOR_PID_ENV] == str(process.pid)
-            assert env[DISCOVERY_RANGE_ENV] == 'LOCALHOST'
-        stopped_s = time.monotonic()
-        process.send_signal(signals[0])
-        if len(signals) > 1:  # the second Ctrl-C comes while the first stop is under way
-            assert not wait_gone({nodes['worm_valve_controller']}, STOP_DEADLINE_S)
-            process.send_signal(signals[1])
-        deadline_s = ORPHAN_DEADLINE_S if signals[0] == signal.SIGKILL else STOP_DEADLINE_S
-        left = wait_gone(set(nodes.values()), deadline_s)
-        gone_s = time.monotonic() - stopped_s
-        assert not left, f'still running {deadline_s} s after {stop}: ' + ', '.join(
-            name for name, pid in nodes.items() if pid in left)
-        process.wait(timeout=STOP_DEADLINE_S)
-    finally:
-        for pid in alive(set(nodes.values()) | {process.pid}):
-            os.kill(pid, signal.SIGKILL)
-        process.wait()
-
-    assert actuator and is_vent(actuator[-1][1]), \
-        f'last /worm/actuator after {stop}: {actuator[-1][1] if actuator else None}'
-    last_on = max(i for i, (_, msg) in enumerate(actuator) if not is_vent(msg))
-    vent_s = actuator[last_on + 1][0] - stopped_s
-    print(f'{stop}: vent {vent_s:.3f} s, every node gone {gone_s:.3f} s after the signal')
-
-    summary_path = tmp_path / 'run' / 'summary.json'
+    run = StoppedRun(ros, tmp_path, signals, second_after_vent=len(signals) > 1,
+                     wrap=['sh', '-c', 'trap "" INT; exec "$0" "$@"']  # a script's background
+                     if stop == 'SIGINT inherited as ignored' else [])
+    for env in run.environments.values():
+        assert env[SUPERVISOR_PID_ENV] == str(run.process.pid)
+        assert env[DISCOVERY_RANGE_ENV] == 'LOCALHOST'
+    print(f'{stop}: vent {run.vent_s():.3f} s, every node gone {run.gone_s:.3f} s after the '
+          'signal')
     if signals[0] == signal.SIGKILL:
-        assert process.returncode == -signal.SIGKILL and not summary_path.exists()
+        assert run.process.returncode == -signal.SIGKILL
+        assert not (run.run_dir / 'summary.json').exists()
     else:
-        assert process.returncode == 128 + signals[0], (tmp_path / 'bringup.log').read_text()
-        summary = json.loads(summary_path.read_text())
+        assert run.process.returncode == 128 + signals[0], run.log.read_text()
+        summary = run.summary()
         assert summary['interrupted'] is True
         assert summary['reason'] == signals[0].name
         assert summary['signals'] == [s.name for s in signals]
         assert summary['achieved_real_time_factor'] > 0.0
-    bag = read_bag(tmp_path / 'run' / 'bag')
+        assert summary['nodes_killed'] == [] and summary['bag_repair'] is None
+    bag = read_bag(run.run_dir / 'bag')
     if signals[0] != signal.SIGKILL:  # stopped in order: the bag closed after the vent
         assert is_vent(bag['/worm/actuator'][-1])
+
+
+def test_a_third_signal_kills_all_but_the_controller_and_the_bag_is_repaired(ros, tmp_path):
+    """Three signals at once: the controller still gets its grace and vents; the later stages
+    are killed at once, so the recorder dies without closing its bag, which bringup repairs
+    before it writes the summary."""
+    signals = [signal.SIGHUP, signal.SIGINT, signal.SIGTERM]  # handled in this order
+    run = StoppedRun(ros, tmp_path, signals)
+    print(f'three signals: vent {run.vent_s():.3f} s, every node gone {run.gone_s:.3f} s')
+    summary = run.summary()
+    assert summary['interrupted'] is True and summary['signals'] == [s.name for s in signals]
+    assert summary['node_exit_codes']['worm_valve_controller'] == 0
+    assert summary['node_exit_codes']['worm_recorder'] == -signal.SIGKILL
+    assert 'worm_recorder' in summary['nodes_killed']
+    assert ': repaired (' in summary['bag_repair'], summary['bag_repair']
+    bag = read_bag(run.run_dir / 'bag')
+    assert bag['/worm/actuator'] and bag['/worm/state']
 
 
 def test_discovery_stays_on_this_host_unless_opened(monkeypatch):
