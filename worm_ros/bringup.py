@@ -347,12 +347,11 @@ def main(argv: list[str] | None = None) -> int:
     run_dir.mkdir(parents=True)
     params_file = args.params_file or default_params_file()
     apply_discovery_range(args.discovery_range)
-    processes = NodeProcesses(params_file, overrides)
-
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)  # argv is ours, not rcl's
     node = Node('worm_bringup', parameter_overrides=[Parameter('use_sim_time', value=True)])
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    processes = NodeProcesses(params_file, overrides)
     status = 0
     result = None
     reason = 'completed'
