@@ -53,12 +53,13 @@ class RecorderNode(Node):
         except (FileExistsError, ValueError) as error:
             raise ParameterError(str(error)) from None
         self._closed = False
+        self._recording = []
         for topic in topics:
             qos = REPORT_QOS if topic == '/worm/cycle' else RECORD_QOS
-            self.create_subscription(
+            self._recording.append(self.create_subscription(
                 message_class(WORM_TOPICS[topic]), topic,
                 lambda data, t=topic: self._bag.write(t, self.get_clock().now().nanoseconds,
-                                                      data), qos, raw=True)
+                                                      data), qos, raw=True))
         self.get_logger().info(f'recording {len(topics)} topic(s) to {path} ({storage}), '
                                f'flushed every {flush_period_s:g} s')
 
@@ -67,9 +68,22 @@ class RecorderNode(Node):
         """Messages written to the bag so far."""
         return self._bag.count
 
+    def _drain(self) -> None:
+        """Write what the subscriptions received but the executor has not delivered yet: a stop
+        ends the spin with a backlog queued, such as the valve controller's last vent."""
+        for subscription in self._recording:
+            while True:
+                with subscription.handle:
+                    taken = subscription.handle.take_message(subscription.msg_type, True)
+                if taken is None:
+                    break
+                self._bag.write(subscription.topic_name, self.get_clock().now().nanoseconds,
+                                taken[0])
+
     def destroy_node(self) -> None:
         if not self._closed:
             self._closed = True
+            self._drain()
             count = self._bag.close()
             self.get_logger().info(f'closed {self._bag.path} with {count} message(s)')
         super().destroy_node()

@@ -12,12 +12,12 @@ from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 from rosbags.highlevel import AnyReader
 from worm_msgs.action import Crawl
-from worm_msgs.msg import ActuatorCommand, GaitStatus, PumpStatus, ValveCommand
+from worm_msgs.msg import ActuatorCommand, CycleReport, GaitStatus, PumpStatus, ValveCommand
 
 from tests.children import alive, command_line, live_descendants, wait_gone
 from tests.ros.crawl_checks import assert_anchoring_and_progress, assert_phase_sequence
 from worm_ros.bringup import NodeProcesses, apply_discovery_range
-from worm_ros.qos import RECORD_QOS
+from worm_ros.qos import RECORD_QOS, REPORT_QOS
 from worm_ros.runtime import DISCOVERY_RANGE_ENV, SUPERVISOR_PID_ENV
 
 pytestmark = pytest.mark.ros
@@ -129,13 +129,15 @@ def environment(pid: int) -> dict[str, str]:
 
 
 class StoppedRun:
-    """A bringup crawling until the probe saw the pump on, then stopped by ``signals``."""
+    """A bringup that crawled one cycle and inflates again, then stopped by ``signals``
+    (after a whole cycle, so every node, the recorder too, is matched with every other)."""
 
     def __init__(self, ros, tmp_path, signals, *, wrap=(), second_after_vent=False) -> None:
         self.actuator = []  # (probe's steady clock s, message)
         ros.probe.create_subscription(ActuatorCommand, '/worm/actuator',
                                       lambda msg: self.actuator.append((time.monotonic(), msg)),
                                       RECORD_QOS)
+        cycles = ros.record(CycleReport, '/worm/cycle', REPORT_QOS)
         self.run_dir = tmp_path / 'run'
         self.log = tmp_path / 'bringup.log'
         with open(self.log, 'w') as log:
@@ -144,7 +146,8 @@ class StoppedRun:
                 stdout=log, stderr=subprocess.STDOUT)
         self.nodes = {}
         try:
-            ros.wait_for(lambda: self.actuator and self.actuator[-1][1].pump_duty > 0.0, 60.0,
+            ros.wait_for(lambda: cycles, 60.0, 'the first cycle')
+            ros.wait_for(lambda: self.actuator and self.actuator[-1][1].pump_duty > 0.0, 30.0,
                          'the pump inflating during the crawl')
             self.nodes = node_processes(self.process.pid)
             assert set(self.nodes) == set(NodeProcesses.MODULES), self.nodes
