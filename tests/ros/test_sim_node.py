@@ -7,7 +7,6 @@ import time
 
 import pytest
 from rcl_interfaces.msg import Log
-from rclpy.parameter import Parameter
 from worm_msgs.msg import ActuatorCommand, WormState
 
 from worm_ros.qos import STATE_QOS
