@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from typing import NoReturn
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.clock import Clock, ClockType
@@ -319,9 +320,9 @@ class GaitManagerNode(Node):
         super().destroy_node()
 
 
-def main(args=None) -> int:
-    return run_node(GaitManagerNode, args)
+def main(args=None) -> NoReturn:
+    run_node(GaitManagerNode, args)
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    main()

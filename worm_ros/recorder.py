@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 from importlib import import_module
 from pathlib import Path
+from typing import NoReturn
 
 from rclpy.node import Node
 
@@ -89,9 +90,9 @@ class RecorderNode(Node):
         super().destroy_node()
 
 
-def main(args=None) -> int:
-    return run_node(RecorderNode, args)
+def main(args=None) -> NoReturn:
+    run_node(RecorderNode, args)
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    main()

@@ -15,6 +15,7 @@ factor it reaches over each second of wall time and warns when that falls below
 from __future__ import annotations
 
 import time
+from typing import NoReturn
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -141,9 +142,9 @@ class WormSimNode(Node):
         self._state_pub.publish(msg)
 
 
-def main(args=None) -> int:
-    return run_node(WormSimNode, args)
+def main(args=None) -> NoReturn:
+    run_node(WormSimNode, args)
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    main()
