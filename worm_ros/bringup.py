@@ -36,6 +36,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import rclpy
+import yaml
 from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -52,6 +53,8 @@ from worm_ros.bag_repair import BagRepairError, repair, repair_runs
 from worm_ros.config import default_params_file
 from worm_ros.qos import REPORT_QOS
 from worm_ros.real_time import RealTimeFactorMeter
+from worm_ros.safety import (DEFAULT_MAX_GOAL_PRESSURE_PA, DEFAULT_MAX_PRESSURE_PA,
+                             check_goal_pressure_margin)
 from worm_ros.runtime import (DISCOVERY_RANGE_ENV, STOP_SIGNALS, SUPERVISOR_PID_ENV,
                               limit_discovery)
 
@@ -239,11 +242,15 @@ class NodeProcesses:
 
 
 def node_overrides(args: argparse.Namespace, bag_path: Path) -> dict[str, list[str]]:
+    # A twin slower than real time stretches every phase in wall time: so do the gait's
+    # steady-clock phase timeouts.
+    wall_timeout_scale = max(1.0, 1.0 / args.real_time_factor)
     overrides = {
         'worm_sim_node': ['publish_clock:=true', f'real_time_factor:={args.real_time_factor}',
                           f'scene:={args.scene}', f'tier:={args.tier}'],
         'worm_valve_controller': ['use_sim_time:=true', f'backend:={args.backend}'],
-        'worm_gait_manager': ['use_sim_time:=true'],
+        'worm_gait_manager': ['use_sim_time:=true',
+                              f'wall_timeout_scale:={wall_timeout_scale!r}'],
         'worm_recorder': ['use_sim_time:=true', f'output:={bag_path}',
                           f'storage:={args.storage}'],
     }
@@ -254,6 +261,36 @@ def node_overrides(args: argparse.Namespace, bag_path: Path) -> dict[str, list[s
                              f'NODE one of {", ".join(overrides)}')
         overrides[node].append(assignment)
     return overrides
+
+
+def check_pressure_limits(params_file: Path, overrides: dict[str, list[str]]) -> None:
+    """Refuse (SystemExit 2, naming both parameters) a configuration whose goals could ask for
+    a pressure that trips the valve controller: ``max_goal_pressure`` above
+    GOAL_PRESSURE_MARGIN of ``max_pressure``, as the parameter file and ``--node-arg`` set them."""
+    try:
+        sections = yaml.safe_load(params_file.read_text()) or {}
+    except (OSError, yaml.YAMLError) as error:
+        raise SystemExit(f'worm_bringup: --params-file {params_file}: {error}') from None
+
+    def value(node: str, name: str, default: float) -> float:
+        for item in reversed(overrides.get(node, [])):
+            key, _, text = item.partition(':=')
+            if key == name:
+                break
+        else:
+            section = sections.get(node, {}) if isinstance(sections, dict) else {}
+            text = (section or {}).get('ros__parameters', {}).get(name, default)
+        try:
+            return float(text)
+        except (TypeError, ValueError):
+            raise SystemExit(f'worm_bringup: {node}.{name}: {text!r} is not a number') from None
+    try:
+        check_goal_pressure_margin(
+            value('worm_gait_manager', 'max_goal_pressure', DEFAULT_MAX_GOAL_PRESSURE_PA),
+            value('worm_valve_controller', 'max_pressure', DEFAULT_MAX_PRESSURE_PA))
+    except ValueError as error:
+        print(f'worm_bringup: refused configuration: {error}', file=sys.stderr)
+        raise SystemExit(2) from None
 
 
 class ClockMeter(RealTimeFactorMeter):
@@ -341,11 +378,12 @@ def main(argv: list[str] | None = None) -> int:
     if run_dir.exists():
         raise SystemExit(f'worm_bringup: run folder {run_dir} already exists')
     overrides = node_overrides(args, run_dir / 'bag')
+    params_file = args.params_file or default_params_file()
+    check_pressure_limits(params_file, overrides)
     for report in repair_runs(args.runs_dir) if args.runs_dir.is_dir() else []:
         if report.repaired or report.problem:
             emit(f'worm_bringup: earlier run: {report}', sys.stderr)
     run_dir.mkdir(parents=True)
-    params_file = args.params_file or default_params_file()
     apply_discovery_range(args.discovery_range)
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)  # argv is ours, not rcl's
     node = Node('worm_bringup', parameter_overrides=[Parameter('use_sim_time', value=True)])

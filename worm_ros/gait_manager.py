@@ -34,7 +34,8 @@ from worm_sim.gait import GaitConfig, GaitSequencer, Phase, ValveAction
 from worm_ros.params import ParameterError, declare_float
 from worm_ros.qos import CONTROL_QOS, REPORT_QOS, STATE_QOS
 from worm_ros.runtime import run_node
-from worm_ros.safety import GOAL_PRESSURE_MARGIN, Fault, fault_names
+from worm_ros.safety import (DEFAULT_MAX_GOAL_PRESSURE_PA, GOAL_PRESSURE_MARGIN, Fault,
+                             fault_names)
 
 
 # The valve controller owns the pump duty; the offline runner's inflate_duty is not a gait
@@ -82,7 +83,8 @@ class GaitManagerNode(Node):
         super().__init__('worm_gait_manager', **node_kwargs)
         self._config = declare_gait_config(self)
         self._max_goal_pressure_pa = declare_float(
-            self, 'max_goal_pressure', 12000.0, 'Pa gauge: goals asking for more are rejected',
+            self, 'max_goal_pressure', DEFAULT_MAX_GOAL_PRESSURE_PA,
+            'Pa gauge: goals asking for more are rejected',
             100.0, 150000.0)
         command_period_s = declare_float(
             self, 'command_period', 0.1, 's (steady clock) between renewals of the valve command',

@@ -52,6 +52,11 @@ def fault_names(bits: int) -> str:
     return flag_names(bits, Fault)
 
 
+#: Pa gauge: defaults of the valve controller's ``max_pressure`` and the gait manager's
+#: ``max_goal_pressure`` (the bellows were validated up to 12 kPa).
+DEFAULT_MAX_PRESSURE_PA = 15000.0
+DEFAULT_MAX_GOAL_PRESSURE_PA = 12000.0
+
 #: A crawl goal may ask for at most this fraction of the controller's ``max_pressure``: the
 #: rest absorbs the overshoot of the pressure past the target before the pump stops.
 GOAL_PRESSURE_MARGIN = 0.8

@@ -30,7 +30,8 @@ from worm_ros.params import (ParameterError, declare_bool, declare_choice, decla
                              declare_string)
 from worm_ros.qos import STATE_QOS
 from worm_ros.runtime import run_node
-from worm_ros.safety import VALVE_VENT, Action, SafetyLimits, SafetySupervisor
+from worm_ros.safety import (DEFAULT_MAX_PRESSURE_PA, VALVE_VENT, Action, SafetyLimits,
+                             SafetySupervisor)
 
 VALID_ACTIONS = {int(a) for a in Action}
 VALVE_COMMAND_TOPIC = '/worm/valve_command'
@@ -50,7 +51,7 @@ class ValveControllerNode(Node):
         backend_name = declare_choice(self, 'backend', 'sim', 'pump driver', BACKEND_NAMES)
         limits = SafetyLimits(
             max_pressure_pa=declare_float(
-                self, 'max_pressure', 15000.0, 'Pa gauge: above it the pump stops', 100.0,
+                self, 'max_pressure', DEFAULT_MAX_PRESSURE_PA, 'Pa gauge: above it the pump stops', 100.0,
                 150000.0),
             command_timeout_s=declare_float(
                 self, 'command_timeout', 1.0,

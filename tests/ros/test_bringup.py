@@ -237,3 +237,19 @@ def test_discovery_stays_on_this_host_unless_opened(monkeypatch):
     assert apply_discovery_range(None) == 'SUBNET'  # the environment's choice is kept
     monkeypatch.delenv(DISCOVERY_RANGE_ENV)
     assert apply_discovery_range('subnet') == os.environ[DISCOVERY_RANGE_ENV] == 'SUBNET'
+
+
+@pytest.mark.parametrize('extra', [
+    ['--params-file', 'PARAMS'],
+    ['--node-arg', 'worm_valve_controller:max_pressure:=10000.0'],
+])
+def test_a_goal_limit_the_controller_would_trip_is_refused_at_start(tmp_path, extra):
+    params = tmp_path / 'worm.yaml'
+    params.write_text('worm_valve_controller:\n  ros__parameters:\n    max_pressure: 12000.0\n'
+                      'worm_gait_manager:\n  ros__parameters:\n    max_goal_pressure: 12000.0\n')
+    done = subprocess.run(bringup(tmp_path, '--cycles', '1',
+                                  *[str(params) if a == 'PARAMS' else a for a in extra]),
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert 'max_goal_pressure' in done.stderr and 'max_pressure' in done.stderr
+    assert not (tmp_path / 'run').exists()                 # nothing was started
