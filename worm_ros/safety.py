@@ -117,24 +117,31 @@ class SafetySupervisor:
         self._estop = False
         self._overpressure = False
         self._intruders: tuple[str, ...] = ()
+        self._void_before_ns = -1  # commands sent (source clock, ns) up to this are refused
 
     @property
     def estopped(self) -> bool:
         return self._estop
 
-    def writers(self, foreign: tuple[str, ...], commander_lost: bool) -> None:
-        """Who writes valve commands now: ``foreign`` names every writer that is not the
-        commander, ``commander_lost`` says the commander has just left; either drops the
-        command in force."""
+    def writers(self, foreign: tuple[str, ...], commander_lost: bool, now_ns: int) -> None:
+        """Who writes valve commands as of ``now_ns`` (wall clock, ns): ``foreign`` names every
+        writer that is not the commander, ``commander_lost`` says the commander has just left;
+        either drops the command in force. Once the foreign writers are gone, every command
+        sent before ``now_ns`` stays refused, so none of theirs still in a queue can count."""
         if foreign or commander_lost:
             self._requested = None
+        if self._intruders:
+            self._void_before_ns = now_ns
         self._intruders = tuple(foreign)
 
-    def command(self, action: Action, now_s: float) -> None:
-        """Record a valve command received at monotonic time ``now_s`` (s); refused while a
-        foreign writer is on the topic, since it cannot be told from the commander's."""
-        if not self._intruders:
-            self._requested, self._requested_at_s = Action(action), now_s
+    def command(self, action: Action, now_s: float, sent_ns: int | None = None) -> None:
+        """Record a valve command received at monotonic time ``now_s`` (s) and sent at
+        ``sent_ns`` (the writer's wall clock, ns, if known). Refused while a foreign writer is
+        on the topic, since it cannot be told from the commander's, and when it was sent before
+        the last foreign writer was seen gone."""
+        if self._intruders or (sent_ns is not None and sent_ns <= self._void_before_ns):
+            return
+        self._requested, self._requested_at_s = Action(action), now_s
 
     def estop(self) -> None:
         """Latch the emergency stop."""

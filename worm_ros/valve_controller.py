@@ -94,7 +94,9 @@ class ValveControllerNode(Node):
             f'backend {backend_name}, max_pressure {limits.max_pressure_pa:g} Pa, '
             f'command_timeout {limits.command_timeout_s:g} s, commander {self._commander}')
 
-    def _on_command(self, msg: ValveCommand) -> None:
+    def _on_command(self, msg: ValveCommand, info: dict) -> None:
+        """A valve command with its message info (``source_timestamp``: the writer's wall
+        clock, ns)."""
         if msg.action not in VALID_ACTIONS:
             self.get_logger().error(
                 f'valve_command: unknown action {msg.action}, ignored (expected 0, 1 or 2)',
@@ -102,7 +104,8 @@ class ValveControllerNode(Node):
             return
         self._check_writers()  # who is writing, before the command counts
         with self._lock:
-            self._supervisor.command(Action(msg.action), time.monotonic())
+            self._supervisor.command(Action(msg.action), time.monotonic(),
+                                     info.get('source_timestamp'))
         self._control_step()
 
     def _on_estop(self, request: Trigger.Request, response: Trigger.Response):
@@ -134,7 +137,7 @@ class ValveControllerNode(Node):
         if lost:
             self.get_logger().warning(f'commander {self._commander} left: venting')
         with self._lock:
-            self._supervisor.writers(foreign, lost)
+            self._supervisor.writers(foreign, lost, time.time_ns())
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
         with self._lock:

@@ -87,21 +87,25 @@ def test_bad_limits_name_the_parameter(key, value):
 
 def test_a_foreign_writer_vents_and_its_commands_never_count():
     s = supervisor()
-    s.command(Action.INFLATE, 0.0)
-    s.writers(('/intruder',), commander_lost=False)
-    s.command(Action.INFLATE, 0.1)                      # cannot be told from the commander's
+    s.command(Action.INFLATE, 0.0, sent_ns=0)
+    s.writers(('/intruder',), commander_lost=False, now_ns=100)
+    s.command(Action.INFLATE, 0.1, sent_ns=150)          # cannot be told from the commander's
     d = s.decide(0.2, 1000.0, link_ok=True)
     assert (d.pump_duty, d.valve) == (0.0, VALVE_VENT) and d.fault & Fault.COMMANDER
     assert '/intruder' in d.fault_text
-    s.writers((), commander_lost=False)                  # gone: nothing restarts by itself
+    s.writers((), commander_lost=False, now_ns=300)      # gone: nothing restarts by itself
     d = s.decide(0.3, 1000.0, link_ok=True)
     assert (d.pump_duty, d.valve, d.fault) == (0.0, VALVE_VENT, 0)
+    s.command(Action.INFLATE, 0.4, sent_ns=250)          # sent before it was seen gone: still queued
+    assert s.decide(0.4, 1000.0, link_ok=True).pump_duty == 0.0
+    s.command(Action.INFLATE, 0.5, sent_ns=350)          # the commander's next command counts
+    assert s.decide(0.5, 1000.0, link_ok=True).pump_duty > 0.0
 
 
 def test_a_lost_commander_drops_its_command():
     s = supervisor()
     s.command(Action.INFLATE, 0.0)
-    s.writers((), commander_lost=True)
+    s.writers((), commander_lost=True, now_ns=0)
     d = s.decide(0.1, 1000.0, link_ok=True)
     assert (d.pump_duty, d.valve, d.fault) == (0.0, VALVE_VENT, 0)
 
