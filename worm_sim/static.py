@@ -2,7 +2,7 @@
 
 Static means: the free elongation of the bellows (no load), and the cellular structures
 under the blocked actuation force ``p * A_eff`` of the paper's f_a, which drives the CS input
-to the casing limit at any pressure above a few pascals.
+to the casing's 3 mm stop at any pressure above zero.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ def static_model(scene: Scene, pressure_pa: float) -> dict:
     force = pressure_pa * bellows.area
     u = cellular.input_for_force(force)
     low, high = cellular.front_lift(u)
-    front, rear = cellular.anchors(force)
+    front, rear = cellular.anchors(u)
     return {
         "pressure_kpa": pressure_pa * 1e-3,
         "elongation_mm": bellows.free_elongation(pressure_pa) * 1e3,

@@ -55,7 +55,8 @@ def test_bench_reports_and_its_orders(tmp_path):
     for name, tier in tiers.items():                              # every tier converges in h
         assert tier["order_pressure"] is not None and tier["order_pressure"] > 0.5, name
     l2 = [r for r in res["rows"] if r["tier"] == "L2"]
-    assert l2[-1]["disp_err"] < l2[0]["disp_err"] and l2[-1]["p_err"] < l2[0]["p_err"]
+    assert l2[-1]["p_err"] < l2[0]["p_err"]
+    assert all(r["disp_err"] < 0.01 for r in l2)         # the accuracy guard: 1 % at any max step
     assert all(r["stable"] for r in res["rows"])
 
 

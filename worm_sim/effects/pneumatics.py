@@ -98,6 +98,22 @@ class Pneumatics:
             p1 = self._solve(compliance, h * pa * self.leak, a, c0 - h * pa * pump)
         return max(p1, -pa)
 
+    def rate(self, p: float, duty: float, valve: int, volume: float, volume_rate: float) -> float:
+        """dp/dt [Pa/s] of the dynamic model at gauge ``p`` [Pa] in a chamber of ``volume``
+        [m^3] changing at ``volume_rate`` [m^3/s] (the ODE the step integrates)."""
+        pa = self.pa
+        pump = self.q0 * duty * (1.0 - p / self.stall) if p < self.stall else 0.0
+        vent = self.orifice * math.copysign(math.sqrt(abs(p)), p) if valve == VALVE_VENT else 0.0
+        return (pa * (pump - vent - self.leak * p) - (p + pa) * volume_rate) / volume
+
+    def time_constant(self, p: float, duty: float, valve: int, volume: float, p_floor: float) -> float:
+        """The chamber's time constant ``V / (pa |dQ/dp|)`` [s] at ``p`` [Pa] (free-air flow
+        ``Q``); the orifice's slope is taken at ``max(|p|, p_floor)``, as it is infinite at 0."""
+        slope = self.q0 * duty / self.stall + self.leak
+        if valve == VALVE_VENT:
+            slope += 0.5 * self.orifice / math.sqrt(max(abs(p), p_floor))
+        return volume / (self.pa * slope) if slope > 0.0 else math.inf
+
     @staticmethod
     def _solve(compliance: float, b: float, a: float, c0: float) -> float:
         """Root of (C + b) p + a sqrt|p| sign(p) = c0 with the sign of c0."""

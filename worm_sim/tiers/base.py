@@ -13,9 +13,14 @@ import math
 from ..effects.friction import IDEAL_HOLD_N
 from ..effects.pneumatics import VALVE_VENT
 
-#: |position| [m] or |velocity| [m/s] beyond which a run is declared unstable
-POSITION_BOUND_M = 1e3
+#: |velocity| [m/s] of an end beyond which a run is declared unstable
 VELOCITY_BOUND_M_S = 1e2
+#: a body longer than this many rest lengths is inconsistent with any bellows
+BODY_LENGTH_FACTOR = 10.0
+#: relative margin [1] above the pump's stall (or the ideal supply) before a pressure is an error
+PRESSURE_TOLERANCE = 0.01
+#: atmosphere [Pa] for the vacuum bound of a scene without pneumatics
+STANDARD_ATMOSPHERE_PA = 101325.0
 #: pad height [m] reported for a lifted end when the scene has no cellular effect (nominal)
 NOMINAL_LIFT_M = 1e-3
 
@@ -39,11 +44,15 @@ class Tier:
         self.front_anchor, self.rear_anchor = True, False
         self.front_slipping = self.rear_slipping = False
         self.stable, self.unstable_reason = True, ""
-        self._last_sign = -1.0       # rest: the body last pulled (front anchored)
+        self._cs_direction = 0       # rest: the CS undeformed, the front pad on the ground
         fr = plant.friction
         self._ideal = self.ideal_anchoring or fr is None or fr.ideal
-        self._pump_limit = (plant.pneumatics.stall if plant.pneumatics else
-                            plant.scene.gait["target_pressure_pa"])
+        pneu = plant.pneumatics
+        if pneu is None:
+            self._pump_limit, self._atmosphere = plant.scene.gait["target_pressure_pa"], STANDARD_ATMOSPHERE_PA
+        else:
+            self._pump_limit = pneu.ideal_pressure if pneu.ideal else pneu.stall
+            self._atmosphere = pneu.pa
 
     # -- shared physics -------------------------------------------------------------------
     @property
@@ -62,30 +71,32 @@ class Tier:
         return pneu.step(self.p, h, duty, valve, volume, dvdp, volume_rate)
 
     def note_command(self, duty: float, valve: int) -> None:
-        """Ideal anchoring follows the command: venting contracts, pumping extends."""
-        if self._ideal:
-            if valve == VALVE_VENT:
-                self._last_sign = -1.0
-            elif duty > 0.0:
-                self._last_sign = 1.0
+        """The phase sets the direction of the actuation force on the CS: venting pulls,
+        pumping (valve closed) pushes, holding leaves the CS where it is."""
+        if valve == VALVE_VENT:
+            self._cs_direction = -1
+        elif duty > 0.0:
+            self._cs_direction = 1
 
-    def anchors(self, force: float) -> tuple[bool, bool]:
-        """(front pad engaged, rear pad engaged) under axial force ``force`` [N].
+    def cs_input(self) -> float:
+        """CS input [m]: the casing stop on the side of the actuation force (0 at rest)."""
+        cellular = self.plant.cellular
+        return cellular.input_for_direction(self._cs_direction) if cellular else 0.0
 
-        With ideal anchoring the CS is driven to its limit in the direction of the last
-        command (:meth:`note_command`), so the pads switch exactly with the phase. Otherwise
-        the force drives the CS; without the cellular effect its sign decides (the last
-        nonzero sign at zero).
+    def anchors(self, force: float | None = None) -> tuple[bool, bool]:
+        """(front pad engaged, rear pad engaged).
+
+        The CS follows the phase (:meth:`note_command`): pushing engages the rear pad and
+        lifts the front one, pulling or rest the reverse. A tier whose CS is driven by a
+        contact force passes ``force`` [N] (pushing > 0); its direction then sets the CS,
+        and a zero force leaves it where it was.
         """
-        if not self._ideal:
-            if force > 0.0:
-                self._last_sign = 1.0
-            elif force < 0.0:
-                self._last_sign = -1.0
+        if force is not None and force != 0.0:
+            self._cs_direction = 1 if force > 0.0 else -1
         cellular = self.plant.cellular
         if cellular is None:
-            return self._last_sign < 0.0, self._last_sign > 0.0
-        return cellular.anchors(self._last_sign * IDEAL_HOLD_N if self._ideal else force)
+            return self._cs_direction <= 0, self._cs_direction > 0
+        return cellular.anchors(self.cs_input())
 
     def limits(self, front: bool, rear: bool) -> tuple[float, float, float, float]:
         """(static, kinetic) friction limits [N] of the front then the rear."""
@@ -99,18 +110,25 @@ class Tier:
         return sf, kf, sr, kr
 
     def check(self) -> bool:
-        """Mark the run unstable (with the reason) if the state is not finite or not bounded."""
+        """Mark the run unstable (with the reason) if an invariant is violated: a state that
+        is not finite, a pressure below vacuum or above the pump's reach, an end faster than
+        any crawl, a body collapsed or stretched beyond any bellows. Positions are checked
+        relative to each other, never against a distance travelled."""
         values = (self.p, self.xf, self.xr, self.vf, self.vr, self.force)
         if not all(math.isfinite(v) for v in values):
             return self.fail("state is not finite (NaN or inf)")
-        if max(abs(self.xf), abs(self.xr)) > POSITION_BOUND_M:
-            return self.fail(f"position beyond {POSITION_BOUND_M} m")
+        if self.p < -self._atmosphere:
+            return self.fail(f"pressure {self.p:.0f} Pa below vacuum")
+        if self.p > self._pump_limit * (1.0 + PRESSURE_TOLERANCE):
+            return self.fail(f"pressure {self.p:.0f} Pa beyond the pump's reach "
+                             f"({self._pump_limit:.0f} Pa)")
         if max(abs(self.vf), abs(self.vr)) > VELOCITY_BOUND_M_S:
             return self.fail(f"velocity beyond {VELOCITY_BOUND_M_S} m/s")
-        if self.p > 1.5 * self._pump_limit + 1.0:
-            return self.fail(f"pressure {self.p:.0f} Pa beyond the pump's reach")
-        if self.xf - self.xr <= 0.0:
+        length = self.xf - self.xr
+        if length <= 0.0:
             return self.fail("body length collapsed to zero")
+        if length > BODY_LENGTH_FACTOR * self.plant.rest_length:
+            return self.fail(f"body length {length:.3f} m beyond {BODY_LENGTH_FACTOR:g} rest lengths")
         return True
 
     def fail(self, reason: str) -> bool:
@@ -131,4 +149,4 @@ class Tier:
         if cellular is None:
             return ((0.0 if self.front_anchor else NOMINAL_LIFT_M),
                     (0.0 if self.rear_anchor else NOMINAL_LIFT_M))
-        return cellular.pad_clearances(self._last_sign * IDEAL_HOLD_N if self._ideal else self.force)
+        return cellular.pad_clearances(self.cs_input())

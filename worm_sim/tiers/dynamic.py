@@ -10,16 +10,40 @@ linearly implicit (semi-implicit Euler):
 * bellows: spring and damper evaluated at the end of the step (implicit);
 * friction: velocity-level Coulomb (Moreau time-stepping). An end sticks (v = 0) when the
   force needed to hold it within the step, momentum included, is within its limit: static if
-  it was at rest, kinetic if it was sliding; otherwise it slides against the kinetic force.
-  The few stick/slip combinations of two ends are tried in order and the first consistent
-  one is taken. Sticking is exact, so there is no chatter at the threshold and no drift.
+  it was at rest or its surface has just touched down, kinetic if it was sliding; otherwise
+  it slides against the kinetic force. The few stick/slip combinations of two ends are tried
+  in order and the first consistent one is taken. Sticking is exact, so there is no chatter
+  at the threshold and no drift.
 
 Positions then advance with the new velocities (symplectic Euler). First order in ``h``.
+
+Accuracy guard: the step asked for (``max_step_s``) is only an upper bound. Each sub-step is
+also bounded by the chamber's time constant ``V / (pa dQ/dp)`` and accepted only if its
+error estimates are within tolerance: for the pressure, the larger of (a) the gap between the
+linearised pressure the forces used and the nonlinear pneumatic step redone with the
+end-of-step volume rate (the coupling error) and (b) step doubling of that pneumatic step,
+against ``PRESSURE_RTOL * max(|p|, p_target)``; for the positions, symplectic Euler against
+the trapezoidal rule, ``h/2 |v1 - v0|``, against ``POSITION_RTOL * e_free(p_target)``. A
+sub-step that fails, or would put the pressure below vacuum, is redone smaller (first-order
+controller). One that cannot be made accurate above ``MIN_STEP_S`` ends the run as unstable,
+with the reason. The tolerances are set so that every scene of the stability tests stays within
+1 % of the converged displacement at any ``max_step_s``.
 """
 
 from __future__ import annotations
 
+import math
+
 from .base import Tier
+
+#: local pressure error allowed per step, relative to max(|p|, the gait's target pressure)
+PRESSURE_RTOL = 2e-4
+#: local position error allowed per step, relative to the free elongation at the target pressure
+POSITION_RTOL = 1e-4
+#: smallest sub-step [s] the guard may take before it declares the run inaccurate
+MIN_STEP_S = 1e-11
+#: the step may grow by at most this factor after an accepted step, shrink by at most 1/10
+GROW, SHRINK = 2.0, 0.1
 
 
 def _sign(x: float) -> float:
@@ -35,26 +59,76 @@ class DynamicTier(Tier):
     def __init__(self, plant) -> None:
         super().__init__(plant)
         self.front_stuck = self.rear_stuck = True
+        self._h_next = math.inf
+        self._p_scale = plant.scene.gait["target_pressure_pa"]
+        self._length_scale = plant.bellows.free_elongation(self._p_scale)
+        pneu = plant.pneumatics
+        self._guarded = pneu is not None and not pneu.ideal
+        self.rejected_steps = 0
 
     def advance(self, h: float, duty: float, valve: int) -> None:
+        """Advance ``h`` [s] in sub-steps the accuracy guard accepts (see the module doc)."""
+        self.note_command(duty, valve)
+        pneu = self.plant.pneumatics
+        t_end = self.t + h
+        while self.t < t_end:
+            dt = min(t_end - self.t, self._h_next)
+            if self._guarded:
+                volume = pneu.volume(self.elongation)[0]
+                dt = min(dt, pneu.time_constant(self.p, duty, valve, volume, 1e-2 * self._p_scale))
+            last = t_end - self.t - dt < 1e-9 * h
+            if last:
+                dt = t_end - self.t
+            err, result = self._trial(dt, duty, valve)
+            if err <= 1.0:
+                self._commit(dt, *result)
+                if last:
+                    self.t = t_end                  # no round-off drift of the clock
+                factor = GROW if err == 0.0 else min(GROW, 0.9 / math.sqrt(err))
+                self._h_next = max(dt * factor, MIN_STEP_S)
+                continue
+            self.rejected_steps += 1
+            if dt <= MIN_STEP_S:
+                self.fail(f"accuracy guard: the pressure error stays above {PRESSURE_RTOL:g} of "
+                          f"its scale at the smallest step {MIN_STEP_S:g} s")
+                return
+            factor = SHRINK if not math.isfinite(err) else max(SHRINK, min(0.5, 0.9 / math.sqrt(err)))
+            self._h_next = max(dt * factor, MIN_STEP_S)
+        self.check()
+
+    def _commit(self, h: float, vf1: float, vr1: float, p1: float, force: float, front: bool,
+                rear: bool) -> None:
+        self.vf, self.vr = vf1, vr1
+        self.xf += h * vf1
+        self.xr += h * vr1
+        self.p, self.force = p1, force
+        self.front_anchor, self.rear_anchor = front, rear
+        self.front_stuck, self.rear_stuck = vf1 == 0.0, vr1 == 0.0
+        self.front_slipping, self.rear_slipping = not self.front_stuck, not self.rear_stuck
+        self.t += h
+
+    def _trial(self, h: float, duty: float, valve: int) -> tuple[float, tuple]:
+        """One linearly implicit step of ``h`` [s] from the current state, not yet taken:
+        (normalised error estimate, <= 1 to accept and inf if an invariant is violated;
+        the arguments of :meth:`_commit`)."""
         plant = self.plant
         bellows, pneu = plant.bellows, plant.pneumatics
         k, c = bellows.stiffness, bellows.damping
         e = self.xf - self.xr - plant.rest_length
         u0 = self.vf - self.vr
         p0 = self.p
-        self.note_command(duty, valve)
-        if pneu is not None and not pneu.ideal:
+        if self._guarded:
             volume, dv_de = pneu.volume(e)
             beta = (p0 + pneu.pa) * dv_de / volume         # -dp/de of a sealed chamber [Pa/m]
             p_pred = pneu.step(p0, h, duty, valve, volume, 0.0, dv_de * u0) + beta * h * u0
         else:
             beta = 0.0
             p_pred = self.supply_step(h, duty, valve, 0.0, 0.0, 0.0)
-        front, rear = self.anchors(k * (bellows.free_elongation(p0) - e) - c * u0)
+        front, rear = self.anchors()
         sf, kf, sr, kr = self.limits(front, rear)
-        cap_f = sf if self.front_stuck else kf
-        cap_r = sr if self.rear_stuck else kr
+        # static if at rest, or if the surface has just touched down (a pad landing)
+        cap_f = sf if self.front_stuck or front != self.front_anchor else kf
+        cap_r = sr if self.rear_stuck or rear != self.rear_anchor else kr
         f_star = k * (bellows.free_elongation(p_pred) - e)
         stiff = h * k * (1.0 + bellows.free_elongation_slope(p0) * beta) + c
         af, ar = plant.mass_front / h, plant.mass_rear / h
@@ -77,15 +151,22 @@ class DynamicTier(Tier):
                 vf1 = ((ar + stiff) * rhs_f + stiff * rhs_r) / det
                 vr1 = (stiff * rhs_f + (af + stiff) * rhs_r) / det
         u1 = vf1 - vr1
-        self.vf, self.vr = vf1, vr1
-        self.xf += h * vf1
-        self.xr += h * vr1
-        self.p = p_pred - beta * h * u1
-        if pneu is not None and self.p < -pneu.pa:
-            self.p = -pneu.pa
-        self.force = f_star - stiff * u1
-        self.front_anchor, self.rear_anchor = front, rear
-        self.front_stuck, self.rear_stuck = vf1 == 0.0, vr1 == 0.0
-        self.front_slipping, self.rear_slipping = not self.front_stuck, not self.rear_stuck
-        self.t += h
-        self.check()
+        p_linear = p_pred - beta * h * u1
+        if not self._guarded:
+            return 0.0, (vf1, vr1, p_linear, f_star - stiff * u1, front, rear)
+        # the pressure again, now with the nonlinear step and the end-of-step volume rate;
+        # its gap to the linearised pressure the forces used is the coupling error, and the
+        # same step done as two halves gives the pneumatic integration error
+        rate = dv_de * u1
+        p1 = pneu.step(p0, h, duty, valve, volume, 0.0, rate)
+        p_mid = pneu.step(p0, 0.5 * h, duty, valve, volume, 0.0, rate)
+        p_two = pneu.step(p_mid, 0.5 * h, duty, valve, max(volume + 0.5 * h * rate, 0.1 * pneu.v0),
+                          0.0, rate)
+        result = (vf1, vr1, p1, f_star - stiff * u1, front, rear)
+        if not (math.isfinite(p_linear) and p_linear >= -pneu.pa):
+            return math.inf, result
+        gap = max(abs(p_linear - p1), abs(p_two - p1))
+        # positions: symplectic Euler against the trapezoidal rule, h/2 |v1 - v0| per end
+        slip = 0.5 * h * max(abs(vf1 - self.vf), abs(vr1 - self.vr))
+        return max(gap / (PRESSURE_RTOL * max(abs(p1), self._p_scale)),
+                   slip / (POSITION_RTOL * self._length_scale)), result

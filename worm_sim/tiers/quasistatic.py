@@ -4,7 +4,10 @@ Both move the ends so that the body is in force balance at every instant, with n
 
 * the bellows push the extremes with ``F = k (e_free(p) - e)``;
 * an end stays while the force on it (``F`` on the front, ``-F`` on the rear, plus gravity
-  along a slope) is within its friction limit, static if it was at rest, kinetic if sliding;
+  along a slope) is within its friction limit, static if it was at rest or its surface has
+  just touched down (a pad landing at the phase change), kinetic if sliding;
+* the pads switch with the phase (see ``effects.cellular``), so within each monotone pressure
+  ramp the surfaces are fixed and the result does not depend on the number of increments;
 * when ``F`` leaves the band both ends allow, the end with the smaller limit yields and slides
   until ``F`` is back at its kinetic limit (equal limits: both ends share the motion, so a
   symmetric robot creates no distance). No band at all (a slope steeper than the friction)
@@ -38,14 +41,14 @@ class QuasiStaticTier(Tier):
         volume, dv_de = plant.pneumatics.volume(self.elongation) if plant.pneumatics else (0.0, 0.0)
         grow = dv_de * bellows.free_elongation_slope(self.p)
         saved = (self.p, self.xf, self.xr, self.force, self.front_anchor, self.rear_anchor,
-                 self.front_slipping, self.rear_slipping, self._last_sign)
+                 self.front_slipping, self.rear_slipping, self._cs_direction)
         self.note_command(duty, valve)
         sliding = self.front_slipping or self.rear_slipping
         self.p = self.supply_step(h, duty, valve, volume, grow if sliding else 0.0, 0.0)
         self.settle()
         if (self.front_slipping or self.rear_slipping) != sliding:
             (self.p, self.xf, self.xr, self.force, self.front_anchor, self.rear_anchor,
-             self.front_slipping, self.rear_slipping, self._last_sign) = saved
+             self.front_slipping, self.rear_slipping, self._cs_direction) = saved
             self.note_command(duty, valve)
             self.p = self.supply_step(h, duty, valve, volume, 0.0 if sliding else grow, 0.0)
             self.settle()
@@ -60,11 +63,12 @@ class QuasiStaticTier(Tier):
         e = self.xf - self.xr - plant.rest_length
         e_free = plant.bellows.free_elongation(self.p)
         trial = k * (e_free - e)
-        front, rear = self.anchors(trial)
+        front, rear = self.anchors()
         sf, kf, sr, kr = self.limits(front, rear)
         gf, gr = plant.along_front, plant.along_rear
-        cap_f = kf if self.front_slipping else sf
-        cap_r = kr if self.rear_slipping else sr
+        # a surface that has just touched down starts at rest: it holds with static friction
+        cap_f = kf if self.front_slipping and front == self.front_anchor else sf
+        cap_r = kr if self.rear_slipping and rear == self.rear_anchor else sr
         hi_f, lo_f = cap_f - gf, -cap_f - gf          # band of F the front allows
         hi_r, lo_r = gr + cap_r, gr - cap_r           # band of F the rear allows
         self.front_anchor, self.rear_anchor = front, rear
