@@ -51,12 +51,12 @@ def test_bench_reports_and_its_orders(tmp_path):
     tiers = res["tiers"]
     assert set(tiers) == {"L0", "L1", "L2", "L3"}
     assert 0.9 < res["pneumatics_closed_form"]["order"] < 1.1      # backward Euler: first order
-    assert 0.6 < tiers["L2"]["order_pressure"] < 1.6
-    for name, tier in tiers.items():                              # every tier converges in h
-        assert tier["order_pressure"] is not None and tier["order_pressure"] > 0.5, name
+    for name, tier in tiers.items():                              # fixed-step tiers converge in h
+        if name != "L2":
+            assert tier["order_pressure"] is not None and tier["order_pressure"] > 0.5, name
+    # L2's step is only an upper bound: its accuracy guard keeps 1 % at any max step
     l2 = [r for r in res["rows"] if r["tier"] == "L2"]
-    assert l2[-1]["p_err"] < l2[0]["p_err"]
-    assert all(r["disp_err"] < 0.01 for r in l2)         # the accuracy guard: 1 % at any max step
+    assert all(r["disp_err"] < 0.01 and r["p_err"] < 0.01 for r in l2)
     assert all(r["stable"] for r in res["rows"])
 
 
