@@ -4,8 +4,7 @@ Every MuJoCo step: the pneumatics advance the pressure (as in L2, volume from th
 elongation); the bellows are a tendon spring between the extremes, whose rest length
 is set to the free elongation ``e_free(p)`` and whose stiffness includes the sealed chamber's
 air spring (so the pressure follows the elongation within the step, as in L2); the axial
-force sets the CS outputs, which are the targets of the compliant CS actuators that carry
-the pads (see ``effects.contact3d``); each end's friction is its static coefficient while it
+force sets the CS outputs, which place the pad geoms (through the CS lag); each end's friction is its static coefficient while it
 is at rest and its kinetic one while it slides. MuJoCo integrates the rest: contact,
 friction, gravity along the tilted ground, the casings lifting when a pad carries them.
 
@@ -13,7 +12,7 @@ Invariants checked every step (a violation marks the run unstable with the reaso
 twin stops): a finite, bounded state (``Tier.check``); MuJoCo did not reset the state after
 invalid accelerations; nothing sinks more than :data:`PENETRATION_LIMIT_M` into the ground;
 the kinetic energy stays below what the sources could have supplied (the chamber's work on
-one stroke at the highest pressure reached, the CS actuators' full-stroke spring energy, and
+one stroke at the highest pressure reached, the pads lifting the robot by their full stroke, and
 the potential energy gravity has released since the start).
 """
 
@@ -71,9 +70,8 @@ class MujocoTier(Tier):
             weights[qadr[f"{body}_x"]] = mass * gravity[0]
             weights[qadr[f"{body}_z"]] = mass * gravity[2]
         self._weights = weights
-        params = plant.contact3d.params
-        self._cs_energy = 0.5 * self._cs_stroke() ** 2 * (params["cs1_stiffness_n_per_m"]
-                                                          + params["cs2_stiffness_n_per_m"])
+        # the pads are kinematic: the most they can give is lifting both extremes by the stroke
+        self._cs_energy = self._cs_stroke() * float(m.body_subtreemass[0]) * float(np.linalg.norm(gravity))
         self._peak_p = 0.0
         self._mj_time = float(self.data.time)
 
