@@ -3,14 +3,32 @@
 Importing this module is light; building the effect imports MuJoCo, so only a scene that
 lists ``contact3d`` pays for it. Geometry (paper): casings 58.87 x 41 x 46 mm, pads 8 mm
 long and 12 mm wide (the CS thickness), CS1's 5 mm and CS2's 3 mm tall, under the middle of
-each casing. The pads are kinematic: the cellular effect sets their height every step, and
-the contact solver decides what carries the weight. MuJoCo has one friction coefficient per
-contact: the kinetic one is used (sliding is what costs distance). Each extreme may move
-along x and z (no pitch, no roll: the robot crawls straight); the bellows are a fixed
-tendon (front x - rear x = elongation) with the stack's stiffness and damping.
+each casing. Each extreme slides along x and z (no pitch, no roll: the robot crawls
+straight); the bellows are a fixed tendon (front x - rear x = elongation) with the stack's
+stiffness and damping.
+
+**Slope.** The model's frame is the ground's: x up the slope, z its normal. Gravity is
+tilted into it, ``g (-sin a, 0, -cos a)`` with ``a`` the ``incline`` effect's angle, so the
+normal load is ``m g cos a`` and the weight pulls each end down the slope by ``m g sin a``.
+
+**Pads.** The pads are still placed kinematically: the cellular effect's output (through the
+CS lag) sets each pad geom's height, and MuJoCo's soft contact decides what carries the
+weight. A compliant CS (its FE vertical stiffness, CS2 20.2 kN/m and CS1 16.4 kN/m for the
+2x2 structures with 1.5 mm struts) was tried as a position actuator and as the pad contact's
+solref; both made the force-switched anchoring hop (see the issue-10 report), so neither is
+in the model yet.
+
+**Friction.** MuJoCo has one coefficient per contact; the tier sets it every step to the
+static coefficient of an end at rest and the kinetic one of an end that slides (as L2
+does). MuJoCo's soft friction cone lets a stuck contact creep in proportion to its load;
+the ``noslip`` post-solver (``noslip_iterations``) removes most of that creep (with every
+coefficient at 5, above the 2.1 N bellows force: 0.00 and 0.05 mm in the first two cycles,
+but still 0.5 mm in the third, where pads switching under load let an end slip).
 """
 
 from __future__ import annotations
+
+import math
 
 from ..params import Param, ParamGroup
 
@@ -23,6 +41,9 @@ PARAMS = ParamGroup("contact3d", (
     Param("cs_time_constant_s", "s", 0.02,
           "the pads follow the CS output through this lag (a CS does not jump; assumption)",
           lo=0.0),
+    Param("noslip_iterations", "1", 10,
+          "MuJoCo noslip iterations: remove the soft friction cone's creep (0 = creep)",
+          kind=int, lo=0, hi=1000),
     Param("pad_mass_kg", "kg", 0.002, "mass of each pad (part of the extreme's mass)", lo=0.0,
           lo_open=True),
 ), doc="MuJoCo 3D contact of casings and pads")
@@ -31,6 +52,10 @@ CASING_HALF = (0.058870 / 2, 0.041 / 2, 0.046 / 2)     # [m] half sizes of a cas
 PAD_HALF_XY = (0.004, 0.006)                           # [m] 8 mm x 12 mm footprint
 FRONT_PAD_HALF_Z = 0.0025                              # CS1 pad, 5 mm tall
 REAR_PAD_HALF_Z = 0.0015                               # CS2 pad, 3 mm tall
+#: MuJoCo contact impedance (dmin, dmax, width [m])
+CONTACT_SOLIMP = "0.95 0.99 0.0005"
+#: CS2 pad height above the ground at rest [m] when the scene has no cellular effect
+DEFAULT_GAP_M = 0.002
 
 
 class Contact3D:
@@ -43,21 +68,25 @@ class Contact3D:
         self.params = params
 
     def build(self, plant, friction):
-        """(MjModel, MjData) for ``plant`` with ``friction`` coefficients."""
+        """(MjModel, MjData) for ``plant`` with ``friction`` coefficients (the kinetic ones;
+        the tier switches them), on the ground of the scene's ``incline`` (uphill along +x)."""
         p = self.params
+        slope_rad = math.radians(plant.scene.effects.get("incline", {}).get("angle_deg", 0.0))
         cx, cz = CASING_HALF[0], CASING_HALF[2]
-        gap = plant.cellular.gap if plant.cellular else 0.002
+        gap = plant.cellular.gap if plant.cellular else DEFAULT_GAP_M
         k, c = plant.bellows.stiffness, plant.bellows.damping
+        g = plant.scene.robot["gravity_m_s2"]
+        gx, gz = -g * math.sin(slope_rad), -g * math.cos(slope_rad)
         rear = self._extreme("rear", plant.mass_rear, REAR_PAD_HALF_Z, gap, friction)
         front = self._extreme("front", plant.mass_front, FRONT_PAD_HALF_Z, 0.0, friction)
         xml = f"""
 <mujoco model="worm">
   <option timestep="{p['timestep_s']}" integrator="{p['integrator']}" cone="elliptic"
-          gravity="0 0 {-plant.scene.robot['gravity_m_s2']}">
-    <flag midphase="disable"/>
+          noslip_iterations="{p['noslip_iterations']}" gravity="{gx!r} 0 {gz!r}">
+    <flag midphase="disable" energy="enable"/>
   </option>
   <default>
-    <geom solref="{p['contact_time_constant_s']} 1" solimp="0.95 0.99 0.0005" condim="3"/>
+    <geom solref="{p['contact_time_constant_s']} 1" solimp="{CONTACT_SOLIMP}" condim="3"/>
   </default>
   <worldbody>
     <geom name="ground" type="plane" size="5 5 0.1" friction="0 0 0"/>
@@ -89,3 +118,4 @@ class Contact3D:
             friction="{friction.casing[1]} 0 0"/>
       <geom name="{name}_pad" type="box" size="{PAD_HALF_XY[0]} {PAD_HALF_XY[1]} {pad_half_z}"
             pos="0 0 {-cz + pad_lift + pad_half_z}" mass="{pad_mass}" friction="{friction.pad[1]} 0 0"/>"""
+
