@@ -2,28 +2,107 @@
 
 import math
 
+import mujoco
+import numpy as np
 import pytest
 
 import worm_sim
 from worm_sim.runner import run
+from worm_sim.tiers.mujoco3d import ANCHOR_SLIP_LIMIT_M
 
 pytestmark = pytest.mark.stability
 
 
-def test_l3_slope_costs_at_least_the_weight_the_sliding_ends_lift():
-    # hand balance: on a slope each phase's sliding end also lifts its weight m g sin(a), so
-    # the stroke shrinks by at least 2 m g sin(a) / k per cycle (k = p A / e_free)
-    flat = run(worm_sim.load_scene("flat3d"), "L3", 2)
-    angle = 5.0
-    scene = worm_sim.load_scene("flat3d", {"incline.angle_deg": str(angle)})
-    sloped = run(scene, "L3", 2)
-    assert flat["stable"] and sloped["stable"], sloped["unstable_reason"]
-    plant = worm_sim.Twin(scene, "L2").plant
+ALL_FRICTION = ("mu_static_pad", "mu_kinetic_pad", "mu_static_casing", "mu_kinetic_casing")
+
+
+def stack_stiffness(plant, pressure_pa=3000.0):
+    """k = p A / e_free [N/m], the hand balance's stack stiffness."""
     bellows = plant.bellows
-    k = bellows.area * 3000.0 / bellows.free_elongation(3000.0)
-    lift_mm = (plant.mass_front + plant.mass_rear) * 9.81 * math.sin(math.radians(angle)) / k * 1e3
-    loss = flat["cycles"][-1]["displacement_mm"] - sloped["cycles"][-1]["displacement_mm"]
-    assert loss >= 0.9 * lift_mm
+    return bellows.area * pressure_pa / bellows.free_elongation(pressure_pa)
+
+
+def per_cycle_mm(result):
+    return result["cycles"][-1]["displacement_mm"]
+
+
+def assert_refused_as_invalid(result):
+    """L3 said it cannot do this case, with a reason, instead of reporting a distance."""
+    reason = result["unstable_reason"]
+    assert result["stable"] is False and reason.startswith("L3")
+    assert "L3 is not valid here" in reason or "no weight holds it" in reason, reason
+
+
+def test_l3_flat_ground_agrees_with_the_hand_balance():
+    # L1 is the hand balance; L3 may differ by the anchor slip it accepts per phase
+    l1, l3 = (run(worm_sim.load_scene("flat3d"), tier, 3) for tier in ("L1", "L3"))
+    assert l3["stable"], l3["unstable_reason"]
+    assert per_cycle_mm(l3) == pytest.approx(per_cycle_mm(l1), abs=2 * ANCHOR_SLIP_LIMIT_M * 1e3)
+
+
+@pytest.mark.parametrize("angle", [2.0, 5.0, 10.0, 15.0, 20.0, 25.0])
+def test_l3_slope_sweep_matches_the_hand_balance_or_says_it_cannot(angle):
+    # hand balance: on a slope each phase's sliding end also lifts its weight m g sin(a), so
+    # the stroke shrinks by 2 m g sin(a) / k per cycle (k = p A / e_free); 25 deg is past the
+    # critical slope. L3 either agrees with L1 at the same slope within the anchor slip it
+    # accepts (two phases per cycle) or reports stable false with the reason.
+    scene = worm_sim.load_scene("flat3d", {"incline.angle_deg": str(angle)})
+    l1, l3 = run(scene, "L1", 3), run(scene, "L3", 3)
+    if not l3["stable"]:
+        assert_refused_as_invalid(l3)
+        return
+    tolerance_mm = 2 * ANCHOR_SLIP_LIMIT_M * 1e3
+    assert per_cycle_mm(l3) == pytest.approx(per_cycle_mm(l1), abs=tolerance_mm)
+    plant = worm_sim.Twin(scene, "L2").plant
+    lift_mm = 2 * plant.mass_front * 9.81 * math.sin(math.radians(angle)) / stack_stiffness(plant) * 1e3
+    flat = run(worm_sim.load_scene("flat3d"), "L3", 3)
+    assert per_cycle_mm(flat) - per_cycle_mm(l3) == pytest.approx(lift_mm, abs=tolerance_mm)
+
+
+@pytest.mark.parametrize("case, overrides", [
+    ("zero gravity", {"robot.gravity_m_s2": "0"}),
+    ("equal friction, low", {"friction.mu_static_pad": "0.15", "friction.mu_kinetic_pad": "0.125"}),
+    ("equal friction, high", {"friction.mu_static_casing": "0.9", "friction.mu_kinetic_casing": "0.8"}),
+    ("friction above the bellows force", {f"friction.{k}": "5" for k in ALL_FRICTION}),
+])
+def test_l3_makes_no_distance_from_nothing(case, overrides):
+    # the reference gives no net motion beyond a first-cycle transient: without weight
+    # nothing presses the pads; with equal friction at both ends the push and the pull slide
+    # them alike; friction above the bellows force (5 x 0.49 N > 2.1 N) holds both
+    result = run(worm_sim.load_scene("flat3d", overrides), "L3", 3)
+    if result["stable"]:
+        assert abs(per_cycle_mm(result)) < 2 * ANCHOR_SLIP_LIMIT_M * 1e3, case
+    else:
+        assert_refused_as_invalid(result)
+
+
+def test_l3_pad_load_comes_from_the_weight_through_the_cs_stiffness():
+    # pumped and holding: the rear stands on its CS2 pad alone, so the pad carries the rear's
+    # weight m g cos(a) and CS2 is compressed by that load over its stiffness
+    angle = 3.0
+    scene = worm_sim.load_scene("flat3d", {"incline.angle_deg": str(angle)})
+    twin = worm_sim.Twin(scene, "L3")
+    twin.step(0.5, 1.0, 0)
+    twin.step(0.15, 0.0, 0)
+    tier = twin.tier
+    m, d = tier.model, tier.data
+    assert twin.state.stable and twin.state.rear_anchor
+    rear_pad, rear_casing = m.geom("rear_pad").id, m.geom("rear_casing").id
+    normal = {rear_pad: 0.0, rear_casing: 0.0}
+    force = np.zeros(6)
+    for i in range(d.ncon):
+        geom = d.contact[i].geom2 if d.contact[i].geom1 == 0 else d.contact[i].geom1
+        if geom in normal:
+            mujoco.mj_contactForce(m, d, i, force)
+            normal[geom] += force[0]
+    weight = twin.plant.mass_rear * scene.robot["gravity_m_s2"] * math.cos(math.radians(angle))
+    assert normal[rear_casing] == 0.0
+    assert normal[rear_pad] == pytest.approx(weight, rel=0.02)
+    actuator = m.actuator("rear_cs").id
+    compression = float(d.ctrl[actuator] - d.qpos[tier._qcs[1]])      # pad pushed up by the load
+    stiffness = scene.effects["contact3d"]["cs2_stiffness_n_per_m"]
+    pad_weight = m.body_mass[m.body("rear_cs_body").id] * scene.robot["gravity_m_s2"] * math.cos(math.radians(angle))
+    assert -compression * stiffness == pytest.approx(normal[rear_pad] - pad_weight, rel=0.02)
 
 
 def test_l3_steep_slope_is_not_reported_stable_beside_the_flat_answer():

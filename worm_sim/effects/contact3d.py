@@ -11,19 +11,23 @@ stiffness and damping.
 tilted into it, ``g (-sin a, 0, -cos a)`` with ``a`` the ``incline`` effect's angle, so the
 normal load is ``m g cos a`` and the weight pulls each end down the slope by ``m g sin a``.
 
-**Pads.** The pads are still placed kinematically: the cellular effect's output (through the
-CS lag) sets each pad geom's height, and MuJoCo's soft contact decides what carries the
-weight. A compliant CS (its FE vertical stiffness, CS2 20.2 kN/m and CS1 16.4 kN/m for the
-2x2 structures with 1.5 mm struts) was tried as a position actuator and as the pad contact's
-solref; both made the force-switched anchoring hop (see the issue-10 report), so neither is
-in the model yet.
+**Pads.** Each pad hangs from its extreme on a vertical slide joint, the cellular structure,
+driven by a MuJoCo position actuator of finite gain: the CS's FE vertical stiffness (CS2 20.2
+kN/m, CS1 16.4 kN/m for the 2x2 structures with 1.5 mm struts) pulls the pad toward the CS
+output the tier asks for, with damping critical for the extreme standing on it,
+``2 sqrt(k m)``. So the load a pad puts on the ground is what the weight gives through the CS
+spring (the CS compressed by load / k), not a prescribed overlap: at zero gravity a pad that
+reaches the ground pushes the end off once and carries nothing after. The CS joint has an
+armature equal to the extreme's mass, a numerical inertia of the CS's own motion (it adds no
+weight): MuJoCo's soft contact scales its stiffness with the effective mass it sees, and
+with the 2 g pad alone the pad contact was far softer than the CS and hopped; with it the
+pad contact sees the load it carries, and the explicit actuator stiffness is stable at 1 ms
+(``h^2 k / (m + h c)`` about 0.2; implicitfast takes the damping implicitly).
 
 **Friction.** MuJoCo has one coefficient per contact; the tier sets it every step to the
 static coefficient of an end at rest and the kinetic one of an end that slides (as L2
 does). MuJoCo's soft friction cone lets a stuck contact creep in proportion to its load;
-the ``noslip`` post-solver (``noslip_iterations``) removes most of that creep (with every
-coefficient at 5, above the 2.1 N bellows force: 0.00 and 0.05 mm in the first two cycles,
-but still 0.5 mm in the third, where pads switching under load let an end slip).
+the ``noslip`` post-solver (``noslip_iterations``) removes most of that creep.
 """
 
 from __future__ import annotations
@@ -44,6 +48,10 @@ PARAMS = ParamGroup("contact3d", (
     Param("noslip_iterations", "1", 10,
           "MuJoCo noslip iterations: remove the soft friction cone's creep (0 = creep)",
           kind=int, lo=0, hi=1000),
+    Param("cs1_stiffness_n_per_m", "N/m", 16.4e3,
+          "front CS1 vertical stiffness (FE, 2x2 cells, 1.5 mm struts)", lo=0.0, lo_open=True),
+    Param("cs2_stiffness_n_per_m", "N/m", 20.2e3,
+          "rear CS2 vertical stiffness (FE, 2x2 cells, 1.5 mm struts)", lo=0.0, lo_open=True),
     Param("pad_mass_kg", "kg", 0.002, "mass of each pad (part of the extreme's mass)", lo=0.0,
           lo_open=True),
 ), doc="MuJoCo 3D contact of casings and pads")
@@ -79,6 +87,10 @@ class Contact3D:
         gx, gz = -g * math.sin(slope_rad), -g * math.cos(slope_rad)
         rear = self._extreme("rear", plant.mass_rear, REAR_PAD_HALF_Z, gap, friction)
         front = self._extreme("front", plant.mass_front, FRONT_PAD_HALF_Z, 0.0, friction)
+        actuators = "".join(
+            self._cs_actuator(name, p[key], mass) for name, key, mass in
+            (("front", "cs1_stiffness_n_per_m", plant.mass_front),
+             ("rear", "cs2_stiffness_n_per_m", plant.mass_rear)))
         xml = f"""
 <mujoco model="worm">
   <option timestep="{p['timestep_s']}" integrator="{p['integrator']}" cone="elliptic"
@@ -99,13 +111,23 @@ class Contact3D:
       <joint joint="rear_x" coef="-1"/>
     </fixed>
   </tendon>
+  <actuator>{actuators}
+  </actuator>
 </mujoco>"""
         model = self.mujoco.MjModel.from_xml_string(xml)
         return model, self.mujoco.MjData(model)
 
+    @staticmethod
+    def _cs_actuator(name: str, stiffness: float, mass: float) -> str:
+        """Position actuator of the ``name`` CS: gain ``stiffness`` [N/m], damping critical for
+        the extreme's ``mass`` [kg] standing on it."""
+        damping = 2.0 * math.sqrt(stiffness * mass)
+        return f"""
+    <position name="{name}_cs" joint="{name}_cs" kp="{stiffness!r}" kv="{damping!r}"/>"""
+
     def _extreme(self, name: str, mass: float, pad_half_z: float, pad_lift: float, friction) -> str:
-        """Joints, casing and pad of one extreme (MJCF body content); ``mass`` [kg] in total,
-        ``pad_lift`` [m] the pad's height above the casing's bottom at rest."""
+        """Joints, casing and CS-mounted pad of one extreme (MJCF body content); ``mass`` [kg] in
+        total, ``pad_lift`` [m] the pad's height above the casing's bottom at rest (CS joint 0)."""
         cx, cy, cz = CASING_HALF
         pad_mass = self.params["pad_mass_kg"]
         if mass - pad_mass <= 0:
@@ -116,6 +138,9 @@ class Contact3D:
       <joint name="{name}_z" type="slide" axis="0 0 1"/>
       <geom name="{name}_casing" type="box" size="{cx} {cy} {cz}" mass="{mass - pad_mass}"
             friction="{friction.casing[1]} 0 0"/>
-      <geom name="{name}_pad" type="box" size="{PAD_HALF_XY[0]} {PAD_HALF_XY[1]} {pad_half_z}"
-            pos="0 0 {-cz + pad_lift + pad_half_z}" mass="{pad_mass}" friction="{friction.pad[1]} 0 0"/>"""
+      <body name="{name}_cs_body" pos="0 0 {-cz + pad_lift + pad_half_z}">
+        <joint name="{name}_cs" type="slide" axis="0 0 1" armature="{mass!r}"/>
+        <geom name="{name}_pad" type="box" size="{PAD_HALF_XY[0]} {PAD_HALF_XY[1]} {pad_half_z}"
+              mass="{pad_mass}" friction="{friction.pad[1]} 0 0"/>
+      </body>"""
 

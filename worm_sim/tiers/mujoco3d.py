@@ -3,16 +3,21 @@
 Every MuJoCo step: the pneumatics advance the pressure (as in L2, volume from the actual
 elongation); the bellows are a tendon spring between the extremes, whose rest length
 is set to the free elongation ``e_free(p)`` and whose stiffness includes the sealed chamber's
-air spring (so the pressure follows the elongation within the step, as in L2); the axial
-force sets the CS outputs, which place the pad geoms (through the CS lag); each end's friction is its static coefficient while it
+air spring (so the pressure follows the elongation within the step, as in L2); the phase
+drives each CS to its casing stop (:meth:`Tier.cs_input`, as in L1 and L2), and the CS
+outputs (through the CS lag) are the targets of the CS position actuators, compliant with the
+CS's stiffness, that carry the pads; each end's friction is its static coefficient while it
 is at rest and its kinetic one while it slides. MuJoCo integrates the rest: contact,
-friction, gravity along the tilted ground, the casings lifting when a pad carries them.
+friction, gravity along the tilted ground, the casings lifting when a pad carries them, the
+load each pad takes from the weight through its CS spring.
 
 Invariants checked every step (a violation marks the run unstable with the reason, and the
 twin stops): a finite, bounded state (``Tier.check``); MuJoCo did not reset the state after
 invalid accelerations; nothing sinks more than :data:`PENETRATION_LIMIT_M` into the ground;
-the kinetic energy stays below what the sources could have supplied (the chamber's work on
-one stroke at the highest pressure reached, the pads lifting the robot by their full stroke, and
+no end rises more than :data:`LIFT_OFF_LIMIT_M` off it (a hop, or no weight to hold it); the
+end that anchors a phase slides back less than :data:`ANCHOR_SLIP_LIMIT_M` (beyond it L3
+contradicts the hand balance, and says so instead of reporting the distance); the kinetic energy stays below what the sources could have supplied (the chamber's work on
+one stroke at the highest pressure reached, the positive work the CS actuators have done, and
 the potential energy gravity has released since the start).
 """
 
@@ -28,6 +33,15 @@ SLIP_SPEED_M_S = 1e-4
 #: depth [m] below the ground beyond which a surface has gone through it; the weight sinks
 #: the default soft contact (4 ms time constant) by about 0.15 mm
 PENETRATION_LIMIT_M = 1e-3
+#: height [m] of an end's lowest surface above which it has left the ground: a crawl drops the
+#: rear by at most its 3.2 mm pad lift when CS2 retracts, so only a hop or a missing weight
+#: goes higher
+LIFT_OFF_LIMIT_M = 5e-3
+#: backward slide [m] of the anchoring end within one phase beyond which L3 contradicts the
+#: hand balance, in which the anchor does not move: MuJoCo swaps the pads over the CS lag, and
+#: an anchor that slides more than this while they swap (0.32 mm on flat ground at the default
+#: settings) costs more than 9 % of the 9 mm stroke per cycle
+ANCHOR_SLIP_LIMIT_M = 0.4e-3
 
 
 class MujocoTier(Tier):
@@ -50,9 +64,10 @@ class MujocoTier(Tier):
         self._qz = (qadr["front_z"], qadr["rear_z"])
         self._vf, self._vr = (int(m.jnt_dofadr[m.joint(n).id]) for n in ("front_x", "rear_x"))
         self._spring = m.tendon("bellows").id
-        self._front_pad, self._rear_pad = m.geom("front_pad").id, m.geom("rear_pad").id
-        self._pad_rest_z = (float(m.geom_pos[self._front_pad, 2]), float(m.geom_pos[self._rear_pad, 2]))
-        self._pad_offset = [0.0, 0.0]       # CS (front lift, rear output) the pads are at [m]
+        # CS joints (pad height relative to its extreme [m], up > 0) and their actuators
+        self._qcs = tuple(int(m.jnt_qposadr[m.joint(f"{n}_cs").id]) for n in ("front", "rear"))
+        self._cs_actuators = (m.actuator("front_cs").id, m.actuator("rear_cs").id)
+        self._cs_target = [0.0, 0.0]        # CS (front lift, rear output) through the lag [m]
         self._cs_tau = plant.contact3d.params["cs_time_constant_s"]
         self._gap = plant.cellular.gap if plant.cellular else DEFAULT_GAP_M
         fr = plant.friction
@@ -65,24 +80,16 @@ class MujocoTier(Tier):
         self._stuck = [True, True]
         # gravity potential = -(weights . qpos) + const; the source-energy terms of the bound
         gravity, weights = m.opt.gravity, np.zeros(m.nq)
-        for body in ("front", "rear"):
+        for body, qcs in zip(("front", "rear"), self._qcs):
             mass = float(m.body_subtreemass[m.body(body).id])
             weights[qadr[f"{body}_x"]] = mass * gravity[0]
             weights[qadr[f"{body}_z"]] = mass * gravity[2]
+            weights[qcs] = float(m.body_mass[m.body(f"{body}_cs_body").id]) * gravity[2]
         self._weights = weights
-        # the pads are kinematic: the most they can give is lifting both extremes by the stroke
-        self._cs_energy = self._cs_stroke() * float(m.body_subtreemass[0]) * float(np.linalg.norm(gravity))
+        self._cs_work = 0.0                 # positive work the CS actuators have done [J]
         self._peak_p = 0.0
+        self._phase_anchor = (0, 0.0)       # (CS direction, the anchoring end's x at its start)
         self._mj_time = float(self.data.time)
-
-    def _cs_stroke(self) -> float:
-        """Largest CS output [m] any input can ask for (the casing limits the input)."""
-        cellular = self.plant.cellular
-        if cellular is None:
-            return 0.0
-        u = cellular.input_max
-        return max(abs(cellular.rear_output(u)), abs(cellular.rear_output(-u)),
-                   *map(abs, cellular.front_lift(u)), *map(abs, cellular.front_lift(-u)))
 
     def _set_friction(self, end: int, stuck: bool) -> None:
         """Static (``stuck``) or kinetic coefficients on end ``end`` (0 front, 1 rear)."""
@@ -90,6 +97,10 @@ class MujocoTier(Tier):
         casing, pad = self._geoms[end]
         self.model.geom_friction[casing, 0] = mu_casing
         self.model.geom_friction[pad, 0] = mu_pad
+
+    def refuse(self, reason: str) -> bool:
+        """Mark the run unstable because L3's model does not hold here (not a numerical fault)."""
+        return super().fail(reason)
 
     def fail(self, reason: str) -> bool:
         return super().fail(reason + " (MuJoCo integrates springs explicitly: a stiff air spring or"
@@ -104,8 +115,8 @@ class MujocoTier(Tier):
         """Bottoms [m] above the ground of (front casing, front pad, rear casing, rear pad)."""
         q = self.data.qpos
         fz, rz = float(q[self._qz[0]]), float(q[self._qz[1]])
-        lift, output = self._pad_offset
-        return fz, fz + lift, rz, rz + self._gap - output
+        front_cs, rear_cs = float(q[self._qcs[0]]), float(q[self._qcs[1]])
+        return fz, fz + front_cs, rz, rz + self._gap + rear_cs
 
     def pad_clearances(self) -> tuple[float, float]:
         """(front, rear) pad height above the ground [m], from MuJoCo's state; 0 in contact."""
@@ -133,13 +144,13 @@ class MujocoTier(Tier):
         air = k * bellows.free_elongation_slope(p_star) * beta       # air-spring stiffness [N/m]
         self.force = k * (e_free - e) - bellows.damping * u
         if cellular is not None:
-            cs_u = cellular.input_for_force(self.force)
+            cs_u = self.cs_input()              # the phase drives the CS to its stop
             alpha = h / (self._cs_tau + h)          # backward-Euler first-order lag
-            off = self._pad_offset
-            off[0] += alpha * (cellular.front_lift(cs_u)[0] - off[0])
-            off[1] += alpha * (cellular.rear_output(cs_u) - off[1])
-            m.geom_pos[self._front_pad, 2] = self._pad_rest_z[0] + off[0]
-            m.geom_pos[self._rear_pad, 2] = self._pad_rest_z[1] - off[1]
+            target = self._cs_target
+            target[0] += alpha * (cellular.front_lift(cs_u)[0] - target[0])
+            target[1] += alpha * (cellular.rear_output(cs_u) - target[1])
+            d.ctrl[self._cs_actuators[0]] = target[0]
+            d.ctrl[self._cs_actuators[1]] = -target[1]
         stuck = self._stuck
         for end, slipping in enumerate((self.front_slipping, self.rear_slipping)):
             if stuck[end] == slipping:
@@ -148,6 +159,7 @@ class MujocoTier(Tier):
         m.tendon_stiffness[self._spring] = k + air
         m.tendon_lengthspring[self._spring] = (k * e_free + air * e) / (k + air)
         self._mj_step(m, d)
+        self._cs_work += h * float(np.maximum(d.actuator_force * d.actuator_velocity, 0.0).sum())
         self.t += h
         self._mj_time += h
         self.xr = float(qpos[self._qr])
@@ -159,15 +171,38 @@ class MujocoTier(Tier):
         self.vr, self.vf = float(qvel[self._vr]), float(qvel[self._vf])
         self.front_slipping = abs(self.vf) > SLIP_SPEED_M_S
         self.rear_slipping = abs(self.vr) > SLIP_SPEED_M_S
-        front_casing, front_pad, rear_casing, rear_pad = self.heights()
-        self.front_anchor, self.rear_anchor = front_pad < 0.0, rear_pad < 0.0
+        heights = self.heights()
+        self.front_anchor, self.rear_anchor = heights[1] < 0.0, heights[3] < 0.0
         if self.check():
-            self._check_contact(min(front_casing, rear_casing))
+            self._check_contact(heights)
 
-    def _check_contact(self, lowest: float) -> bool:
-        """MuJoCo-specific invariants (see the module doc); ``lowest`` [m] is the lower casing
-        bottom (a pad's overlap with the ground is its CS's compression, not a penetration)."""
+    def _anchor_slip(self) -> float:
+        """How far [m] the end that anchors this phase (the rear while the CS pushes, the front
+        while it pulls) has slid backward since the phase began; 0 at rest."""
+        direction = self._cs_direction
+        if direction == 0:
+            return 0.0
+        x = self.xr if direction > 0 else self.xf
+        if self._phase_anchor[0] != direction:
+            self._phase_anchor = (direction, x)
+        return self._phase_anchor[1] - x
+
+    def _check_contact(self, heights: tuple[float, float, float, float]) -> bool:
+        """MuJoCo-specific invariants (see the module doc); ``heights`` [m] as :meth:`heights`."""
         d = self.data
+        lowest = min(heights)
+        airborne = max(min(heights[:2]), min(heights[2:]))
+        if airborne > LIFT_OFF_LIMIT_M:
+            return self.refuse(f"an end is {airborne * 1e3:.1f} mm above the ground (limit "
+                             f"{LIFT_OFF_LIMIT_M * 1e3:g} mm): no weight holds it on the ground")
+        slip = self._anchor_slip()
+        if slip > ANCHOR_SLIP_LIMIT_M:
+            return self.refuse(f"the anchoring end slid back {slip * 1e3:.2f} mm in one phase (limit "
+                             f"{ANCHOR_SLIP_LIMIT_M * 1e3:g} mm): the pads swapping over the CS lag let "
+                             "it slide, which the hand balance does not; L3 is not valid here "
+                             "(slope, pad friction near the casing's, or no weight: use L1/L2)")
+        if abs(d.time - self._mj_time) > 0.5 * self.model.opt.timestep:
+            return self.fail("MuJoCo found invalid accelerations and reset its state")
         if abs(d.time - self._mj_time) > 0.5 * self.model.opt.timestep:
             return self.fail("MuJoCo found invalid accelerations and reset its state")
         if lowest < -PENETRATION_LIMIT_M:
@@ -176,7 +211,7 @@ class MujocoTier(Tier):
         bellows = self.plant.bellows
         chamber_work = self._peak_p * bellows.area * bellows.free_elongation(self._peak_p)
         released = max(0.0, float(self._weights @ d.qpos))       # gravity's work so far [J]
-        source = chamber_work + self._cs_energy + released
+        source = chamber_work + self._cs_work + released
         if d.energy[1] > source + 1e-9:
             return self.fail(f"kinetic energy {d.energy[1]:.3g} J exceeds the {source:.3g} J "
                              "the chamber, the CS actuators and gravity could supply")
