@@ -8,7 +8,6 @@ import pytest
 
 import worm_sim
 from worm_sim.runner import run
-from worm_sim.tiers.mujoco3d import ANCHOR_SLIP_LIMIT_M
 
 pytestmark = pytest.mark.stability
 
@@ -20,6 +19,12 @@ def stack_stiffness(plant, pressure_pa=3000.0):
     """k = p A / e_free [N/m], the hand balance's stack stiffness."""
     bellows = plant.bellows
     return bellows.area * pressure_pa / bellows.free_elongation(pressure_pa)
+
+
+def anchor_tolerance_mm(scene):
+    """What L3 may differ from the hand balance per cycle [mm]: the anchor slip it accepts in
+    each of the two phases."""
+    return 2 * worm_sim.Twin(scene, "L3").tier.anchor_slip_limit_m * 1e3
 
 
 def per_cycle_mm(result):
@@ -35,12 +40,21 @@ def assert_refused_as_invalid(result):
 
 def test_l3_flat_ground_agrees_with_the_hand_balance():
     # L1 is the hand balance; L3 may differ by the anchor slip it accepts per phase
-    l1, l3 = (run(worm_sim.load_scene("flat3d"), tier, 3) for tier in ("L1", "L3"))
+    scene = worm_sim.load_scene("flat3d")
+    l1, l3 = (run(scene, tier, 3) for tier in ("L1", "L3"))
     assert l3["stable"], l3["unstable_reason"]
-    assert per_cycle_mm(l3) == pytest.approx(per_cycle_mm(l1), abs=2 * ANCHOR_SLIP_LIMIT_M * 1e3)
+    assert per_cycle_mm(l3) == pytest.approx(per_cycle_mm(l1), abs=anchor_tolerance_mm(scene))
 
 
-@pytest.mark.parametrize("angle", [2.0, 5.0, 10.0, 15.0, 20.0, 25.0])
+@pytest.mark.parametrize("pressure_pa", ["6000", "12000"])
+def test_l3_agrees_with_the_hand_balance_across_the_bellows_range(pressure_pa):
+    scene = worm_sim.load_scene("flat3d", {"gait.target_pressure_pa": pressure_pa})
+    l1, l3 = (run(scene, tier, 3) for tier in ("L1", "L3"))
+    assert l3["stable"], l3["unstable_reason"]
+    assert per_cycle_mm(l3) == pytest.approx(per_cycle_mm(l1), abs=anchor_tolerance_mm(scene))
+
+
+@pytest.mark.parametrize("angle", [-5.0, 2.0, 5.0, 10.0, 15.0, 20.0, 25.0])
 def test_l3_slope_sweep_matches_the_hand_balance_or_says_it_cannot(angle):
     # hand balance: on a slope each phase's sliding end also lifts its weight m g sin(a), so
     # the stroke shrinks by 2 m g sin(a) / k per cycle (k = p A / e_free); 25 deg is past the
@@ -51,7 +65,7 @@ def test_l3_slope_sweep_matches_the_hand_balance_or_says_it_cannot(angle):
     if not l3["stable"]:
         assert_refused_as_invalid(l3)
         return
-    tolerance_mm = 2 * ANCHOR_SLIP_LIMIT_M * 1e3
+    tolerance_mm = anchor_tolerance_mm(scene)
     assert per_cycle_mm(l3) == pytest.approx(per_cycle_mm(l1), abs=tolerance_mm)
     plant = worm_sim.Twin(scene, "L2").plant
     lift_mm = 2 * plant.mass_front * 9.81 * math.sin(math.radians(angle)) / stack_stiffness(plant) * 1e3
@@ -69,9 +83,10 @@ def test_l3_makes_no_distance_from_nothing(case, overrides):
     # the reference gives no net motion beyond a first-cycle transient: without weight
     # nothing presses the pads; with equal friction at both ends the push and the pull slide
     # them alike; friction above the bellows force (5 x 0.49 N > 2.1 N) holds both
-    result = run(worm_sim.load_scene("flat3d", overrides), "L3", 3)
+    scene = worm_sim.load_scene("flat3d", overrides)
+    result = run(scene, "L3", 3)
     if result["stable"]:
-        assert abs(per_cycle_mm(result)) < 2 * ANCHOR_SLIP_LIMIT_M * 1e3, case
+        assert abs(per_cycle_mm(result)) < anchor_tolerance_mm(scene), case
     else:
         assert_refused_as_invalid(result)
 

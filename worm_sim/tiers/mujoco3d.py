@@ -15,7 +15,7 @@ Invariants checked every step (a violation marks the run unstable with the reaso
 twin stops): a finite, bounded state (``Tier.check``); MuJoCo did not reset the state after
 invalid accelerations; nothing sinks more than :data:`PENETRATION_LIMIT_M` into the ground;
 no end rises more than :data:`LIFT_OFF_LIMIT_M` off it (a hop, or no weight to hold it); the
-end that anchors a phase slides back less than :data:`ANCHOR_SLIP_LIMIT_M` (beyond it L3
+end that anchors a phase slides back less than :data:`ANCHOR_SLIP_FRACTION` of the stroke (beyond it L3
 contradicts the hand balance, and says so instead of reporting the distance); the kinetic energy stays below what the sources could have supplied (the chamber's work on
 one stroke at the highest pressure reached, the positive work the CS actuators have done, and
 the potential energy gravity has released since the start).
@@ -37,11 +37,12 @@ PENETRATION_LIMIT_M = 1e-3
 #: rear by at most its 3.2 mm pad lift when CS2 retracts, so only a hop or a missing weight
 #: goes higher
 LIFT_OFF_LIMIT_M = 5e-3
-#: backward slide [m] of the anchoring end within one phase beyond which L3 contradicts the
-#: hand balance, in which the anchor does not move: MuJoCo swaps the pads over the CS lag, and
-#: an anchor that slides more than this while they swap (0.32 mm on flat ground at the default
-#: settings) costs more than 9 % of the 9 mm stroke per cycle
-ANCHOR_SLIP_LIMIT_M = 0.4e-3
+#: backward slide of the anchoring end within one phase, as a fraction of the free elongation
+#: at the gait's target pressure, beyond which L3 contradicts the hand balance (in which the
+#: anchor does not move): MuJoCo swaps the pads over the CS lag, and the anchor slides while
+#: they swap (3.4 % on flat ground at the defaults, 0.32 mm of 9.4 mm); beyond 4 % per phase,
+#: 8 % of the stroke per cycle, L3 says it is not valid instead of reporting a distance
+ANCHOR_SLIP_FRACTION = 0.04
 
 
 class MujocoTier(Tier):
@@ -89,6 +90,9 @@ class MujocoTier(Tier):
         self._cs_work = 0.0                 # positive work the CS actuators have done [J]
         self._peak_p = 0.0
         self._phase_anchor = (0, 0.0)       # (CS direction, the anchoring end's x at its start)
+        #: the anchor slip [m] per phase beyond which L3 is not valid (:data:`ANCHOR_SLIP_FRACTION`)
+        self.anchor_slip_limit_m = ANCHOR_SLIP_FRACTION * plant.bellows.free_elongation(
+            plant.scene.gait["target_pressure_pa"])
         self._mj_time = float(self.data.time)
 
     def _set_friction(self, end: int, stuck: bool) -> None:
@@ -194,13 +198,14 @@ class MujocoTier(Tier):
         airborne = max(min(heights[:2]), min(heights[2:]))
         if airborne > LIFT_OFF_LIMIT_M:
             return self.refuse(f"an end is {airborne * 1e3:.1f} mm above the ground (limit "
-                             f"{LIFT_OFF_LIMIT_M * 1e3:g} mm): no weight holds it on the ground")
+                               f"{LIFT_OFF_LIMIT_M * 1e3:g} mm): no weight holds it on the ground")
         slip = self._anchor_slip()
-        if slip > ANCHOR_SLIP_LIMIT_M:
-            return self.refuse(f"the anchoring end slid back {slip * 1e3:.2f} mm in one phase (limit "
-                             f"{ANCHOR_SLIP_LIMIT_M * 1e3:g} mm): the pads swapping over the CS lag let "
-                             "it slide, which the hand balance does not; L3 is not valid here "
-                             "(slope, pad friction near the casing's, or no weight: use L1/L2)")
+        if slip > self.anchor_slip_limit_m:
+            return self.refuse(
+                f"the anchoring end slid back {slip * 1e3:.2f} mm in one phase (limit "
+                f"{self.anchor_slip_limit_m * 1e3:.2f} mm): the pads swapping over the CS lag let "
+                "it slide, which the hand balance does not; L3 is not valid here (slope, pad "
+                "friction near the casing's, or no weight: use L1/L2)")
         if abs(d.time - self._mj_time) > 0.5 * self.model.opt.timestep:
             return self.fail("MuJoCo found invalid accelerations and reset its state")
         if abs(d.time - self._mj_time) > 0.5 * self.model.opt.timestep:
