@@ -3,14 +3,36 @@
 Importing this module is light; building the effect imports MuJoCo, so only a scene that
 lists ``contact3d`` pays for it. Geometry (paper): casings 58.87 x 41 x 46 mm, pads 8 mm
 long and 12 mm wide (the CS thickness), CS1's 5 mm and CS2's 3 mm tall, under the middle of
-each casing. The pads are kinematic: the cellular effect sets their height every step, and
-the contact solver decides what carries the weight. MuJoCo has one friction coefficient per
-contact: the kinetic one is used (sliding is what costs distance). Each extreme may move
-along x and z (no pitch, no roll: the robot crawls straight); the bellows are a fixed
-tendon (front x - rear x = elongation) with the stack's stiffness and damping.
+each casing. Each extreme slides along x and z (no pitch, no roll: the robot crawls
+straight); the bellows are a fixed tendon (front x - rear x = elongation) with the stack's
+stiffness and damping.
+
+**Slope.** The model's frame is the ground's: x up the slope, z its normal. Gravity is
+tilted into it, ``g (-sin a, 0, -cos a)`` with ``a`` the ``incline`` effect's angle, so the
+normal load is ``m g cos a`` and the weight pulls each end down the slope by ``m g sin a``.
+
+**Pads.** Each pad hangs from its extreme on a vertical slide joint, the cellular structure,
+driven by a MuJoCo position actuator of finite gain: the CS's FE vertical stiffness (CS2 20.2
+kN/m, CS1 16.4 kN/m for the 2x2 structures with 1.5 mm struts) pulls the pad toward the CS
+output the tier asks for, with damping critical for the extreme standing on it,
+``2 sqrt(k m)``. So the load a pad puts on the ground is what the weight gives through the CS
+spring (the CS compressed by load / k), not a prescribed overlap: at zero gravity a pad that
+reaches the ground pushes the end off once and carries nothing after. The CS joint has an
+armature equal to the extreme's mass, a numerical inertia of the CS's own motion (it adds no
+weight): MuJoCo's soft contact scales its stiffness with the effective mass it sees, and
+with the 2 g pad alone the pad contact was far softer than the CS and hopped; with it the
+pad contact sees the load it carries, and the explicit actuator stiffness is stable at 1 ms
+(``h^2 k / (m + h c)`` about 0.2; implicitfast takes the damping implicitly).
+
+**Friction.** MuJoCo has one coefficient per contact; the tier sets it every step to the
+static coefficient of an end at rest and the kinetic one of an end that slides (as L2
+does). MuJoCo's soft friction cone lets a stuck contact creep in proportion to its load;
+the ``noslip`` post-solver (``noslip_iterations``) removes most of that creep.
 """
 
 from __future__ import annotations
+
+import math
 
 from ..params import Param, ParamGroup
 
@@ -23,6 +45,13 @@ PARAMS = ParamGroup("contact3d", (
     Param("cs_time_constant_s", "s", 0.02,
           "the pads follow the CS output through this lag (a CS does not jump; assumption)",
           lo=0.0),
+    Param("noslip_iterations", "1", 10,
+          "MuJoCo noslip iterations: remove the soft friction cone's creep (0 = creep)",
+          kind=int, lo=0, hi=1000),
+    Param("cs1_stiffness_n_per_m", "N/m", 16.4e3,
+          "front CS1 vertical stiffness (FE, 2x2 cells, 1.5 mm struts)", lo=0.0, lo_open=True),
+    Param("cs2_stiffness_n_per_m", "N/m", 20.2e3,
+          "rear CS2 vertical stiffness (FE, 2x2 cells, 1.5 mm struts)", lo=0.0, lo_open=True),
     Param("pad_mass_kg", "kg", 0.002, "mass of each pad (part of the extreme's mass)", lo=0.0,
           lo_open=True),
 ), doc="MuJoCo 3D contact of casings and pads")
@@ -31,6 +60,10 @@ CASING_HALF = (0.058870 / 2, 0.041 / 2, 0.046 / 2)     # [m] half sizes of a cas
 PAD_HALF_XY = (0.004, 0.006)                           # [m] 8 mm x 12 mm footprint
 FRONT_PAD_HALF_Z = 0.0025                              # CS1 pad, 5 mm tall
 REAR_PAD_HALF_Z = 0.0015                               # CS2 pad, 3 mm tall
+#: MuJoCo contact impedance (dmin, dmax, width [m])
+CONTACT_SOLIMP = "0.95 0.99 0.0005"
+#: CS2 pad height above the ground at rest [m] when the scene has no cellular effect
+DEFAULT_GAP_M = 0.002
 
 
 class Contact3D:
@@ -43,21 +76,29 @@ class Contact3D:
         self.params = params
 
     def build(self, plant, friction):
-        """(MjModel, MjData) for ``plant`` with ``friction`` coefficients."""
+        """(MjModel, MjData) for ``plant`` with ``friction`` coefficients (the kinetic ones;
+        the tier switches them), on the ground of the scene's ``incline`` (uphill along +x)."""
         p = self.params
+        slope_rad = math.radians(plant.scene.effects.get("incline", {}).get("angle_deg", 0.0))
         cx, cz = CASING_HALF[0], CASING_HALF[2]
-        gap = plant.cellular.gap if plant.cellular else 0.002
+        gap = plant.cellular.gap if plant.cellular else DEFAULT_GAP_M
         k, c = plant.bellows.stiffness, plant.bellows.damping
+        g = plant.scene.robot["gravity_m_s2"]
+        gx, gz = -g * math.sin(slope_rad), -g * math.cos(slope_rad)
         rear = self._extreme("rear", plant.mass_rear, REAR_PAD_HALF_Z, gap, friction)
         front = self._extreme("front", plant.mass_front, FRONT_PAD_HALF_Z, 0.0, friction)
+        actuators = "".join(
+            self._cs_actuator(name, p[key], mass) for name, key, mass in
+            (("front", "cs1_stiffness_n_per_m", plant.mass_front),
+             ("rear", "cs2_stiffness_n_per_m", plant.mass_rear)))
         xml = f"""
 <mujoco model="worm">
   <option timestep="{p['timestep_s']}" integrator="{p['integrator']}" cone="elliptic"
-          gravity="0 0 {-plant.scene.robot['gravity_m_s2']}">
-    <flag midphase="disable"/>
+          noslip_iterations="{p['noslip_iterations']}" gravity="{gx!r} 0 {gz!r}">
+    <flag midphase="disable" energy="enable"/>
   </option>
   <default>
-    <geom solref="{p['contact_time_constant_s']} 1" solimp="0.95 0.99 0.0005" condim="3"/>
+    <geom solref="{p['contact_time_constant_s']} 1" solimp="{CONTACT_SOLIMP}" condim="3"/>
   </default>
   <worldbody>
     <geom name="ground" type="plane" size="5 5 0.1" friction="0 0 0"/>
@@ -70,13 +111,23 @@ class Contact3D:
       <joint joint="rear_x" coef="-1"/>
     </fixed>
   </tendon>
+  <actuator>{actuators}
+  </actuator>
 </mujoco>"""
         model = self.mujoco.MjModel.from_xml_string(xml)
         return model, self.mujoco.MjData(model)
 
+    @staticmethod
+    def _cs_actuator(name: str, stiffness: float, mass: float) -> str:
+        """Position actuator of the ``name`` CS: gain ``stiffness`` [N/m], damping critical for
+        the extreme's ``mass`` [kg] standing on it."""
+        damping = 2.0 * math.sqrt(stiffness * mass)
+        return f"""
+    <position name="{name}_cs" joint="{name}_cs" kp="{stiffness!r}" kv="{damping!r}"/>"""
+
     def _extreme(self, name: str, mass: float, pad_half_z: float, pad_lift: float, friction) -> str:
-        """Joints, casing and pad of one extreme (MJCF body content); ``mass`` [kg] in total,
-        ``pad_lift`` [m] the pad's height above the casing's bottom at rest."""
+        """Joints, casing and CS-mounted pad of one extreme (MJCF body content); ``mass`` [kg] in
+        total, ``pad_lift`` [m] the pad's height above the casing's bottom at rest (CS joint 0)."""
         cx, cy, cz = CASING_HALF
         pad_mass = self.params["pad_mass_kg"]
         if mass - pad_mass <= 0:
@@ -87,5 +138,9 @@ class Contact3D:
       <joint name="{name}_z" type="slide" axis="0 0 1"/>
       <geom name="{name}_casing" type="box" size="{cx} {cy} {cz}" mass="{mass - pad_mass}"
             friction="{friction.casing[1]} 0 0"/>
-      <geom name="{name}_pad" type="box" size="{PAD_HALF_XY[0]} {PAD_HALF_XY[1]} {pad_half_z}"
-            pos="0 0 {-cz + pad_lift + pad_half_z}" mass="{pad_mass}" friction="{friction.pad[1]} 0 0"/>"""
+      <body name="{name}_cs_body" pos="0 0 {-cz + pad_lift + pad_half_z}">
+        <joint name="{name}_cs" type="slide" axis="0 0 1" armature="{mass!r}"/>
+        <geom name="{name}_pad" type="box" size="{PAD_HALF_XY[0]} {PAD_HALF_XY[1]} {pad_half_z}"
+              mass="{pad_mass}" friction="{friction.pad[1]} 0 0"/>
+      </body>"""
+
