@@ -146,7 +146,9 @@ class StoppedRun:
                 stdout=log, stderr=subprocess.STDOUT)
         self.nodes = {}
         try:
-            ros.wait_for(lambda: cycles, 60.0, 'the first cycle')
+            ros.wait_for(lambda: cycles or self.process.poll() is not None, 60.0,
+                         'the first cycle')
+            assert cycles, f'bringup exited ({self.process.returncode}): {self.log_tail()}'
             ros.wait_for(lambda: self.actuator and self.actuator[-1][1].pump_duty > 0.0, 30.0,
                          'the pump inflating during the crawl')
             self.nodes = node_processes(self.process.pid)
@@ -166,10 +168,15 @@ class StoppedRun:
             assert not left, f'still running {deadline_s} s after the stop: ' + ', '.join(
                 name for name, pid in self.nodes.items() if pid in left)
             self.process.wait(timeout=STOP_DEADLINE_S)
+        except AssertionError as error:
+            raise AssertionError(f'{error}\nbringup log: {self.log_tail()}') from None
         finally:
             for pid in alive(set(self.nodes.values()) | {self.process.pid}):
                 os.kill(pid, signal.SIGKILL)
             self.process.wait()
+
+    def log_tail(self, lines: int = 40) -> str:
+        return '\n'.join(self.log.read_text(errors='replace').splitlines()[-lines:])
 
     def vent_s(self) -> float:
         """s from the stop to the first of the final run of pump-off-and-vent messages."""
