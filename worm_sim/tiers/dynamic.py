@@ -69,23 +69,33 @@ class DynamicTier(Tier):
     def advance(self, h: float, duty: float, valve: int) -> None:
         """Advance ``h`` [s] in sub-steps the accuracy guard accepts (see the module doc)."""
         self.note_command(duty, valve)
+        front, rear = self.anchors()              # the phase sets the pads for the whole call
+        limits = self.limits(front, rear)
         pneu = self.plant.pneumatics
         t_end = self.t + h
         while self.t < t_end:
-            dt = min(t_end - self.t, self._h_next)
-            if self._guarded:
-                volume = pneu.volume(self.elongation)[0]
-                dt = min(dt, pneu.time_constant(self.p, duty, valve, volume, 1e-2 * self._p_scale))
-            last = t_end - self.t - dt < 1e-9 * h
+            proposal = self._h_next
+            remaining = t_end - self.t
+            if proposal < remaining:
+                # equal sub-steps to the end of the interval, no sliver left over
+                dt = remaining / math.ceil(remaining / proposal - 1e-9)
+            else:
+                dt = remaining
+            chamber = pneu.volume(self.elongation) if self._guarded else None
+            if chamber is not None:
+                dt = min(dt, self._pressure_step_cap(duty, valve, *chamber))
+            last = remaining - dt < 1e-9 * h
             if last:
-                dt = t_end - self.t
-            err, result = self._trial(dt, duty, valve)
+                dt = remaining
+            err, result = self._trial(dt, duty, valve, front, rear, limits, chamber)
             if err <= 1.0:
                 self._commit(dt, *result)
                 if last:
                     self.t = t_end                  # no round-off drift of the clock
                 factor = GROW if err == 0.0 else min(GROW, 0.9 / math.sqrt(err))
-                self._h_next = max(dt * factor, MIN_STEP_S)
+                # a step cut short by the end of the interval or the time-constant cap says
+                # nothing against the step the controller proposed: keep it for the next one
+                self._h_next = max(dt * factor, proposal if factor >= 1.0 else 0.0, MIN_STEP_S)
                 continue
             self.rejected_steps += 1
             if dt <= MIN_STEP_S:
@@ -95,6 +105,22 @@ class DynamicTier(Tier):
             factor = SHRINK if not math.isfinite(err) else max(SHRINK, min(0.5, 0.9 / math.sqrt(err)))
             self._h_next = max(dt * factor, MIN_STEP_S)
         self.check()
+
+    def _pressure_step_cap(self, duty: float, valve: int, volume: float, dv_de: float) -> float:
+        """Upper bound [s] of the next step from the chamber's time constant ``tau``, for the
+        chamber's ``volume`` [m^3] and its slope ``dv_de`` [m^2] at the current elongation.
+
+        The bound only matters while the pressure still has a transient to resolve: once it
+        is in quasi-equilibrium with the flows (its distance to that equilibrium,
+        ``tau |dp/dt|``, below the pressure tolerance), the backward-Euler pneumatic step
+        follows the slowly moving equilibrium at any step, and the error checks alone decide.
+        """
+        pneu = self.plant.pneumatics
+        tau = pneu.time_constant(self.p, duty, valve, volume, 1e-2 * self._p_scale)
+        rate = pneu.rate(self.p, duty, valve, volume, dv_de * (self.vf - self.vr))
+        if tau * abs(rate) <= PRESSURE_RTOL * max(abs(self.p), self._p_scale):
+            return math.inf
+        return tau
 
     def _commit(self, h: float, vf1: float, vr1: float, p1: float, force: float, front: bool,
                 rear: bool) -> None:
@@ -107,25 +133,28 @@ class DynamicTier(Tier):
         self.front_slipping, self.rear_slipping = not self.front_stuck, not self.rear_stuck
         self.t += h
 
-    def _trial(self, h: float, duty: float, valve: int) -> tuple[float, tuple]:
-        """One linearly implicit step of ``h`` [s] from the current state, not yet taken:
-        (normalised error estimate, <= 1 to accept and inf if an invariant is violated;
-        the arguments of :meth:`_commit`)."""
+    def _trial(self, h: float, duty: float, valve: int, front: bool, rear: bool,
+               limits: tuple[float, float, float, float],
+               chamber: tuple[float, float] | None) -> tuple[float, tuple]:
+        """One linearly implicit step of ``h`` [s] from the current state, not yet taken, with
+        the pads ``front``/``rear`` engaged or not, their friction ``limits`` [N] and the
+        chamber's (volume [m^3], dV/de [m^2]) (None when unguarded): (normalised error
+        estimate, <= 1 to accept and inf if an invariant is violated; the arguments of
+        :meth:`_commit`)."""
         plant = self.plant
         bellows, pneu = plant.bellows, plant.pneumatics
         k, c = bellows.stiffness, bellows.damping
         e = self.xf - self.xr - plant.rest_length
         u0 = self.vf - self.vr
         p0 = self.p
-        if self._guarded:
-            volume, dv_de = pneu.volume(e)
+        if chamber is not None:
+            volume, dv_de = chamber
             beta = (p0 + pneu.pa) * dv_de / volume         # -dp/de of a sealed chamber [Pa/m]
             p_pred = pneu.step(p0, h, duty, valve, volume, 0.0, dv_de * u0) + beta * h * u0
         else:
             beta = 0.0
             p_pred = self.supply_step(h, duty, valve, 0.0, 0.0, 0.0)
-        front, rear = self.anchors()
-        sf, kf, sr, kr = self.limits(front, rear)
+        sf, kf, sr, kr = limits
         # static if at rest, or if the surface has just touched down (a pad landing)
         cap_f = sf if self.front_stuck or front != self.front_anchor else kf
         cap_r = sr if self.rear_stuck or rear != self.rear_anchor else kr
@@ -152,7 +181,7 @@ class DynamicTier(Tier):
                 vr1 = (stiff * rhs_f + (af + stiff) * rhs_r) / det
         u1 = vf1 - vr1
         p_linear = p_pred - beta * h * u1
-        if not self._guarded:
+        if chamber is None:
             return 0.0, (vf1, vr1, p_linear, f_star - stiff * u1, front, rear)
         # the pressure again, now with the nonlinear step and the end-of-step volume rate;
         # its gap to the linearised pressure the forces used is the coupling error, and the
