@@ -88,10 +88,27 @@ class Pneumatics:
         """
         if self.ideal:
             return self._ideal_step(p, h, duty, valve)
+        return self._dynamic_step(p, h, self.q0 * duty, valve == VALVE_VENT,
+                                  volume + (p + self.pa) * dvolume_dp, volume_rate)
+
+    def step_doubled(self, p: float, h: float, duty: float, valve: int, volume: float,
+                     volume_rate: float) -> tuple[float, float]:
+        """The dynamic step of :meth:`step` (no pressure-dependent volume) over ``h`` [s], and
+        the same step taken as two halves, the second from the volume reached at mid-step:
+        (one step, two half steps) [Pa]. Their gap estimates the step's integration error."""
+        pump, vent = self.q0 * duty, valve == VALVE_VENT
+        half = 0.5 * h
+        p_mid = self._dynamic_step(p, half, pump, vent, volume, volume_rate)
+        volume_mid = max(volume + half * volume_rate, 0.1 * self.v0)
+        return (self._dynamic_step(p, h, pump, vent, volume, volume_rate),
+                self._dynamic_step(p_mid, half, pump, vent, volume_mid, volume_rate))
+
+    def _dynamic_step(self, p: float, h: float, pump: float, vent: bool, compliance: float,
+                      volume_rate: float) -> float:
+        """Backward-Euler step of the dynamic model from ``p`` [Pa] over ``h`` [s]: free-air
+        pump flow ``pump`` [m^3/s], orifice open if ``vent``, chamber ``compliance`` [m^3]."""
         pa = self.pa
-        compliance = volume + (p + pa) * dvolume_dp
-        pump = self.q0 * duty
-        a = h * pa * self.orifice if valve == VALVE_VENT else 0.0
+        a = h * pa * self.orifice if vent else 0.0
         c0 = compliance * p + h * (pa * pump - (p + pa) * volume_rate)
         p1 = self._solve(compliance, h * pa * (pump / self.stall + self.leak), a, c0)
         if p1 > self.stall and pump > 0.0:       # check valve: a stalled pump adds nothing

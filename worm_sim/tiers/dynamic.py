@@ -117,6 +117,8 @@ class DynamicTier(Tier):
         """
         pneu = self.plant.pneumatics
         tau = pneu.time_constant(self.p, duty, valve, volume, 1e-2 * self._p_scale)
+        if tau >= self._h_next:
+            return tau                              # not binding: skip the equilibrium test
         rate = pneu.rate(self.p, duty, valve, volume, dv_de * (self.vf - self.vr))
         if tau * abs(rate) <= PRESSURE_RTOL * max(abs(self.p), self._p_scale):
             return math.inf
@@ -187,10 +189,7 @@ class DynamicTier(Tier):
         # its gap to the linearised pressure the forces used is the coupling error, and the
         # same step done as two halves gives the pneumatic integration error
         rate = dv_de * u1
-        p1 = pneu.step(p0, h, duty, valve, volume, 0.0, rate)
-        p_mid = pneu.step(p0, 0.5 * h, duty, valve, volume, 0.0, rate)
-        p_two = pneu.step(p_mid, 0.5 * h, duty, valve, max(volume + 0.5 * h * rate, 0.1 * pneu.v0),
-                          0.0, rate)
+        p1, p_two = pneu.step_doubled(p0, h, duty, valve, volume, rate)
         result = (vf1, vr1, p1, f_star - stiff * u1, front, rear)
         if not (math.isfinite(p_linear) and p_linear >= -pneu.pa):
             return math.inf, result
