@@ -17,17 +17,23 @@ linearly implicit (semi-implicit Euler):
 
 Positions then advance with the new velocities (symplectic Euler). First order in ``h``.
 
-Accuracy guard: the step asked for (``max_step_s``) is only an upper bound. Each sub-step is
-also bounded by the chamber's time constant ``V / (pa dQ/dp)`` and accepted only if its
-error estimates are within tolerance: for the pressure, the larger of (a) the gap between the
-linearised pressure the forces used and the nonlinear pneumatic step redone with the
-end-of-step volume rate (the coupling error) and (b) step doubling of that pneumatic step,
-against ``PRESSURE_RTOL * max(|p|, p_target)``; for the positions, symplectic Euler against
-the trapezoidal rule, ``h/2 |v1 - v0|``, against ``POSITION_RTOL * e_free(p_target)``. A
-sub-step that fails, or would put the pressure below vacuum, is redone smaller (first-order
-controller). One that cannot be made accurate above ``MIN_STEP_S`` ends the run as unstable,
-with the reason. The tolerances are set so that every scene of the stability tests stays within
-1 % of the converged displacement at any ``max_step_s``.
+Accuracy guard: the step asked for (``max_step_s``) is only an upper bound. While the pressure
+has a transient to resolve (its distance to the quasi-equilibrium with the flows,
+``tau |dp/dt|``, above the pressure tolerance), each sub-step is also bounded by the chamber's
+time constant ``tau = V / (pa dQ/dp)``; once it sits on that equilibrium (a vented tiny
+chamber), the backward-Euler pneumatic step follows it at any step and only the error checks
+bound the step. Each sub-step is accepted only if its error estimates are within tolerance: for
+the pressure, the larger of (a) the gap between the linearised pressure the forces used and the
+nonlinear pneumatic step redone with the end-of-step volume rate (the coupling error) and (b)
+step doubling of that pneumatic step, against ``PRESSURE_RTOL * max(|p|, p_target)``; for the
+positions, symplectic Euler against the trapezoidal rule, ``h/2 |v1 - v0|``, against
+``POSITION_RTOL * e_free(p_target)``. A sub-step that fails, or would put the pressure below
+vacuum, is redone smaller. The next step comes from the error of the last one,
+``h (0.9 / sqrt(err))`` within [1/10, 2] (both estimates are O(h^2)); it carries over between
+calls and is not lost when a step was cut short by the end of the interval, which is split into
+equal sub-steps. A sub-step that cannot be made accurate above ``MIN_STEP_S`` ends the run as
+unstable, with the reason. The tolerances are set so that every scene of the stability tests
+stays within 1 % of the converged displacement at any ``max_step_s``.
 """
 
 from __future__ import annotations
