@@ -41,8 +41,10 @@ from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rosbags.rosbag2.errors import ReaderError
+from rosgraph_msgs.msg import Clock as ClockMsg
 from worm_msgs.action import Crawl
 from worm_msgs.msg import CycleReport
 
@@ -294,16 +296,22 @@ def check_pressure_limits(params_file: Path, overrides: dict[str, list[str]]) ->
 
 
 class ClockMeter(RealTimeFactorMeter):
-    """The real-time factor ``/clock`` reaches, as seen by bringup's node (on sim time)."""
+    """The real-time factor ``/clock`` reaches, measured from the ``/clock`` messages themselves
+    (each stamp against the wall time it arrived), not from the node's time source."""
 
     def __init__(self, node: Node) -> None:
         super().__init__()
-        self._clock = node.get_clock()
+        self._latest: tuple[float, float] | None = None  # (wall s, sim s) of the newest /clock
+        node.create_subscription(ClockMsg, '/clock', self._on_clock,
+                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        self._latest = (time.monotonic(), msg.clock.sec + msg.clock.nanosec * 1e-9)
 
     def sample_now(self) -> None:
-        sim_ns = self._clock.now().nanoseconds
-        if sim_ns:  # 0 until the first /clock arrives
-            self.sample(time.monotonic(), sim_ns * 1e-9)
+        """Take the newest ``/clock`` as a sample (nothing before the first one)."""
+        if self._latest is not None:
+            self.sample(*self._latest)
 
 
 class CrawlClient:
