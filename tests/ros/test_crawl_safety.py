@@ -119,7 +119,9 @@ def test_goal_above_the_controllers_margin_is_rejected(ros):
     ros.wait_for(lambda: crawl.status, what='a pump status with the limit')
     assert crawl.status[-1].max_pressure == 10000.0
     refused = crawl.start(pressure=GOAL_PRESSURE_MARGIN * 10000.0 + 500.0)
-    assert not refused.accepted
+    if refused.accepted:  # the gait manager had not yet heard the limit: it checks at the start
+        assert_aborted(crawl.result(refused), 'max_pressure')
+    assert all(s.pump_duty == 0.0 for s in crawl.status)
     allowed = crawl.start(cycles=1, pressure=GOAL_PRESSURE_MARGIN * 10000.0 - 500.0)
     assert allowed.accepted
     assert crawl.result(allowed).status == GoalStatus.STATUS_SUCCEEDED
