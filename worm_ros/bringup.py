@@ -308,6 +308,10 @@ class ClockMeter(RealTimeFactorMeter):
     def _on_clock(self, msg: ClockMsg) -> None:
         self._latest = (time.monotonic(), msg.clock.sec + msg.clock.nanosec * 1e-9)
 
+    def receiving(self) -> bool:
+        """Whether a ``/clock`` message has arrived."""
+        return self._latest is not None
+
     def sample_now(self) -> None:
         """Take the newest ``/clock`` as a sample (nothing before the first one)."""
         if self._latest is not None:
@@ -353,6 +357,9 @@ class CrawlClient:
 
         spin_until(self._client.server_is_ready, 'waiting for the /worm/crawl server', 30.0)
         spin_until(self._recorder_subscribed, 'waiting for the recorder to subscribe', 30.0)
+        # Discovery between two participants can take a few seconds on a loaded machine; the
+        # crawl is measured against /clock, so it starts once bringup receives it.
+        spin_until(meter.receiving, 'waiting for /clock from the twin', 30.0)
         sent = self._client.send_goal_async(Crawl.Goal(cycles=cycles, pressure=pressure_pa))
         spin_until(sent.done, 'sending the goal', 30.0)
         goal = sent.result()
