@@ -187,8 +187,12 @@ class GaitManagerNode(Node):
             except ValueError as error:
                 self._finish(run, 'abort', str(error))
                 return
+            if not now_ns:
+                return  # no /clock yet (discovery under way): wait, up to start_timeout
             run.sequencer.start(now_ns * 1e-9, state.front_position, state.rear_position)
             run.started = True
+            # The stopped-clock check counts from the start, not from before this goal.
+            self._clock_moved_s = max(self._clock_moved_s, time.monotonic())
         step = run.sequencer.update(now_ns * 1e-9, msg.pressure, state.elongation,
                                     state.front_position, state.rear_position)
         self._command(step.action)
