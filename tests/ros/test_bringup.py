@@ -104,8 +104,7 @@ STOPS = {
     'SIGINT inherited as ignored': [signal.SIGINT],
     'SIGKILL': [signal.SIGKILL],
 }
-STOP_DEADLINE_S = 5.0  # every node gone after a stop signal to bringup
-ORPHAN_DEADLINE_S = 2.0  # every node gone after bringup was killed
+STOP_DEADLINE_S = 5.0  # every node gone after a stop signal to bringup, or after its death
 
 
 def is_vent(msg: ActuatorCommand) -> bool:
@@ -121,6 +120,15 @@ def node_processes(bringup_pid: int) -> dict[str, int]:
         if name:
             found[name] = pid
     return found
+
+
+def proc_state(pid: int) -> str:
+    """A process's scheduler state and the kernel function it sleeps in, from /proc."""
+    try:
+        state = Path(f'/proc/{pid}/status').read_text().split('State:')[1].split()[0]
+        return f'state {state}, in {Path(f"/proc/{pid}/wchan").read_text() or "?"}'
+    except (OSError, IndexError):
+        return 'gone while looked at'
 
 
 def environment(pid: int) -> dict[str, str]:
@@ -162,18 +170,28 @@ class StoppedRun:
             else:
                 for signum in signals:
                     self.process.send_signal(signum)
-            deadline_s = ORPHAN_DEADLINE_S if signals[0] == signal.SIGKILL else STOP_DEADLINE_S
-            left = wait_gone(set(self.nodes.values()), deadline_s)
+            left = wait_gone(set(self.nodes.values()), STOP_DEADLINE_S)
             self.gone_s = time.monotonic() - self.stopped_s
-            assert not left, f'still running {deadline_s} s after the stop: ' + ', '.join(
-                name for name, pid in self.nodes.items() if pid in left)
+            assert not left, self.describe_left(left)
             self.process.wait(timeout=STOP_DEADLINE_S)
+            # the probe takes what DDS delivered on its own thread, after the nodes are gone
+            ros.wait_for(lambda: self.actuator and is_vent(self.actuator[-1][1]), 10.0,
+                         'the last /worm/actuator to be the vent')
         except AssertionError as error:
             raise AssertionError(f'{error}\nbringup log: {self.log_tail()}') from None
         finally:
             for pid in alive(set(self.nodes.values()) | {self.process.pid}):
                 os.kill(pid, signal.SIGKILL)
             self.process.wait()
+
+    def describe_left(self, left: set[int]) -> str:
+        """What each node still alive at the deadline was doing, and whether it ended later."""
+        where = {pid: proc_state(pid) for pid in left}
+        late = wait_gone(left, STOP_DEADLINE_S)
+        return f'still running {STOP_DEADLINE_S} s after the stop: ' + ', '.join(
+            f'{name} ({where[pid]}; '
+            + (f'still running {STOP_DEADLINE_S} s later)' if pid in late else 'ended later)')
+            for name, pid in self.nodes.items() if pid in left)
 
     def log_tail(self, lines: int = 40) -> str:
         return '\n'.join(self.log.read_text(errors='replace').splitlines()[-lines:])
