@@ -189,6 +189,8 @@ class GaitManagerNode(Node):
                 return
             if not now_ns:
                 return  # no /clock yet (discovery under way): wait, up to start_timeout
+            if msg.fault:
+                return  # a link still coming up (other faults end the goal): wait, as above
             run.sequencer.start(now_ns * 1e-9, state.front_position, state.rear_position)
             run.started = True
             # The stopped-clock check counts from the start, not from before this goal.

@@ -9,9 +9,10 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 from worm_msgs.action import Crawl
-from worm_msgs.msg import GaitStatus, PumpStatus
+from worm_msgs.msg import GaitStatus, PumpStatus, ValveCommand, WormState
 
 from worm_ros.gait_manager import GaitManagerNode
+from worm_ros.qos import CONTROL_QOS
 from worm_ros.safety import GOAL_PRESSURE_MARGIN, check_goal_pressure_margin
 from worm_ros.sim_node import WormSimNode
 from worm_ros.valve_controller import ValveControllerNode
@@ -112,6 +113,42 @@ def test_stopped_clock_ends_the_crawl(ros):
     crawl.wait_pumping()
     ros.probe.destroy_timer(timer)
     assert_aborted(crawl.result(handle), 'clock')
+
+
+def test_a_goal_waits_for_the_link_to_come_up_before_its_first_command(ros):
+    """The probe plays twin, clock and a controller whose board link is still coming up
+    (FAULT_LINK only, as before the board's first telemetry). The accepted goal sends no
+    INFLATE while the link is down, and crawls once the status is fault-free."""
+    commands = ros.record(ValveCommand, '/worm/valve_command')
+    status = PumpStatus(max_pressure=15000.0, fault=PumpStatus.FAULT_LINK,
+                        fault_text='no telemetry from the board yet')
+    state_pub = ros.probe.create_publisher(WormState, '/worm/state', CONTROL_QOS)
+    status_pub = ros.probe.create_publisher(PumpStatus, '/worm/pump_status', CONTROL_QOS)
+    clock_pub = ros.probe.create_publisher(ClockMsg, '/clock', 10)
+    sim_ns, faulted_sent = [0], [0]
+
+    def tick() -> None:
+        sim_ns[0] += 10_000_000
+        clock_pub.publish(ClockMsg(clock=Time(nanoseconds=sim_ns[0]).to_msg()))
+        state_pub.publish(WormState(stable=True))
+        status_pub.publish(status)
+        faulted_sent[0] += bool(status.fault)
+    ros.probe.create_timer(0.01, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    ros.add(GaitManagerNode, parameter_overrides=[SIM_TIME])
+    client = ActionClient(ros.probe, Crawl, '/worm/crawl')
+    ros.wait_for(client.server_is_ready, what='the crawl action server')
+    handle = ros.wait_future(client.send_goal_async(Crawl.Goal(cycles=1, pressure=3000.0)),
+                             what='the goal response')
+    assert handle.accepted
+    sent_at_accept = faulted_sent[0]
+    ros.wait_for(lambda: faulted_sent[0] >= sent_at_accept + 50, what='50 statuses link down')
+    assert all(c.action != ValveCommand.INFLATE for c in commands), 'inflated, link down'
+    status.fault, status.fault_text = 0, ''
+    ros.wait_for(lambda: any(c.action == ValveCommand.INFLATE for c in commands),
+                 what='the first INFLATE once the link is up')
+    result = handle.get_result_async()
+    assert not result.done() or result.result().status != GoalStatus.STATUS_ABORTED, \
+        result.result().result.message
 
 
 def test_goal_above_the_controllers_margin_is_rejected(ros):
