@@ -89,7 +89,11 @@ class ValveControllerNode(Node):
         self.create_timer(control_period_s, self._control_step, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.create_timer(WRITER_CHECK_PERIOD_S, self._check_writers, clock=steady)
-        self._backend.on_reading = self._control_step
+        # A fresh reading (from the serial link's I/O thread, or the twin's state) wakes the
+        # executor, and the control step runs there: the I/O thread only ever waits on its
+        # port, never on this node's lock or on a publish, so the board's watchdog is fed.
+        self._reading_guard = self.create_guard_condition(self._control_step)
+        self._backend.on_reading = self._reading_guard.trigger
         self.get_logger().info(
             f'backend {backend_name}, max_pressure {limits.max_pressure_pa:g} Pa, '
             f'command_timeout {limits.command_timeout_s:g} s, commander {self._commander}')
@@ -155,7 +159,8 @@ class ValveControllerNode(Node):
         return response
 
     def _control_step(self) -> None:
-        """Decide and command from the latest reading; serialised, as callers run in parallel."""
+        """Decide and command from the latest reading (on the executor; the lock serialises it
+        with ``destroy_node``'s final vent)."""
         with self._lock:
             reading = self._backend.reading()
             decision = self._supervisor.decide(time.monotonic(), reading.pressure_pa,

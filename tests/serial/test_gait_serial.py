@@ -20,7 +20,9 @@ def test_five_cycles_over_the_serial_backend(ros_domain, make_board, tmp_path):
          '--node-arg', f'worm_valve_controller:serial_port:={board.link}',
          '--runs-dir', str(tmp_path / 'runs'), '--run-name', 'serial'],
         cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    assert result.returncode == 0, (result.stdout[-2000:] + result.stderr[-2000:]
+                                    + '\nthe board executed (ms of its clock, command):\n'
+                                    + '\n'.join(board.lines[-25:]))
     summary = json.loads((tmp_path / 'runs' / 'serial' / 'summary.json').read_text())
     assert summary['settings']['backend'] == 'serial'
     cycles = summary['cycles']

@@ -59,13 +59,35 @@ class Controller:
         self.ros.wait_for(client.service_is_ready, TIMEOUT_S, f'{name} to be ready')
         return self.ros.wait_future(client.call_async(Trigger.Request()), TIMEOUT_S, name)
 
+    def value(self, key: str) -> str:
+        """The latest diagnostics' value for ``key``."""
+        return {kv.key: kv.value for kv in self.diagnostics[-1].status[0].values}[key]
+
     def stat(self, key: str) -> float:
-        values = {kv.key: kv.value for kv in self.diagnostics[-1].status[0].values}
-        return float(values[key])
+        return float(self.value(key))
 
 
 def pins(board, duty: float, vent: int):
     return lambda s: abs(s['duty'] - duty) < 1e-3 and s['vent'] == vent
+
+
+def test_the_board_is_armed_by_the_first_command_that_needs_it(ros, make_board):
+    """Until a command asks for the pump or a closed valve, the board stays disarmed with its
+    link watchdog off, so a host whose nodes are still starting cannot trip it; INFLATE arms
+    it. (Two diagnostics after the link came up are a second apart: arming at the handshake,
+    as before, shows by then.)"""
+    board = make_board('emu')
+    c = Controller(ros, board.link)
+    c.send(ValveCommand.DEFLATE)
+    seen = len(c.diagnostics)
+    ros.wait_for(lambda: len(c.diagnostics) >= seen + 2, TIMEOUT_S, 'two diagnostics')
+    assert c.value('board_state') == 'DISARMED'
+    verbs = [e.split(' ', 1)[1] for e in board.executed()]  # without the sequence numbers
+    assert not any(v.startswith('ARM') for v in verbs), verbs
+    c.send(ValveCommand.INFLATE)
+    board.wait_status(pins(board, 0.8, 0))
+    verbs = [e.split(' ', 1)[1] for e in board.executed()]
+    assert verbs.index('ARM 500') < verbs.index('SET 800 0'), verbs
 
 
 def test_inflate_hold_deflate_reach_the_valve_and_pressure_comes_back(ros, make_board):

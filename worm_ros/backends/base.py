@@ -56,7 +56,8 @@ class PumpBackend(ABC):
     name: str = ''
 
     #: Set by the node: called (from any thread) when a fresh reading arrives, so the node
-    #: runs its safety checks at once instead of at its next control period.
+    #: runs its safety checks at once instead of at its next control period. It must return
+    #: at once (the node triggers a guard condition): a backend's I/O thread calls it.
     on_reading: Callable[[], None] | None = None
 
     def notify_reading(self) -> None:

@@ -1,12 +1,15 @@
 """The pump-driver board over USB serial (docs/protocol.md), through ``worm_ros.pump_link``.
 
-The link arms the board as soon as it answers and keeps it in the state the node commands;
-the board's own safety (link watchdog, over-pressure vent, on-time limit, sensor check)
-works without us. Faults the board latched come back as PumpStatus bits with FAULT_BOARD set;
+The board is armed with the first command that is not the safe state (pump off, vent), and
+stays armed; before that it holds the safe state by itself and its link watchdog does not run,
+so a host slow to start (five processes importing numpy, scipy and MuJoCo on a busy machine)
+does not trip it. The link keeps the board in the state the node commands; the board's own
+safety (link watchdog, over-pressure vent, on-time limit, sensor check) works without us. Faults the board latched come back as PumpStatus bits with FAULT_BOARD set;
 ``reset`` (the node's ``/worm/reset``) clears them on the board.
 """
 from __future__ import annotations
 
+import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -18,6 +21,9 @@ from worm_ros.backends.base import (BackendDiagnostics, BackendReading, PumpBack
 from worm_ros.params import ParameterError, declare_float, declare_int, declare_string
 from worm_ros.pump_link import Fault, LinkConfig, PumpLink, State
 from worm_ros.pump_link.link import fault_names
+
+#: s: the most the link's I/O thread waits for the GIL after each system call.
+GIL_SWITCH_INTERVAL_S = 0.0005
 
 BOARD_FAULT_BITS = {
     Fault.LINK: PumpStatus.FAULT_LINK,
@@ -51,9 +57,13 @@ class SerialBackend(PumpBackend):
     RESET_CONFIRM_S = 1.0
 
     def __init__(self, config: LinkConfig, logger=None) -> None:
+        # The link's I/O thread takes the GIL back after every select, read and write. While
+        # the executor thread is busy (a loaded machine, a backlog of messages), each of those
+        # waits one switch interval (5 ms by default): at 50 telemetry frames per second that
+        # starved the link for up to a second, and the board's 500 ms watchdog tripped.
+        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL_S))
         self._link = PumpLink(config, logger, on_telemetry=lambda _: self.notify_reading())
         self._link.set_output(0.0, ActuatorCommand.VALVE_VENT)
-        self._link.arm()
         self._link.start()
 
     @classmethod
@@ -90,12 +100,15 @@ class SerialBackend(PumpBackend):
             arm_timeout_ms=round(p['serial_arm_timeout'] * 1000),
             heartbeat_s=p['serial_heartbeat'], reply_timeout_s=p['serial_reply_timeout'],
             reconnect_s=p['serial_reconnect_period'], telemetry_hz=p['serial_telemetry_rate'],
-            stale_s=max(0.25, 5.0 / p['serial_telemetry_rate']),
+            # the host gives the board the silence the board gives the host
+            stale_s=max(p['serial_arm_timeout'], 5.0 / p['serial_telemetry_rate']),
             max_pressure_pa=round(p['serial_board_max_pressure']),
             max_on_ms=round(p['serial_pump_on_time_limit'] * 1000))
         return cls(config, _RosLog(node.get_logger()))
 
     def apply(self, pump_duty: float, valve: int) -> None:
+        if pump_duty > 0.0 or valve != ActuatorCommand.VALVE_VENT:
+            self._link.arm()  # idempotent; from here on the board's watchdog guards the outputs
         self._link.set_output(pump_duty, valve)
 
     def reading(self) -> BackendReading:

@@ -26,6 +26,13 @@ from worm_ros.pump_link import codec
 from worm_ros.pump_link.codec import Fault, FrameEvent, State
 
 
+#: s a write may block before the port counts as lost. pyserial also raises when the thread
+#: was merely descheduled that long mid-write (the bytes were written), so it is kept well
+#: above a busy machine's stalls; the board's own watchdog (``ARM`` timeout) bounds the harm
+#: of a port that really stopped taking bytes.
+WRITE_TIMEOUT_S = 2.0
+
+
 @dataclass(frozen=True)
 class LinkConfig:
     port: str
@@ -149,6 +156,8 @@ class PumpLink:
         self._last_answered: int | None = None
         self._setup: list[tuple[str, tuple[int, ...]]] = []
         self._last_ok_s = 0.0
+        self._last_tx_s: float | None = None  # monotonic s of the last frame written
+        self._tx_gap_max_s = 0.0  # the longest the host was silent on an open port
         self._lost_in_row = 0
         self._next_connect_s = 0.0
         self._connect_failures = 0
@@ -236,6 +245,7 @@ class PumpLink:
             out: dict[str, float] = dict(self._counts)
             out.update(self._rtt.summary('rtt'))
             out.update(self._cmd_to_tlm.summary('cmd_to_telemetry'))
+            out['tx_gap_max_s'] = self._tx_gap_max_s
             times = list(self._tlm_times)
             uptimes_ms = list(self._tlm_uptimes_ms)
         if len(times) > 1 and times[-1] > times[0]:
@@ -314,7 +324,7 @@ class PumpLink:
         self._next_connect_s = now + self.config.reconnect_s
         try:
             ser = serial.Serial(self.config.port, self.config.baud, timeout=0,
-                                write_timeout=0.5, exclusive=True)
+                                write_timeout=WRITE_TIMEOUT_S, exclusive=True)
             ser.reset_input_buffer()
         except (OSError, serial.SerialException) as error:
             self._connect_failures += 1
@@ -332,6 +342,7 @@ class PumpLink:
                   f'attempt(s)')
         self._connect_failures = 0
         self._ser = ser
+        self._last_tx_s = None  # the time unplugged was no silence of this host
         self._assembler = codec.FrameAssembler()
         self._restart_handshake()
 
@@ -393,8 +404,12 @@ class PumpLink:
             with self._changed:
                 self._board.state, self._board.faults = State.FAULT, msg.faults
                 self._changed.notify_all()
-            self._log('fault-' + msg.name, 'warning',
-                      f'pump link: board latched fault {msg.name} (faults {int(msg.faults):02X})')
+            silent = ''
+            if msg.faults & Fault.LINK and self._last_tx_s is not None:
+                silent = (f'; this host last wrote {now - self._last_tx_s:.3f} s ago, '
+                          f'its longest silence so far {self._tx_gap_max_s:.3f} s')
+            self._log('fault-' + msg.name, 'warning', f'pump link: board latched fault '
+                      f'{msg.name} (faults {int(msg.faults):02X}){silent}')
 
     def _board_reset(self, why: str) -> None:
         self._count('board_resets')
@@ -513,6 +528,10 @@ class PumpLink:
         cmd.sent_s = now
         self._ser.write(cmd.frame)
         self._count('frames_tx')
+        with self._lock:
+            if self._last_tx_s is not None:
+                self._tx_gap_max_s = max(self._tx_gap_max_s, now - self._last_tx_s)
+            self._last_tx_s = now
 
     def _command_lost(self, cmd: _Inflight) -> None:
         self._inflight = None
