@@ -7,6 +7,7 @@ host unless the environment opens it (``limit_discovery``), and a node started b
 from __future__ import annotations
 
 import ctypes
+import faulthandler
 import os
 import signal
 import sys
@@ -25,6 +26,8 @@ from worm_ros.params import ParameterError
 SPIN_PERIOD_S = 0.1
 #: The signals that stop a node (and bringup): Ctrl-C, supervisors' stop, a closed terminal.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+#: Dumps the Python stack of every thread to stderr, for a node that seems stuck.
+STACK_DUMP_SIGNAL = signal.SIGUSR1
 #: Set by ``worm_bringup`` in its nodes' environment to its own pid: such a node stops when
 #: bringup is gone. A node started by hand has no such variable and runs until it is stopped.
 SUPERVISOR_PID_ENV = 'WORM_BRINGUP_PID'
@@ -84,6 +87,7 @@ def run_node(make_node: Callable[..., Node], args: Sequence[str] | None = None) 
     shutdown or (when started by ``worm_bringup``) the death of bringup, destroy it, and end
     the process (``end_process``) with status 0, 1 if bringup was gone at the start, or 2.
 
+    ``kill -USR1`` makes a node print every thread's Python stack to stderr and go on.
     A node whose parameters are refused exits with status 2 and a message naming the
     parameter. Nodes spin on one thread (rclpy's multi-threaded executor costs more than the
     work of these nodes), so their callbacks never run concurrently. A stop signal ends the
@@ -96,6 +100,7 @@ def run_node(make_node: Callable[..., Node], args: Sequence[str] | None = None) 
 
 
 def _spin_node(make_node: Callable[..., Node], args: Sequence[str] | None) -> int:
+    faulthandler.register(STACK_DUMP_SIGNAL, all_threads=True)
     stop = threading.Event()
     for signum in STOP_SIGNALS:
         signal.signal(signum, lambda *_: stop.set())

@@ -18,7 +18,7 @@ from tests.children import alive, command_line, live_descendants, wait_gone
 from tests.ros.crawl_checks import assert_anchoring_and_progress, assert_phase_sequence
 from worm_ros.bringup import NodeProcesses, apply_discovery_range
 from worm_ros.qos import RECORD_QOS, REPORT_QOS
-from worm_ros.runtime import DISCOVERY_RANGE_ENV, SUPERVISOR_PID_ENV
+from worm_ros.runtime import DISCOVERY_RANGE_ENV, STACK_DUMP_SIGNAL, SUPERVISOR_PID_ENV
 
 pytestmark = pytest.mark.ros
 CYCLES = 3
@@ -187,13 +187,15 @@ class StoppedRun:
     def describe_left(self, left: set[int]) -> str:
         """What each node still alive at the deadline was doing, and whether it ended later."""
         where = {pid: proc_state(pid) for pid in left}
+        for pid in alive(left):
+            os.kill(pid, STACK_DUMP_SIGNAL)  # its threads' stacks go to the bringup log
         late = wait_gone(left, STOP_DEADLINE_S)
         return f'still running {STOP_DEADLINE_S} s after the stop: ' + ', '.join(
             f'{name} ({where[pid]}; '
             + (f'still running {STOP_DEADLINE_S} s later)' if pid in late else 'ended later)')
             for name, pid in self.nodes.items() if pid in left)
 
-    def log_tail(self, lines: int = 40) -> str:
+    def log_tail(self, lines: int = 80) -> str:
         return '\n'.join(self.log.read_text(errors='replace').splitlines()[-lines:])
 
     def vent_s(self) -> float:
@@ -253,6 +255,28 @@ def test_a_third_signal_kills_all_but_the_controller_and_the_bag_is_repaired(ros
     assert ': repaired (' in summary['bag_repair'], summary['bag_repair']
     bag = read_bag(run.run_dir / 'bag')
     assert bag['/worm/actuator'] and bag['/worm/state']
+
+
+def test_a_node_dumps_its_threads_stacks_on_sigusr1_and_goes_on(ros_domain):
+    """What an operator (or the stop tests above) does with a node that seems stuck."""
+    node = subprocess.Popen([sys.executable, '-m', 'worm_ros.valve_controller'],
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        lines = iter(node.stderr.readline, '')
+        assert any('backend sim' in line for line in lines), 'the controller never started'
+        node.send_signal(STACK_DUMP_SIGNAL)
+        dump = []
+        for line in lines:
+            dump.append(line)
+            if '_spin_node' in line:
+                break
+        assert any('Thread 0x' in line or 'Current thread' in line for line in dump), dump
+        assert node.poll() is None, 'the dump stopped the node'
+        node.send_signal(signal.SIGTERM)
+        assert node.wait(timeout=STOP_DEADLINE_S) == 0
+    finally:
+        node.kill()
+        node.wait()
 
 
 def test_discovery_stays_on_this_host_unless_opened(monkeypatch):
