@@ -1,6 +1,6 @@
 # Parameters of the worm's nodes (ros__parameters layout). SI units throughout (REP 103):
 # pressures in Pa gauge, times in s, duty as a fraction in [0, 1].
-worm_sim_node:
+/**/worm_sim_node:
   ros__parameters:
     scene: flat                 # name under config/scenes/, or a path to a scene YAML
     tier: L2                    # fidelity: L0 kinematic, L1 quasi-static, L2 dynamic, L3 MuJoCo
@@ -9,7 +9,7 @@ worm_sim_node:
     publish_clock: false        # true: the twin is the /clock source (sim time)
     actuator_timeout: 0.5       # s (steady): no /worm/actuator for longer stops the pump, vents
 
-worm_valve_controller:
+/**/worm_valve_controller:
   ros__parameters:
     backend: sim                # sim (the twin) or serial (the pump-driver board)
     max_pressure: 15000.0       # Pa: above it the pump stops and the chamber vents
@@ -19,7 +19,7 @@ worm_valve_controller:
     control_period: 0.01        # s (steady) between safety checks
     sim_state_timeout: 0.5      # s (steady): a silent twin is a lost link (sim backend)
 
-worm_gait_manager:
+/**/worm_gait_manager:
   ros__parameters:
     target_pressure_pa: 3000.0  # Pa: default inflation target (a goal's pressure overrides it)
     max_goal_pressure: 12000.0  # Pa: goals asking for more are rejected (at most 80 % of max_pressure)
@@ -27,7 +27,7 @@ worm_gait_manager:
     start_timeout: 10.0         # s (steady): a goal waits this long for a fault-free pump status
     command_period: 0.1         # s (steady) between renewals of the valve command
 
-worm_recorder:
+/**/worm_recorder:
   ros__parameters:
     storage: mcap               # mcap or sqlite3
     output: ""                  # bag folder; empty = runs/<UTC time>/bag

@@ -36,16 +36,19 @@ from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 from rosbags.typesys.store import Typestore
 
+from worm_ros import topics
+
 STORAGE_PLUGINS = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 
-#: The topics the recorder takes by default, and their types.
+#: The topics the recorder takes by default (relative names, see ``worm_ros.topics``), and
+#: their types.
 WORM_TOPICS = {
-    '/worm/state': 'worm_msgs/msg/WormState',
-    '/worm/valve_command': 'worm_msgs/msg/ValveCommand',
-    '/worm/actuator': 'worm_msgs/msg/ActuatorCommand',
-    '/worm/pump_status': 'worm_msgs/msg/PumpStatus',
-    '/worm/gait': 'worm_msgs/msg/GaitStatus',
-    '/worm/cycle': 'worm_msgs/msg/CycleReport',
+    topics.STATE: 'worm_msgs/msg/WormState',
+    topics.VALVE_COMMAND: 'worm_msgs/msg/ValveCommand',
+    topics.ACTUATOR: 'worm_msgs/msg/ActuatorCommand',
+    topics.PUMP_STATUS: 'worm_msgs/msg/PumpStatus',
+    topics.GAIT: 'worm_msgs/msg/GaitStatus',
+    topics.CYCLE: 'worm_msgs/msg/CycleReport',
 }
 
 

@@ -39,16 +39,19 @@ import rclpy
 import yaml
 from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.exceptions import InvalidNamespaceException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.validate_namespace import validate_namespace
 from rosbags.rosbag2.errors import ReaderError
 from rosgraph_msgs.msg import Clock as ClockMsg
 from worm_msgs.action import Crawl
 from worm_msgs.msg import CycleReport
 
 from worm_sim.tiers import TIERS
+from worm_ros import topics
 from worm_ros.backends import BACKEND_NAMES
 from worm_ros.bag import STORAGE_PLUGINS, WORM_TOPICS, BagInUseError
 from worm_ros.bag_repair import BagRepairError, repair, repair_runs
@@ -126,6 +129,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help='where bringup and its nodes discover ROS peers: localhost (this '
                              'host only) or subnet (the network); default: '
                              f'{DISCOVERY_RANGE_ENV} of the environment, else localhost')
+    parser.add_argument('--namespace', default='/',
+                        help='ROS namespace of this robot: its nodes, topics, services and '
+                             'action move under it (/r1/worm/state), and its twin\'s sim time '
+                             'to /<namespace>/clock; default / (topics /worm/...)')
     parser.add_argument('--node-arg', action='append', default=[], metavar='NODE:NAME:=VALUE',
                         help='extra parameter for one node, e.g. worm_valve_controller:'
                              'serial_port:=/dev/ttyACM0 (repeatable)')
@@ -136,6 +143,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         parser.error('--pressure-kpa: must be > 0')
     if not args.real_time_factor > 0:
         parser.error('--real-time-factor: must be > 0')
+    args.namespace = '/' + args.namespace.strip('/')
+    try:
+        validate_namespace(args.namespace)
+    except InvalidNamespaceException as error:
+        parser.error(f'--namespace {args.namespace!r}: {str(error).splitlines()[0]}')
     return args
 
 
@@ -198,13 +210,14 @@ class NodeProcesses:
         'worm_recorder': 'worm_ros.recorder',
     }
 
-    def __init__(self, params_file: Path, overrides: dict[str, list[str]]) -> None:
+    def __init__(self, params_file: Path, overrides: dict[str, list[str]],
+                 namespace: str = '/') -> None:
         self.processes: dict[str, subprocess.Popen] = {}
         self.killed: list[str] = []
         env = {**os.environ, SUPERVISOR_PID_ENV: str(os.getpid())}
         for name, module in self.MODULES.items():
-            command = [sys.executable, '-m', module, '--ros-args', '--params-file',
-                       str(params_file)]
+            command = [sys.executable, '-m', module, '--ros-args',
+                       *namespace_remaps(namespace), '--params-file', str(params_file)]
             for item in overrides.get(name, []):
                 command += ['-p', item]
             self.processes[name] = subprocess.Popen(command, env=env, start_new_session=True)
@@ -241,6 +254,13 @@ class NodeProcesses:
                     process.wait()
                     self.killed.append(name)
         return {name: process.returncode for name, process in self.processes.items()}
+
+
+def namespace_remaps(namespace: str) -> list[str]:
+    """``--ros-args`` remaps that put a node in ``namespace``, on that robot's own clock."""
+    if namespace == '/':
+        return []
+    return ['-r', f'__ns:={namespace}', '-r', f'{topics.CLOCK}:={topics.clock_topic(namespace)}']
 
 
 def node_overrides(args: argparse.Namespace, bag_path: Path) -> dict[str, list[str]]:
@@ -280,8 +300,10 @@ def check_pressure_limits(params_file: Path, overrides: dict[str, list[str]]) ->
             if key == name:
                 break
         else:
-            section = sections.get(node, {}) if isinstance(sections, dict) else {}
-            text = (section or {}).get('ros__parameters', {}).get(name, default)
+            text = default
+            for key in (node, f'/{node}', f'/**/{node}'):  # as rcl matches a root node
+                section = sections.get(key) if isinstance(sections, dict) else None
+                text = ((section or {}).get('ros__parameters') or {}).get(name, text)
         try:
             return float(text)
         except (TypeError, ValueError):
@@ -302,7 +324,7 @@ class ClockMeter(RealTimeFactorMeter):
     def __init__(self, node: Node) -> None:
         super().__init__()
         self._latest: tuple[float, float] | None = None  # (wall s, sim s) of the newest /clock
-        node.create_subscription(ClockMsg, '/clock', self._on_clock,
+        node.create_subscription(ClockMsg, topics.CLOCK, self._on_clock,
                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
 
     def _on_clock(self, msg: ClockMsg) -> None:
@@ -324,13 +346,14 @@ class CrawlClient:
     def __init__(self, node: Node) -> None:
         self.node = node
         self.rows: list[CycleRow] = []
-        self._client = ActionClient(node, Crawl, '/worm/crawl')
-        node.create_subscription(CycleReport, '/worm/cycle', self._on_cycle, REPORT_QOS)
+        self._client = ActionClient(node, Crawl, topics.CRAWL)
+        node.create_subscription(CycleReport, topics.CYCLE, self._on_cycle, REPORT_QOS)
 
     def _recorder_subscribed(self) -> bool:
         """Whether the recorder's subscriptions are discovered, so the bag misses nothing."""
         return all(any(info.node_name == 'worm_recorder'
-                       for info in self.node.get_subscriptions_info_by_topic(topic))
+                       for info in self.node.get_subscriptions_info_by_topic(
+                           self.node.resolve_topic_name(topic)))
                    for topic in WORM_TOPICS)
 
     def _on_cycle(self, msg: CycleReport) -> None:
@@ -355,7 +378,8 @@ class CrawlClient:
                 if time.monotonic() > deadline:
                     raise RuntimeError(f'timed out {what}')
 
-        spin_until(self._client.server_is_ready, 'waiting for the /worm/crawl server', 30.0)
+        spin_until(self._client.server_is_ready,
+                   f'waiting for the {self.node.resolve_topic_name(topics.CRAWL)} server', 30.0)
         spin_until(self._recorder_subscribed, 'waiting for the recorder to subscribe', 30.0)
         # Discovery between two participants can take a few seconds on a loaded machine; the
         # crawl is measured against /clock, so it starts once bringup receives it.
@@ -401,10 +425,12 @@ def main(argv: list[str] | None = None) -> int:
     run_dir.mkdir(parents=True)
     apply_discovery_range(args.discovery_range)
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)  # argv is ours, not rcl's
-    node = Node('worm_bringup', parameter_overrides=[Parameter('use_sim_time', value=True)])
+    node = Node('worm_bringup', namespace=args.namespace,
+                cli_args=['--ros-args', *namespace_remaps(args.namespace)],
+                parameter_overrides=[Parameter('use_sim_time', value=True)])
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    processes = NodeProcesses(params_file, overrides)
+    processes = NodeProcesses(params_file, overrides, args.namespace)
     status = 0
     result = None
     reason = 'completed'
@@ -413,7 +439,8 @@ def main(argv: list[str] | None = None) -> int:
     started = time.monotonic()
     try:
         if args.cycles == 0:
-            emit('worm_bringup: serving /worm/crawl; Ctrl-C stops every node')
+            emit(f'worm_bringup: serving {node.resolve_topic_name(topics.CRAWL)}; Ctrl-C stops '
+                 'every node')
             while not request.requested and processes.first_exited() is None:
                 executor.spin_once(timeout_sec=SPIN_PERIOD_S)
                 meter.sample_now()
@@ -452,7 +479,7 @@ def main(argv: list[str] | None = None) -> int:
         'settings': {'cycles': args.cycles, 'pressure_kpa': args.pressure_kpa,
                      'real_time_factor': args.real_time_factor, 'scene': args.scene,
                      'tier': args.tier, 'backend': args.backend, 'storage': args.storage,
-                     'params_file': str(params_file),
+                     'params_file': str(params_file), 'namespace': args.namespace,
                      'discovery_range': os.environ[DISCOVERY_RANGE_ENV]},
         'achieved_real_time_factor': meter.achieved,
         'interrupted': request.requested,

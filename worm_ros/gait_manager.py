@@ -31,6 +31,7 @@ from worm_msgs.msg import CycleReport, GaitStatus, PumpStatus, ValveCommand, Wor
 
 from worm_sim.gait import PARAMS as GAIT_PARAMS
 from worm_sim.gait import GaitConfig, GaitSequencer, Phase, ValveAction
+from worm_ros import topics
 from worm_ros.params import ParameterError, declare_float
 from worm_ros.qos import CONTROL_QOS, REPORT_QOS, STATE_QOS
 from worm_ros.runtime import run_node
@@ -110,16 +111,16 @@ class GaitManagerNode(Node):
         self._clock_moved_s = time.monotonic()
         self._action = ValveAction.DEFLATE
 
-        self._valve_pub = self.create_publisher(ValveCommand, '/worm/valve_command', STATE_QOS)
-        self._gait_pub = self.create_publisher(GaitStatus, '/worm/gait', STATE_QOS)
-        self._cycle_pub = self.create_publisher(CycleReport, '/worm/cycle', REPORT_QOS)
-        self.create_subscription(WormState, '/worm/state', self._on_state, CONTROL_QOS)
-        self.create_subscription(PumpStatus, '/worm/pump_status', self._on_pump_status,
+        self._valve_pub = self.create_publisher(ValveCommand, topics.VALVE_COMMAND, STATE_QOS)
+        self._gait_pub = self.create_publisher(GaitStatus, topics.GAIT, STATE_QOS)
+        self._cycle_pub = self.create_publisher(CycleReport, topics.CYCLE, REPORT_QOS)
+        self.create_subscription(WormState, topics.STATE, self._on_state, CONTROL_QOS)
+        self.create_subscription(PumpStatus, topics.PUMP_STATUS, self._on_pump_status,
                                  CONTROL_QOS)
         self.create_timer(command_period_s, self._tick,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._action_server = ActionServer(
-            self, Crawl, '/worm/crawl', execute_callback=self._execute,
+            self, Crawl, topics.CRAWL, execute_callback=self._execute,
             goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
 
     # Action server ---------------------------------------------------------------------------
@@ -237,8 +238,9 @@ class GaitManagerNode(Node):
             if status is not None and status.fault & ~Fault.LINK:
                 return self._fault_cause(status)
             if now_s - run.accepted_s > self._start_timeout_s:
+                topic = self.resolve_topic_name(topics.PUMP_STATUS)
                 why = self._fault_cause(status) if status is not None else \
-                    'no /worm/pump_status (is the valve controller running?)'
+                    f'no {topic} (is the valve controller running?)'
                 return f'not started within {self._start_timeout_s:g} s: {why}'
             return None
         if status.fault:
@@ -246,11 +248,11 @@ class GaitManagerNode(Node):
         if state is not None and not state.stable:
             return f'twin unstable: {state.unstable_reason}'
         timeout_s = self._feedback_timeout_s
-        for topic, stamp_s, source in (('/worm/pump_status', self._status_s, 'valve controller'),
-                                       ('/worm/state', self._state_s, 'twin')):
+        for topic, stamp_s, source in ((topics.PUMP_STATUS, self._status_s, 'valve controller'),
+                                       (topics.STATE, self._state_s, 'twin')):
             if now_s - stamp_s > timeout_s:
-                return (f'no {topic} for {now_s - stamp_s:.1f} s (more than feedback_timeout '
-                        f'{timeout_s:g} s): the {source} is lost')
+                return (f'no {self.resolve_topic_name(topic)} for {now_s - stamp_s:.1f} s '
+                        f'(more than feedback_timeout {timeout_s:g} s): the {source} is lost')
         if now_s - self._clock_moved_s > timeout_s:
             return (f'the ROS clock has not advanced for {now_s - self._clock_moved_s:.1f} s '
                     f'(more than feedback_timeout {timeout_s:g} s): is /clock stopped?')

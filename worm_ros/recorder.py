@@ -15,6 +15,7 @@ from typing import NoReturn
 
 from rclpy.node import Node
 
+from worm_ros import topics
 from worm_ros.bag import (DEFAULT_FLUSH_PERIOD_S, STORAGE_PLUGINS, WORM_TOPICS, BagWriter,
                           worm_typestore)
 from worm_ros.params import (ParameterError, declare_choice, declare_float, declare_string,
@@ -42,26 +43,30 @@ class RecorderNode(Node):
             self, 'flush_period', DEFAULT_FLUSH_PERIOD_S,
             's between flushes of the bag to disk: the most a crash of the recorder loses',
             0.01, 1.0)
-        topics = declare_string_list(self, 'topics', list(WORM_TOPICS), 'topics to record')
-        unknown = [t for t in topics if t not in WORM_TOPICS]
+        names = declare_string_list(self, 'topics', list(WORM_TOPICS),
+                                    'topics to record (relative to the namespace)')
+        unknown = [t for t in names if t.lstrip('/') not in WORM_TOPICS]
         if unknown:
             raise ParameterError(f'topics: unknown topic(s) {", ".join(unknown)}; known: '
                                  f'{", ".join(WORM_TOPICS)}')
+        # the bag holds each topic under its full name (/worm/state, or /r1/worm/state)
+        recorded = {self.resolve_topic_name(t.lstrip('/')): WORM_TOPICS[t.lstrip('/')]
+                    for t in names}
         path = Path(output or f'runs/{time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())}/bag')
         try:
-            self._bag = BagWriter(path, storage, {t: WORM_TOPICS[t] for t in topics},
-                                  worm_typestore(), flush_period_s)
+            self._bag = BagWriter(path, storage, recorded, worm_typestore(), flush_period_s)
         except (FileExistsError, ValueError) as error:
             raise ParameterError(str(error)) from None
         self._closed = False
         self._recording = []
-        for topic in topics:
-            qos = REPORT_QOS if topic == '/worm/cycle' else RECORD_QOS
+        cycle_topic = self.resolve_topic_name(topics.CYCLE)
+        for topic, msgtype in recorded.items():
+            qos = REPORT_QOS if topic == cycle_topic else RECORD_QOS
             self._recording.append(self.create_subscription(
-                message_class(WORM_TOPICS[topic]), topic,
+                message_class(msgtype), topic,
                 lambda data, t=topic: self._bag.write(t, self.get_clock().now().nanoseconds,
                                                       data), qos, raw=True))
-        self.get_logger().info(f'recording {len(topics)} topic(s) to {path} ({storage}), '
+        self.get_logger().info(f'recording {len(recorded)} topic(s) to {path} ({storage}), '
                                f'flushed every {flush_period_s:g} s')
 
     @property

@@ -26,6 +26,7 @@ from worm_msgs.msg import ActuatorCommand, WormState
 import worm_sim
 import worm_sim.tiers
 from worm_sim.scene import parse_overrides
+from worm_ros import topics
 from worm_ros.config import scene_reference
 from worm_ros.params import (ParameterError, declare_bool, declare_choice, declare_float,
                              declare_string, declare_string_list)
@@ -72,9 +73,9 @@ class WormSimNode(Node):
         self._actuator_stamp_s: float | None = None  # steady clock of the last valid command
         self._rtf_meter = RealTimeFactorMeter(window_s=1.0)
 
-        self._state_pub = self.create_publisher(WormState, '/worm/state', STATE_QOS)
-        self._clock_pub = self.create_publisher(ClockMsg, '/clock', 10) if publish_clock else None
-        self.create_subscription(ActuatorCommand, '/worm/actuator', self._on_actuator,
+        self._state_pub = self.create_publisher(WormState, topics.STATE, STATE_QOS)
+        self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, 10) if publish_clock else None
+        self.create_subscription(ActuatorCommand, topics.ACTUATOR, self._on_actuator,
                                  CONTROL_QOS)
         self.create_timer(self._step_s / self._real_time_factor, self._tick,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -99,8 +100,8 @@ class WormSimNode(Node):
         if silent_s <= self._actuator_timeout_s:
             return False
         self.get_logger().warning(
-            f'no /worm/actuator for {silent_s:.2f} s (actuator_timeout '
-            f'{self._actuator_timeout_s:g} s): pump stopped, valve venting',
+            f'no {self.resolve_topic_name(topics.ACTUATOR)} for {silent_s:.2f} s '
+            f'(actuator_timeout {self._actuator_timeout_s:g} s): pump stopped, valve venting',
             throttle_duration_sec=WARN_THROTTLE_S)
         return True
 

@@ -6,6 +6,7 @@ and, when the backend has link statistics, ``/diagnostics``. Services ``/worm/es
 ``/worm/reset`` (std_srvs/Trigger). The safety policy is ``worm_ros.safety``; the watchdog runs
 on the steady clock, so it still fires when sim time or the commanding node stops.
 
+Names are relative (``worm_ros.topics``): ``/worm/...`` at the root namespace.
 Only the node named by ``commander`` may write ``/worm/valve_command``: rclpy's message info
 carries no publisher identity, so the ROS graph is watched instead, and any other writer on the
 topic makes the controller refuse every command and vent (FAULT_COMMANDER) while it is there.
@@ -25,6 +26,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 from worm_msgs.msg import ActuatorCommand, PumpStatus, ValveCommand
 
+from worm_ros import topics
 from worm_ros.backends import BACKEND_NAMES, backend_class
 from worm_ros.params import (ParameterError, declare_bool, declare_choice, declare_float,
                              declare_string)
@@ -34,8 +36,7 @@ from worm_ros.safety import (DEFAULT_MAX_PRESSURE_PA, VALVE_VENT, Action, Safety
                              SafetySupervisor)
 
 VALID_ACTIONS = {int(a) for a in Action}
-VALVE_COMMAND_TOPIC = '/worm/valve_command'
-#: s (steady) between looks at who writes VALVE_COMMAND_TOPIC.
+#: s (steady) between looks at who writes the valve command topic.
 WRITER_CHECK_PERIOD_S = 0.1
 #: What rmw reports as the node of an endpoint whose node it does not know yet.
 UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
@@ -63,9 +64,13 @@ class ValveControllerNode(Node):
                 'over max_pressure: vent (true) or hold the air (false)'))
         control_period_s = declare_float(
             self, 'control_period', 0.01, 's (steady clock) between safety checks', 0.001, 1.0)
+        self._valve_command_topic = self.resolve_topic_name(topics.VALVE_COMMAND)
         self._commander = declare_string(
-            self, 'commander', '/worm_gait_manager',
-            f'fully qualified name of the only node whose {VALVE_COMMAND_TOPIC} is obeyed')
+            self, 'commander', '',
+            f'fully qualified name of the only node whose {topics.VALVE_COMMAND} is obeyed; '
+            f'empty: {topics.GAIT_MANAGER_NODE} in this node\'s namespace')
+        if not self._commander:
+            self._commander = f'{self.get_namespace().rstrip("/")}/{topics.GAIT_MANAGER_NODE}'
         if not self._commander.startswith('/'):
             raise ParameterError(f'commander: {self._commander!r} must be a fully qualified '
                                  'node name, such as /worm_gait_manager')
@@ -79,12 +84,12 @@ class ValveControllerNode(Node):
         self._backend = cls.from_node(self)
         self._backend.safe_stop()
 
-        self._actuator_pub = self.create_publisher(ActuatorCommand, '/worm/actuator', STATE_QOS)
-        self._status_pub = self.create_publisher(PumpStatus, '/worm/pump_status', STATE_QOS)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(ValveCommand, VALVE_COMMAND_TOPIC, self._on_command, STATE_QOS)
-        self.create_service(Trigger, '/worm/estop', self._on_estop)
-        self.create_service(Trigger, '/worm/reset', self._on_reset)
+        self._actuator_pub = self.create_publisher(ActuatorCommand, topics.ACTUATOR, STATE_QOS)
+        self._status_pub = self.create_publisher(PumpStatus, topics.PUMP_STATUS, STATE_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.create_subscription(ValveCommand, topics.VALVE_COMMAND, self._on_command, STATE_QOS)
+        self.create_service(Trigger, topics.ESTOP, self._on_estop)
+        self.create_service(Trigger, topics.RESET, self._on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(control_period_s, self._control_step, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
@@ -117,7 +122,8 @@ class ValveControllerNode(Node):
             self._supervisor.estop()
         self._backend.estop()
         self._control_step()
-        self.get_logger().warning('e-stop latched: pump off, venting until /worm/reset')
+        self.get_logger().warning('e-stop latched: pump off, venting until '
+                                  f'{self.resolve_topic_name(topics.RESET)}')
         response.success, response.message = True, 'e-stop latched'
         return response
 
@@ -127,7 +133,7 @@ class ValveControllerNode(Node):
         # A writer whose node the graph cannot name yet (discovery has matched the endpoint but
         # not yet read its participant's node list) is left until it can be named.
         writers = {f'{info.node_namespace.rstrip("/")}/{info.node_name}'
-                   for info in self.get_publishers_info_by_topic(VALVE_COMMAND_TOPIC)
+                   for info in self.get_publishers_info_by_topic(self._valve_command_topic)
                    if info.node_name != UNKNOWN_NODE_NAME}
         foreign = tuple(sorted(writers - {self._commander}))
         present = self._commander in writers
@@ -135,7 +141,7 @@ class ValveControllerNode(Node):
         self._commander_seen = present
         if foreign:
             self.get_logger().error(
-                f'{VALVE_COMMAND_TOPIC} is also written by {", ".join(foreign)}; only '
+                f'{self._valve_command_topic} is also written by {", ".join(foreign)}; only '
                 f'{self._commander} may command the pump: refusing every command, venting',
                 throttle_duration_sec=5.0)
         if lost:
@@ -155,7 +161,7 @@ class ValveControllerNode(Node):
         if not_cleared:
             parts.append(f'not cleared: {"; ".join(not_cleared)}')
         response.message = '; '.join(parts)
-        self.get_logger().info(f'/worm/reset: {response.message}')
+        self.get_logger().info(f'{topics.RESET}: {response.message}')
         return response
 
     def _control_step(self) -> None:
@@ -184,7 +190,7 @@ class ValveControllerNode(Node):
         if diagnostics is None:
             return
         status = DiagnosticStatus(
-            level=bytes([diagnostics.level]), name='worm_valve_controller: pump link',
+            level=bytes([diagnostics.level]), name=f'{self.get_fully_qualified_name()}: pump link',
             message=diagnostics.message, hardware_id=self._backend.name,
             values=[KeyValue(key=k, value=v) for k, v in diagnostics.values.items()])
         array = DiagnosticArray(status=[status])
@@ -204,8 +210,8 @@ class ValveControllerNode(Node):
         if not self._actuator_pub.wait_for_all_acked(Duration(seconds=EXIT_ACK_TIMEOUT_S)):
             # Fast DDS acknowledges on its heartbeat period, often later than this: the
             # vent has been sent all the same, and the twin's own watchdog is the backstop.
-            self.get_logger().info('exit: vent sent on /worm/actuator, not yet acknowledged '
-                                   f'after {EXIT_ACK_TIMEOUT_S:g} s')
+            self.get_logger().info(f'exit: vent sent on {self._actuator_pub.topic_name}, not yet '
+                                   f'acknowledged after {EXIT_ACK_TIMEOUT_S:g} s')
         self._backend.close()
         super().destroy_node()
 

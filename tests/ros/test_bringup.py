@@ -16,6 +16,7 @@ from worm_msgs.msg import ActuatorCommand, CycleReport, GaitStatus, PumpStatus, 
 
 from tests.children import alive, command_line, live_descendants, wait_gone
 from tests.ros.crawl_checks import assert_anchoring_and_progress, assert_phase_sequence
+from worm_ros.bag import WORM_TOPICS
 from worm_ros.bringup import NodeProcesses, apply_discovery_range
 from worm_ros.qos import RECORD_QOS, REPORT_QOS
 from worm_ros.runtime import DISCOVERY_RANGE_ENV, STACK_DUMP_SIGNAL, SUPERVISOR_PID_ENV
@@ -65,6 +66,38 @@ def test_bringup_crawls_prints_the_table_and_records_the_bag(ros_domain, tmp_pat
     assert_anchoring_and_progress(bag['/worm/state'], bag['/worm/gait'], CYCLES)
     assert [r.cycle for r in bag['/worm/cycle']] == list(range(1, CYCLES + 1))
     assert bag['/worm/pump_status'] and bag['/worm/actuator'] and bag['/worm/valve_command']
+
+
+def test_two_robots_in_namespaces_crawl_at_once_each_on_its_own_clock(ros_domain, tmp_path):
+    """``--namespace r1`` and ``--namespace r2`` in one domain: each robot crawls, records only
+    its own topics, and runs on its own twin's clock (/r1/clock, /r2/clock), so its sim time
+    never jumps back (two twins on one /clock would interleave their times)."""
+    runs = {}
+    for name in ('r1', 'r2'):
+        runs[name] = subprocess.Popen(
+            bringup(tmp_path, '--cycles', '2', '--namespace', name, '--run-name', name),
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    outputs = {name: run.communicate(timeout=300) for name, run in runs.items()}
+    for name, run in runs.items():
+        assert run.returncode == 0, outputs[name][1][-3000:]
+    for name in runs:
+        summary = json.loads((tmp_path / name / 'summary.json').read_text())
+        assert summary['settings']['namespace'] == f'/{name}'
+        assert [c['cycle'] for c in summary['cycles']] == [1, 2]
+        assert all(c['displacement_mm'] > 1.0 for c in summary['cycles']), summary['cycles']
+        bag = read_bag(tmp_path / name / 'bag')
+        assert set(bag) == {f'/{name}/{topic}' for topic in WORM_TOPICS}, set(bag)
+        stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+                  for m in bag[f'/{name}/worm/state']]
+        assert all(b >= a for a, b in zip(stamps, stamps[1:])), 'sim time went back'
+        assert_phase_sequence(bag[f'/{name}/worm/gait'], 2)
+
+
+def test_a_bad_namespace_is_refused_by_name(tmp_path):
+    done = subprocess.run(bringup(tmp_path, '--cycles', '1', '--namespace', '2robots'),
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and '--namespace' in done.stderr, done.stderr
+    assert not (tmp_path / 'run').exists()
 
 
 def test_serving_bringup_gives_feedback_cancels_and_stops_on_sigint(ros, tmp_path):

@@ -13,6 +13,7 @@ import time
 from rclpy.node import Node
 from worm_msgs.msg import ActuatorCommand, PumpStatus, WormState
 
+from worm_ros import topics
 from worm_ros.backends.base import BackendReading, PumpBackend, ResetOutcome
 from worm_ros.params import declare_float
 from worm_ros.qos import CONTROL_QOS
@@ -30,7 +31,7 @@ class SimBackend(PumpBackend):
         self._stamp_s: float | None = None
         self._duty = 0.0
         self._valve = ActuatorCommand.VALVE_VENT
-        node.create_subscription(WormState, '/worm/state', self._on_state, CONTROL_QOS)
+        node.create_subscription(WormState, topics.STATE, self._on_state, CONTROL_QOS)
 
     @classmethod
     def declare_parameters(cls, node: Node) -> None:
