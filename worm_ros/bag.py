@@ -329,7 +329,7 @@ class BagWriter:
             raise ValueError(f'storage: {storage!r} is not one of '
                              f'{", ".join(STORAGE_PLUGINS)}')
         if not flush_period_s > 0:
-            raise ValueError(f'flush_period: {flush_period_s} s is not positive')
+            raise ValueError(f'flush_period_s: {flush_period_s} s is not positive')
         if path.exists():
             raise FileExistsError(f'output: {path} already exists; bags are never overwritten')
         self.path = path

@@ -287,31 +287,37 @@ def node_overrides(args: argparse.Namespace, bag_path: Path) -> dict[str, list[s
 
 def check_pressure_limits(params_file: Path, overrides: dict[str, list[str]]) -> None:
     """Refuse (SystemExit 2, naming both parameters) a configuration whose goals could ask for
-    a pressure that trips the valve controller: ``max_goal_pressure`` above
-    GOAL_PRESSURE_MARGIN of ``max_pressure``, as the parameter file and ``--node-arg`` set them."""
+    a pressure that trips the valve controller: ``max_goal_pressure_pa`` above
+    GOAL_PRESSURE_MARGIN of ``max_pressure_pa``, as the parameter file and ``--node-arg`` set
+    them (under their current or their deprecated names)."""
     try:
         sections = yaml.safe_load(params_file.read_text()) or {}
     except (OSError, yaml.YAMLError) as error:
         raise SystemExit(f'worm_bringup: --params-file {params_file}: {error}') from None
 
-    def value(node: str, name: str, default: float) -> float:
+    def value(node: str, names: tuple[str, ...], default: float) -> float:
+        """The parameter under any of ``names``: the last --node-arg, else the file."""
         for item in reversed(overrides.get(node, [])):
             key, _, text = item.partition(':=')
-            if key == name:
+            if key in names:
                 break
         else:
             text = default
             for key in (node, f'/{node}', f'/**/{node}'):  # as rcl matches a root node
                 section = sections.get(key) if isinstance(sections, dict) else None
-                text = ((section or {}).get('ros__parameters') or {}).get(name, text)
+                given = (section or {}).get('ros__parameters') or {}
+                text = next((given[name] for name in names if name in given), text)
         try:
             return float(text)
         except (TypeError, ValueError):
-            raise SystemExit(f'worm_bringup: {node}.{name}: {text!r} is not a number') from None
+            raise SystemExit(f'worm_bringup: {node}.{names[0]}: {text!r} is not a number') \
+                from None
     try:
         check_goal_pressure_margin(
-            value('worm_gait_manager', 'max_goal_pressure', DEFAULT_MAX_GOAL_PRESSURE_PA),
-            value('worm_valve_controller', 'max_pressure', DEFAULT_MAX_PRESSURE_PA))
+            value('worm_gait_manager', ('max_goal_pressure_pa', 'max_goal_pressure'),
+                  DEFAULT_MAX_GOAL_PRESSURE_PA),
+            value('worm_valve_controller', ('max_pressure_pa', 'max_pressure'),
+                  DEFAULT_MAX_PRESSURE_PA))
     except ValueError as error:
         print(f'worm_bringup: refused configuration: {error}', file=sys.stderr)
         raise SystemExit(2) from None

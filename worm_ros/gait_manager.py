@@ -4,17 +4,17 @@ The phase logic is ``worm_sim.gait.GaitSequencer`` (pure, shared with the offlin
 node feeds it the pressure from ``/worm/pump_status`` and the elongation and front position
 from ``/worm/state``, on ROS time (so it runs under sim time), and turns its decisions into
 ``/worm/valve_command``. It publishes ``/worm/gait`` (GaitStatus) at every phase change and
-every ``command_period``, and one ``/worm/cycle`` (CycleReport) per completed cycle. Valve
-commands are renewed on the steady clock every ``command_period`` so the valve controller's
+every ``command_period_s``, and one ``/worm/cycle`` (CycleReport) per completed cycle. Valve
+commands are renewed on the steady clock every ``command_period_s`` so the valve controller's
 watchdog sees a live commander.
 
 The crawl is tied to the safety state. A goal ends at once (aborted, with a message naming the
 cause) on any ``PumpStatus`` fault, on ``/worm/state`` or ``/worm/pump_status`` older than
-``feedback_timeout`` or a ROS clock that stopped advancing for as long (all on the steady clock),
+``feedback_timeout_s`` or a ROS clock that stopped advancing for as long (all on the steady clock),
 on a twin that reports itself unstable, and on a phase that outlasts its timeout on either clock.
 Nothing is commanded between goals, so after an e-stop and ``/worm/reset`` the pump stays off
 until a new goal is accepted. Goals above ``GOAL_PRESSURE_MARGIN`` of the controller's
-``max_pressure`` (read from ``/worm/pump_status``) are rejected.
+``max_pressure_pa`` (read from ``/worm/pump_status``) are rejected.
 """
 from __future__ import annotations
 
@@ -84,20 +84,21 @@ class GaitManagerNode(Node):
         super().__init__('worm_gait_manager', **node_kwargs)
         self._config = declare_gait_config(self)
         self._max_goal_pressure_pa = declare_float(
-            self, 'max_goal_pressure', DEFAULT_MAX_GOAL_PRESSURE_PA,
+            self, 'max_goal_pressure_pa', DEFAULT_MAX_GOAL_PRESSURE_PA,
             'Pa gauge: goals asking for more are rejected',
-            100.0, 150000.0)
+            100.0, 150000.0, old_name='max_goal_pressure')
         command_period_s = declare_float(
-            self, 'command_period', 0.1, 's (steady clock) between renewals of the valve command',
-            0.005, 10.0)
+            self, 'command_period_s', 0.1,
+            's (steady clock) between renewals of the valve command', 0.005, 10.0,
+            old_name='command_period')
         self._feedback_timeout_s = declare_float(
-            self, 'feedback_timeout', 1.0,
+            self, 'feedback_timeout_s', 1.0,
             's (steady clock): /worm/state, /worm/pump_status or the ROS clock standing still '
-            'for longer aborts the crawl', 0.05, 60.0)
+            'for longer aborts the crawl', 0.05, 60.0, old_name='feedback_timeout')
         self._start_timeout_s = declare_float(
-            self, 'start_timeout', 10.0,
+            self, 'start_timeout_s', 10.0,
             's (steady clock) a goal waits for a fault-free /worm/pump_status before aborting',
-            0.1, 600.0)
+            0.1, 600.0, old_name='start_timeout')
         self._wall_timeout_scale = declare_float(
             self, 'wall_timeout_scale', 1.0,
             '1: phase timeouts on the steady clock are this many times the sim-time ones (set '
@@ -141,7 +142,7 @@ class GaitManagerNode(Node):
         if limit > 0.0 and pressure_pa > GOAL_PRESSURE_MARGIN * limit:
             raise ValueError(
                 f'pressure {pressure_pa:g} Pa is above {GOAL_PRESSURE_MARGIN:.0%} of the valve '
-                f'controller\'s max_pressure {limit:g} Pa: the overshoot would trip it')
+                f'controller\'s max_pressure_pa {limit:g}: the overshoot would trip it')
 
     def _on_goal(self, goal: Crawl.Goal) -> GoalResponse:
         try:
@@ -189,7 +190,7 @@ class GaitManagerNode(Node):
                 self._finish(run, 'abort', str(error))
                 return
             if not now_ns:
-                return  # no /clock yet (discovery under way): wait, up to start_timeout
+                return  # no /clock yet (discovery under way): wait, up to start_timeout_s
             if msg.fault:
                 return  # a link still coming up (other faults end the goal): wait, as above
             run.sequencer.start(now_ns * 1e-9, state.front_position, state.rear_position)
@@ -252,10 +253,10 @@ class GaitManagerNode(Node):
                                        (topics.STATE, self._state_s, 'twin')):
             if now_s - stamp_s > timeout_s:
                 return (f'no {self.resolve_topic_name(topic)} for {now_s - stamp_s:.1f} s '
-                        f'(more than feedback_timeout {timeout_s:g} s): the {source} is lost')
+                        f'(more than feedback_timeout_s {timeout_s:g} s): the {source} is lost')
         if now_s - self._clock_moved_s > timeout_s:
             return (f'the ROS clock has not advanced for {now_s - self._clock_moved_s:.1f} s '
-                    f'(more than feedback_timeout {timeout_s:g} s): is /clock stopped?')
+                    f'(more than feedback_timeout_s {timeout_s:g} s): is /clock stopped?')
         phase_limit_s = run.sequencer.config.timeout(run.phase) * self._wall_timeout_scale \
             if run.phase != Phase.IDLE else float('inf')
         if now_s - run.phase_entered_s > phase_limit_s:

@@ -29,24 +29,56 @@ def _declare(node: Node, name: str, default, descriptor: ParameterDescriptor):
         raise ParameterError(f'{name}: wrong type ({error})') from None
 
 
+def _renamed(node: Node, name: str, old_name: str | None, default):
+    """The default of ``name``: the value given under its deprecated ``old_name``, if any
+    (with a warning), else ``default``. Both names given with different values is an error."""
+    if old_name is None:
+        return default
+    old = node.declare_parameter(old_name, None, ParameterDescriptor(
+        description=f'deprecated: renamed {name}', read_only=True, dynamic_typing=True)).value
+    if old is None:
+        return default
+    node.get_logger().warning(f'parameter {old_name} is deprecated (it goes in the next '
+                              f'release): it is now {name}')
+    return old
+
+
+def _check_not_both(node: Node, name: str, old_name: str | None, value) -> None:
+    old = node.get_parameter(old_name).value if old_name else None
+    if old is not None and old != value:
+        raise ParameterError(f'{name}: {value!r} given, and {old!r} under its old name '
+                             f'{old_name}: give only {name}')
+
+
 def declare_float(node: Node, name: str, default: float, description: str,
-                  low: float, high: float) -> float:
-    """Declare a float parameter constrained to [low, high]; return its value."""
+                  low: float, high: float, *, old_name: str | None = None) -> float:
+    """Declare a float parameter constrained to [low, high]; return its value. ``old_name``
+    is a deprecated name still read, with a warning."""
     descriptor = ParameterDescriptor(
         description=description, read_only=True,
         floating_point_range=[FloatingPointRange(from_value=float(low), to_value=float(high))])
-    value = _declare(node, name, float(default), descriptor)
+    given = _renamed(node, name, old_name, default)
+    if not isinstance(given, (int, float)) or isinstance(given, bool):
+        raise ParameterError(f'{old_name}: {given!r} is not a number')
     # rclpy accepts an integer override for a float parameter; normalise it.
-    return float(value)
+    value = float(_declare(node, name, float(given), descriptor))
+    _check_not_both(node, name, old_name, value)
+    return value
 
 
 def declare_int(node: Node, name: str, default: int, description: str,
-                low: int, high: int) -> int:
-    """Declare an integer parameter constrained to [low, high]; return its value."""
+                low: int, high: int, *, old_name: str | None = None) -> int:
+    """Declare an integer parameter constrained to [low, high]; return its value. ``old_name``
+    is a deprecated name still read, with a warning."""
     descriptor = ParameterDescriptor(
         description=description, read_only=True,
         integer_range=[IntegerRange(from_value=int(low), to_value=int(high), step=1)])
-    return int(_declare(node, name, int(default), descriptor))
+    given = _renamed(node, name, old_name, default)
+    if not isinstance(given, int) or isinstance(given, bool):
+        raise ParameterError(f'{old_name}: {given!r} is not an integer')
+    value = int(_declare(node, name, given, descriptor))
+    _check_not_both(node, name, old_name, value)
+    return value
 
 
 def declare_bool(node: Node, name: str, default: bool, description: str) -> bool:

@@ -2,7 +2,7 @@
 
 Messages are taken serialized (raw) from the subscriptions and written unchanged, stamped with
 the node's ROS time at reception (sim time under ``use_sim_time``). The bag is closed when the
-node is destroyed. Until then it is flushed to disk every ``flush_period`` seconds and stays
+node is destroyed. Until then it is flushed to disk every ``flush_period_s`` seconds and stays
 readable, so a killed recorder (SIGKILL, power cut) loses at most about that much; see
 ``worm_ros.bag`` and ``worm_ros.bag_repair``.
 """
@@ -40,9 +40,9 @@ class RecorderNode(Node):
         storage = declare_choice(self, 'storage', 'mcap', 'rosbag2 storage plugin',
                                  tuple(STORAGE_PLUGINS))
         flush_period_s = declare_float(
-            self, 'flush_period', DEFAULT_FLUSH_PERIOD_S,
+            self, 'flush_period_s', DEFAULT_FLUSH_PERIOD_S,
             's between flushes of the bag to disk: the most a crash of the recorder loses',
-            0.01, 1.0)
+            0.01, 1.0, old_name='flush_period')
         names = declare_string_list(self, 'topics', list(WORM_TOPICS),
                                     'topics to record (relative to the namespace)')
         unknown = [t for t in names if t.lstrip('/') not in WORM_TOPICS]

@@ -52,24 +52,25 @@ def fault_names(bits: int) -> str:
     return flag_names(bits, Fault)
 
 
-#: Pa gauge: defaults of the valve controller's ``max_pressure`` and the gait manager's
-#: ``max_goal_pressure`` (the bellows were validated up to 12 kPa).
+#: Pa gauge: defaults of the valve controller's ``max_pressure_pa`` and the gait manager's
+#: ``max_goal_pressure_pa`` (the bellows were validated up to 12 kPa).
 DEFAULT_MAX_PRESSURE_PA = 15000.0
 DEFAULT_MAX_GOAL_PRESSURE_PA = 12000.0
 
-#: A crawl goal may ask for at most this fraction of the controller's ``max_pressure``: the
+#: A crawl goal may ask for at most this fraction of the controller's ``max_pressure_pa``: the
 #: rest absorbs the overshoot of the pressure past the target before the pump stops.
 GOAL_PRESSURE_MARGIN = 0.8
 
 
 def check_goal_pressure_margin(max_goal_pressure_pa: float, max_pressure_pa: float) -> None:
     """ValueError naming both parameters if goals could ask for a pressure that trips the
-    controller's limit (``max_goal_pressure`` above GOAL_PRESSURE_MARGIN of ``max_pressure``)."""
+    controller's limit (``max_goal_pressure_pa`` above GOAL_PRESSURE_MARGIN of ``max_pressure_pa``)."""
     if max_goal_pressure_pa > GOAL_PRESSURE_MARGIN * max_pressure_pa:
         raise ValueError(
-            f'max_goal_pressure: {max_goal_pressure_pa:g} Pa is above {GOAL_PRESSURE_MARGIN:.0%} '
-            f'of the valve controller\'s max_pressure ({max_pressure_pa:g} Pa); lower it to '
-            f'{GOAL_PRESSURE_MARGIN * max_pressure_pa:g} Pa or raise max_pressure')
+            f'max_goal_pressure_pa: {max_goal_pressure_pa:g} Pa is above '
+            f'{GOAL_PRESSURE_MARGIN:.0%} of the valve controller\'s max_pressure_pa '
+            f'({max_pressure_pa:g} Pa); lower it to {GOAL_PRESSURE_MARGIN * max_pressure_pa:g} Pa '
+            'or raise max_pressure_pa')
 
 
 SAFE_FAULTS = Fault.LINK | Fault.SENSOR | Fault.PUMP_ON_TIME | Fault.BOARD
@@ -87,9 +88,9 @@ class SafetyLimits:
 
     def __post_init__(self) -> None:
         if not self.max_pressure_pa > 0.0:
-            raise ValueError(f'max_pressure: must be > 0 Pa, got {self.max_pressure_pa}')
+            raise ValueError(f'max_pressure_pa: must be > 0 Pa, got {self.max_pressure_pa}')
         if not self.command_timeout_s > 0.0:
-            raise ValueError(f'command_timeout: must be > 0 s, got {self.command_timeout_s}')
+            raise ValueError(f'command_timeout_s: must be > 0 s, got {self.command_timeout_s}')
         if not 0.0 <= self.inflate_duty <= 1.0:
             raise ValueError(f'inflate_duty: must be in [0, 1], got {self.inflate_duty}')
         if not 0.0 < self.rearm_fraction < 1.0:

@@ -1,13 +1,13 @@
 """worm_sim_node: the digital twin, a thin ROS adapter around ``worm_sim.Twin``.
 
 Subscribes ``/worm/actuator`` (worm_msgs/ActuatorCommand) and publishes ``/worm/state``
-(worm_msgs/WormState) every ``step_period`` of sim time, and ``/clock`` when
-``publish_clock`` is true. It steps on its own steady clock: one step of ``step_period`` sim
+(worm_msgs/WormState) every ``step_period_s`` of sim time, and ``/clock`` when
+``publish_clock`` is true. It steps on its own steady clock: one step of ``step_period_s`` sim
 seconds every ``step_period / real_time_factor`` wall seconds. With real hardware it runs as a
 shadow twin, fed by the same actuator commands as the pump.
 
 It fails safe like the pump-driver board: with no valid ``/worm/actuator`` message for
-``actuator_timeout`` seconds of steady clock (and before the first), the simulated pump stops
+``actuator_timeout_s`` seconds of steady clock (and before the first), the simulated pump stops
 and the valve vents, and ``WormState.actuator_timeout`` is true. It measures the real-time
 factor it reaches over each second of wall time and warns when that falls below
 ``RTF_WARN_FRACTION`` of the request.
@@ -50,13 +50,15 @@ class WormSimNode(Node):
         override_items = declare_string_list(
             self, 'scene_overrides', [], 'scene parameters to override, as section.key=value')
         tier = declare_choice(self, 'tier', 'L2', 'fidelity tier of the twin', TIERS)
-        self._step_s = declare_float(self, 'step_period', 0.005,
-                                     's of sim time advanced per tick and published', 1e-4, 0.1)
+        self._step_s = declare_float(self, 'step_period_s', 0.005,
+                                     's of sim time advanced per tick and published', 1e-4, 0.1,
+                                     old_name='step_period')
         self._real_time_factor = declare_float(self, 'real_time_factor', 1.0,
                                                '1: sim seconds per wall second', 0.01, 1000.0)
         self._actuator_timeout_s = declare_float(
-            self, 'actuator_timeout', 0.5,
-            's (steady clock): no /worm/actuator for longer stops the pump and vents', 0.01, 60.0)
+            self, 'actuator_timeout_s', 0.5,
+            's (steady clock): no /worm/actuator for longer stops the pump and vents', 0.01, 60.0,
+            old_name='actuator_timeout')
         publish_clock = declare_bool(self, 'publish_clock', False,
                                      'publish /clock from the twin (sim time)')
         try:

@@ -52,18 +52,20 @@ class ValveControllerNode(Node):
         backend_name = declare_choice(self, 'backend', 'sim', 'pump driver', BACKEND_NAMES)
         limits = SafetyLimits(
             max_pressure_pa=declare_float(
-                self, 'max_pressure', DEFAULT_MAX_PRESSURE_PA, 'Pa gauge: above it the pump stops', 100.0,
-                150000.0),
+                self, 'max_pressure_pa', DEFAULT_MAX_PRESSURE_PA,
+                'Pa gauge: above it the pump stops', 100.0, 150000.0, old_name='max_pressure'),
             command_timeout_s=declare_float(
-                self, 'command_timeout', 1.0,
-                's (steady clock): INFLATE/HOLD not renewed within it vents', 0.05, 60.0),
+                self, 'command_timeout_s', 1.0,
+                's (steady clock): INFLATE/HOLD not renewed within it vents', 0.05, 60.0,
+                old_name='command_timeout'),
             inflate_duty=declare_float(
                 self, 'inflate_duty', 1.0, '1: pump PWM duty while inflating', 0.0, 1.0),
             vent_on_overpressure=declare_bool(
                 self, 'vent_on_overpressure', True,
-                'over max_pressure: vent (true) or hold the air (false)'))
+                'over max_pressure_pa: vent (true) or hold the air (false)'))
         control_period_s = declare_float(
-            self, 'control_period', 0.01, 's (steady clock) between safety checks', 0.001, 1.0)
+            self, 'control_period_s', 0.01, 's (steady clock) between safety checks', 0.001, 1.0,
+            old_name='control_period')
         self._valve_command_topic = self.resolve_topic_name(topics.VALVE_COMMAND)
         self._commander = declare_string(
             self, 'commander', '',
@@ -100,8 +102,8 @@ class ValveControllerNode(Node):
         self._reading_guard = self.create_guard_condition(self._control_step)
         self._backend.on_reading = self._reading_guard.trigger
         self.get_logger().info(
-            f'backend {backend_name}, max_pressure {limits.max_pressure_pa:g} Pa, '
-            f'command_timeout {limits.command_timeout_s:g} s, commander {self._commander}')
+            f'backend {backend_name}, max_pressure_pa {limits.max_pressure_pa:g}, '
+            f'command_timeout_s {limits.command_timeout_s:g}, commander {self._commander}')
 
     def _on_command(self, msg: ValveCommand, info: dict) -> None:
         """A valve command with its message info (``source_timestamp``: the writer's wall

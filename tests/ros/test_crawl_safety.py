@@ -19,7 +19,7 @@ from worm_ros.valve_controller import ValveControllerNode
 
 pytestmark = pytest.mark.ros
 SIM_TIME = Parameter('use_sim_time', value=True)
-FEEDBACK_TIMEOUT = Parameter('feedback_timeout', value=0.5)
+FEEDBACK_TIMEOUT = Parameter('feedback_timeout_s', value=0.5)
 
 
 class Crawler:
@@ -152,7 +152,7 @@ def test_a_goal_waits_for_the_link_to_come_up_before_its_first_command(ros):
 
 
 def test_goal_above_the_controllers_margin_is_rejected(ros):
-    crawl = Crawler(ros, controller_params=[Parameter('max_pressure', value=10000.0)])
+    crawl = Crawler(ros, controller_params=[Parameter('max_pressure_pa', value=10000.0)])
     ros.wait_for(lambda: crawl.status, what='a pump status with the limit')
     assert crawl.status[-1].max_pressure == 10000.0
     refused = crawl.start(pressure=GOAL_PRESSURE_MARGIN * 10000.0 + 500.0)

@@ -13,7 +13,7 @@ pytestmark = pytest.mark.ros
 
 @pytest.mark.parametrize('name, value, match', [
     ('tier', 'L9', 'tier'), ('scene', 'no_such_scene', 'scene'),
-    ('real_time_factor', 0.0, 'real_time_factor'), ('step_period', 1.0, 'step_period'),
+    ('real_time_factor', 0.0, 'real_time_factor'), ('step_period_s', 1.0, 'step_period_s'),
     ('scene_overrides', ['friction'], 'scene_overrides'),
     ('scene_overrides', ['no_such_effect.mass=1'], 'no_such_effect')])
 def test_sim_node_refuses(ros, name, value, match):
@@ -24,11 +24,23 @@ def test_sim_node_refuses(ros, name, value, match):
 @pytest.mark.parametrize('overrides, match', [
     ({'target_pressure_pa': -1.0}, 'target_pressure_pa'),
     ({'vent_pressure_pa': 4000.0}, 'vent_pressure_pa'),
-    ({'command_period': 0.0}, 'command_period')])
+    ({'command_period_s': 0.0}, 'command_period')])
 def test_gait_manager_refuses(ros, overrides, match):
     with pytest.raises(ParameterError, match=match):
         ros.add(GaitManagerNode, parameter_overrides=[
             Parameter(k, value=v) for k, v in overrides.items()])
+
+
+def test_a_deprecated_parameter_name_is_still_read_with_a_warning(ros):
+    """``step_period`` (the previous release's name) sets ``step_period_s``; giving both with
+    different values is refused, naming both."""
+    node = ros.add(WormSimNode, parameter_overrides=[Parameter('step_period', value=0.004)])
+    assert node.get_parameter('step_period_s').value == 0.004
+    with pytest.raises(ParameterError, match='step_period_s.*step_period'):
+        ros.add(WormSimNode, parameter_overrides=[Parameter('step_period', value=0.004),
+                                                  Parameter('step_period_s', value=0.002)])
+    with pytest.raises(ParameterError, match='step_period'):
+        ros.add(WormSimNode, parameter_overrides=[Parameter('step_period', value='fast')])
 
 
 @pytest.mark.parametrize('goal', [Crawl.Goal(cycles=0), Crawl.Goal(cycles=1, pressure=-3.0),

@@ -25,7 +25,7 @@ def seconds(stamp) -> float:
 def test_twin_stops_the_pump_and_vents_when_the_actuator_commands_stop(ros):
     states = ros.record(WormState, '/worm/state')
     twin = ros.add(WormSimNode)
-    assert twin.get_parameter('actuator_timeout').value == ACTUATOR_TIMEOUT_S
+    assert twin.get_parameter('actuator_timeout_s').value == ACTUATOR_TIMEOUT_S
     publisher = ros.probe.create_publisher(ActuatorCommand, '/worm/actuator', STATE_QOS)
     sent = []  # system time of every command sent (the twin stamps its states in system time)
 

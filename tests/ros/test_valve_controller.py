@@ -34,7 +34,7 @@ class ScriptedTwin:
 def controller(ros):
     twin = ScriptedTwin(ros)
     node = ros.add(ValveControllerNode, parameter_overrides=[
-        Parameter('command_timeout', value=0.3), Parameter('max_pressure', value=12000.0),
+        Parameter('command_timeout_s', value=0.3), Parameter('max_pressure_pa', value=12000.0),
         Parameter('inflate_duty', value=0.6), PROBE_COMMANDS])
     status = ros.record(PumpStatus, '/worm/pump_status')
     actuator = ros.record(ActuatorCommand, '/worm/actuator')
@@ -122,16 +122,16 @@ def test_bad_parameters_are_refused_by_name(ros, name, value):
 def test_bad_parameter_stops_the_process_with_its_name(ros_domain):
     result = subprocess.run(
         [sys.executable, '-m', 'worm_ros.valve_controller', '--ros-args', '-p',
-         'max_pressure:=-5.0'], capture_output=True, text=True, timeout=60)
+         'max_pressure_pa:=-5.0'], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert 'max_pressure' in result.stderr
 
 
 def test_limits_cannot_change_behind_the_controllers_back(ros, controller):
     node = controller[0]
-    [result] = node.set_parameters([Parameter('max_pressure', value=50000.0)])
+    [result] = node.set_parameters([Parameter('max_pressure_pa', value=50000.0)])
     assert not result.successful
-    assert node.get_parameter('max_pressure').value == 12000.0
+    assert node.get_parameter('max_pressure_pa').value == 12000.0
 
 
 def test_reset_with_nothing_latched_says_so(ros, controller):
@@ -162,7 +162,7 @@ def test_a_signalled_controller_vents_before_it_exits(ros, signum):
     commands = ros.probe.create_publisher(ValveCommand, '/worm/valve_command', STATE_QOS)
     node = subprocess.Popen(
         [sys.executable, '-m', 'worm_ros.valve_controller', '--ros-args',
-         '-p', 'commander:=/test_probe', '-p', 'command_timeout:=30.0'],
+         '-p', 'commander:=/test_probe', '-p', 'command_timeout_s:=30.0'],
         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         ros.wait_for(lambda: ros.probe.count_subscribers('/worm/valve_command') > 0, TIMEOUT_S,
@@ -211,7 +211,7 @@ def test_a_second_writer_is_refused_and_named(ros, controller):
 def test_a_lost_commander_vents_before_the_watchdog(ros):
     ScriptedTwin(ros)
     ros.add(ValveControllerNode, parameter_overrides=[
-        Parameter('command_timeout', value=60.0), Parameter('commander', value='/gait')])
+        Parameter('command_timeout_s', value=60.0), Parameter('commander', value='/gait')])
     status = ros.record(PumpStatus, '/worm/pump_status')
     gait = ros.add(Node, node_name='gait')
     commands = gait.create_publisher(ValveCommand, '/worm/valve_command', STATE_QOS)

@@ -28,8 +28,8 @@ VENT, CLOSED = ActuatorCommand.VALVE_VENT, ActuatorCommand.VALVE_CLOSED
 def serial_params(port, **extra) -> list[Parameter]:
     # The controller's own watchdog is tested on the sim backend; here a single command must
     # stay in force however slowly a loaded machine moves the emulated chamber.
-    values = {'backend': 'serial', 'serial_port': str(port), 'command_timeout': 30.0,
-              'inflate_duty': 0.8, 'max_pressure': 12000.0, 'commander': '/test_probe', **extra}
+    values = {'backend': 'serial', 'serial_port': str(port), 'command_timeout_s': 30.0,
+              'inflate_duty': 0.8, 'max_pressure_pa': 12000.0, 'commander': '/test_probe', **extra}
     return [Parameter(k, value=v) for k, v in values.items()]
 
 
@@ -113,7 +113,7 @@ def test_controller_killed_the_board_vents(board_kind, ros, make_board):
     node = subprocess.Popen(  # inherits this test's ROS_DOMAIN_ID
         [sys.executable, '-m', 'worm_ros.valve_controller', '--ros-args',
          '-p', 'backend:=serial', '-p', f'serial_port:={board.link}',
-         '-p', 'command_timeout:=30.0', '-p', 'inflate_duty:=1.0',
+         '-p', 'command_timeout_s:=30.0', '-p', 'inflate_duty:=1.0',
          '-p', 'commander:=/test_probe'],
         cwd=ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
@@ -132,7 +132,7 @@ def test_controller_killed_the_board_vents(board_kind, ros, make_board):
 def test_cable_cut_while_inflating_the_board_vents(board_kind, ros, make_board, tmp_path):
     board = make_board(board_kind)
     cable = NoisyProxy(board.link, tmp_path / 'cable', seed=0, rates=NoiseRates.none())
-    c = Controller(ros, cable.link, command_timeout=30.0)
+    c = Controller(ros, cable.link, command_timeout_s=30.0)
     c.send(ValveCommand.INFLATE)
     board.wait_status(pins(board, 0.8, 0))
     cable.close()  # the board's pty closes under a running, still-inflating controller
@@ -146,7 +146,7 @@ def test_cable_cut_while_inflating_the_board_vents(board_kind, ros, make_board, 
 def test_board_overpressure_trips_and_latches(board_kind, ros, make_board):
     board = make_board(board_kind)
     # The board's own limit below the node's: the board must act by itself.
-    c = Controller(ros, board.link, serial_board_max_pressure=2500.0, max_pressure=12000.0)
+    c = Controller(ros, board.link, serial_board_max_pressure_pa=2500.0, max_pressure_pa=12000.0)
     c.send(ValveCommand.INFLATE)
     # (A loaded machine may also trip the board's link watchdog on the way; the host clears a
     # LINK-only fault itself, so wait for the over-pressure bit rather than the first fault.)
@@ -241,9 +241,9 @@ def test_board_faults_map_to_pump_status_bits():
 
 
 @pytest.mark.parametrize('name, value, message', [
-    ('serial_heartbeat', 0.4, 'serial_heartbeat'),          # more than half the arm timeout
-    ('serial_arm_timeout', 10.0, 'serial_arm_timeout'),     # out of range
-    ('serial_telemetry_rate', 500, 'serial_telemetry_rate'),
+    ('serial_heartbeat_s', 0.4, 'serial_heartbeat_s'),          # more than half the arm timeout
+    ('serial_arm_timeout_s', 10.0, 'serial_arm_timeout_s'),     # out of range
+    ('serial_telemetry_rate_hz', 500, 'serial_telemetry_rate_hz'),
 ])
 def test_bad_serial_parameters_are_refused_by_name(ros, tmp_path, name, value, message):
     from worm_ros.params import ParameterError

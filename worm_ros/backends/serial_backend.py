@@ -69,41 +69,48 @@ class SerialBackend(PumpBackend):
     @classmethod
     def declare_parameters(cls, node: Node) -> None:
         declare_string(node, 'serial_port', '/dev/ttyACM0', 'serial device of the pump driver')
-        declare_int(node, 'serial_baud', 115200, 'baud rate', 9600, 1000000)
-        declare_float(node, 'serial_arm_timeout', 0.5,
-                      's: the board vents when it hears nothing for this long', 0.05, 5.0)
-        declare_float(node, 'serial_heartbeat', 0.1,
-                      's: a command or heartbeat at least this often', 0.01, 1.0)
-        declare_float(node, 'serial_reply_timeout', 0.2,
-                      's: retransmit a command not answered within it', 0.01, 2.0)
-        declare_float(node, 'serial_reconnect_period', 1.0,
-                      's between attempts to reopen a lost port', 0.1, 60.0)
-        declare_int(node, 'serial_telemetry_rate', 50, 'Hz of board telemetry', 1, 200)
-        declare_float(node, 'serial_board_max_pressure', 18000.0,
-                      'Pa: the board vents on its own above it (set above max_pressure)',
-                      500.0, 40000.0)
-        declare_float(node, 'serial_pump_on_time_limit', 10.0,
-                      's: the board stops a pump that ran continuously for longer', 0.1, 60.0)
+        declare_int(node, 'serial_baud_bps', 115200, 'baud rate', 9600, 1000000,
+                    old_name='serial_baud')
+        declare_float(node, 'serial_arm_timeout_s', 0.5,
+                      's: the board vents when it hears nothing for this long', 0.05, 5.0,
+                      old_name='serial_arm_timeout')
+        declare_float(node, 'serial_heartbeat_s', 0.1,
+                      's: a command or heartbeat at least this often', 0.01, 1.0,
+                      old_name='serial_heartbeat')
+        declare_float(node, 'serial_reply_timeout_s', 0.2,
+                      's: retransmit a command not answered within it', 0.01, 2.0,
+                      old_name='serial_reply_timeout')
+        declare_float(node, 'serial_reconnect_period_s', 1.0,
+                      's between attempts to reopen a lost port', 0.1, 60.0,
+                      old_name='serial_reconnect_period')
+        declare_int(node, 'serial_telemetry_rate_hz', 50, 'Hz of board telemetry', 1, 200,
+                    old_name='serial_telemetry_rate')
+        declare_float(node, 'serial_board_max_pressure_pa', 18000.0,
+                      'Pa: the board vents on its own above it (set above max_pressure_pa)',
+                      500.0, 40000.0, old_name='serial_board_max_pressure')
+        declare_float(node, 'serial_pump_on_time_limit_s', 10.0,
+                      's: the board stops a pump that ran continuously for longer', 0.1, 60.0,
+                      old_name='serial_pump_on_time_limit')
 
     @classmethod
     def from_node(cls, node: Node) -> SerialBackend:
         p = {name: node.get_parameter(name).value for name in (
-            'serial_port', 'serial_baud', 'serial_arm_timeout', 'serial_heartbeat',
-            'serial_reply_timeout', 'serial_reconnect_period', 'serial_telemetry_rate',
-            'serial_board_max_pressure', 'serial_pump_on_time_limit')}
-        if p['serial_heartbeat'] > p['serial_arm_timeout'] / 2:
+            'serial_port', 'serial_baud_bps', 'serial_arm_timeout_s', 'serial_heartbeat_s',
+            'serial_reply_timeout_s', 'serial_reconnect_period_s', 'serial_telemetry_rate_hz',
+            'serial_board_max_pressure_pa', 'serial_pump_on_time_limit_s')}
+        if p['serial_heartbeat_s'] > p['serial_arm_timeout_s'] / 2:
             raise ParameterError(
-                f'serial_heartbeat: {p["serial_heartbeat"]} s must be at most half of '
-                f'serial_arm_timeout ({p["serial_arm_timeout"]} s)')
+                f'serial_heartbeat_s: {p["serial_heartbeat_s"]} s must be at most half of '
+                f'serial_arm_timeout_s ({p["serial_arm_timeout_s"]} s)')
         config = LinkConfig(
-            port=p['serial_port'], baud=p['serial_baud'],
-            arm_timeout_ms=round(p['serial_arm_timeout'] * 1000),
-            heartbeat_s=p['serial_heartbeat'], reply_timeout_s=p['serial_reply_timeout'],
-            reconnect_s=p['serial_reconnect_period'], telemetry_hz=p['serial_telemetry_rate'],
+            port=p['serial_port'], baud=p['serial_baud_bps'],
+            arm_timeout_ms=round(p['serial_arm_timeout_s'] * 1000),
+            heartbeat_s=p['serial_heartbeat_s'], reply_timeout_s=p['serial_reply_timeout_s'],
+            reconnect_s=p['serial_reconnect_period_s'], telemetry_hz=p['serial_telemetry_rate_hz'],
             # the host gives the board the silence the board gives the host
-            stale_s=max(p['serial_arm_timeout'], 5.0 / p['serial_telemetry_rate']),
-            max_pressure_pa=round(p['serial_board_max_pressure']),
-            max_on_ms=round(p['serial_pump_on_time_limit'] * 1000))
+            stale_s=max(p['serial_arm_timeout_s'], 5.0 / p['serial_telemetry_rate_hz']),
+            max_pressure_pa=round(p['serial_board_max_pressure_pa']),
+            max_on_ms=round(p['serial_pump_on_time_limit_s'] * 1000))
         return cls(config, _RosLog(node.get_logger()))
 
     def apply(self, pump_duty: float, valve: int) -> None:

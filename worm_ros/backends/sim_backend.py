@@ -2,7 +2,7 @@
 
 The twin integrates whatever the valve controller publishes on ``/worm/actuator``, so this
 backend has nothing to send: ``apply`` only records the command, and the readings are the
-twin's. A twin that stops publishing (for longer than ``sim_state_timeout``) is a lost link; a
+twin's. A twin that stops publishing (for longer than ``sim_state_timeout_s``) is a lost link; a
 twin that reports itself unstable is an implausible sensor.
 """
 from __future__ import annotations
@@ -35,12 +35,13 @@ class SimBackend(PumpBackend):
 
     @classmethod
     def declare_parameters(cls, node: Node) -> None:
-        declare_float(node, 'sim_state_timeout', 0.5,
-                      's (steady clock): a twin silent for longer is a lost link', 0.01, 60.0)
+        declare_float(node, 'sim_state_timeout_s', 0.5,
+                      's (steady clock): a twin silent for longer is a lost link', 0.01, 60.0,
+                      old_name='sim_state_timeout')
 
     @classmethod
     def from_node(cls, node: Node) -> SimBackend:
-        return cls(node, node.get_parameter('sim_state_timeout').value)
+        return cls(node, node.get_parameter('sim_state_timeout_s').value)
 
     def _on_state(self, msg: WormState) -> None:
         with self._lock:
