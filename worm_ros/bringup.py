@@ -37,6 +37,8 @@ from pathlib import Path
 
 import rclpy
 import yaml
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
 from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.exceptions import InvalidNamespaceException
@@ -270,7 +272,8 @@ def node_overrides(args: argparse.Namespace, bag_path: Path) -> dict[str, list[s
     overrides = {
         'worm_sim_node': ['publish_clock:=true', f'real_time_factor:={args.real_time_factor}',
                           f'scene:={args.scene}', f'tier:={args.tier}'],
-        'worm_valve_controller': ['use_sim_time:=true', f'backend:={args.backend}'],
+        'worm_valve_controller': ['use_sim_time:=true', f'backend:={args.backend}',
+                                  'autostart:=false'],
         'worm_gait_manager': ['use_sim_time:=true',
                               f'wall_timeout_scale:={wall_timeout_scale!r}'],
         'worm_recorder': ['use_sim_time:=true', f'output:={bag_path}',
@@ -367,29 +370,18 @@ class CrawlClient:
         self.rows.append(row)
         emit(row.line())
 
-    def run(self, executor, cycles: int, pressure_pa: float, processes: NodeProcesses,
-            request: StopRequest, meter: ClockMeter):
-        """Return the action result; raises RuntimeError if a node dies or the goal fails,
-        Interrupted on a stop signal. ``meter`` is sampled while the goal runs."""
-        def spin_until(done, what: str, timeout_s: float, each=lambda: None) -> None:
-            deadline = time.monotonic() + timeout_s
-            while not done():
-                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
-                each()
-                if request.requested:
-                    raise Interrupted(what)
-                exited = processes.first_exited()
-                if exited:
-                    raise RuntimeError(f'{exited[0]} exited with status {exited[1]} {what}')
-                if time.monotonic() > deadline:
-                    raise RuntimeError(f'timed out {what}')
-
+    def run(self, spin_until: SpinUntil, cycles: int, pressure_pa: float, meter: ClockMeter,
+            controller: ControllerLifecycle):
+        """Return the action result; raises RuntimeError if a node dies, a transition or the
+        goal fails, Interrupted on a stop signal. ``meter`` is sampled while the goal runs.
+        The controller is activated (its board armed) just before the goal is sent."""
         spin_until(self._client.server_is_ready,
                    f'waiting for the {self.node.resolve_topic_name(topics.CRAWL)} server', 30.0)
         spin_until(self._recorder_subscribed, 'waiting for the recorder to subscribe', 30.0)
         # Discovery between two participants can take a few seconds on a loaded machine; the
         # crawl is measured against /clock, so it starts once bringup receives it.
         spin_until(meter.receiving, 'waiting for /clock from the twin', 30.0)
+        controller.transition(spin_until, Transition.TRANSITION_ACTIVATE)
         sent = self._client.send_goal_async(Crawl.Goal(cycles=cycles, pressure=pressure_pa))
         spin_until(sent.done, 'sending the goal', 30.0)
         goal = sent.result()
@@ -404,6 +396,53 @@ class CrawlClient:
         spin_until(lambda: len(self.rows) >= result.cycles_completed,
                    'waiting for the last cycle report', 10.0)
         return result
+
+
+class SpinUntil:
+    """Spin bringup's node until a condition holds; a stop signal raises Interrupted, a node
+    that exits or the timeout RuntimeError, each naming what was waited for."""
+
+    def __init__(self, executor, processes: NodeProcesses, request: StopRequest) -> None:
+        self._executor, self._processes, self._request = executor, processes, request
+
+    def __call__(self, done, what: str, timeout_s: float, each=lambda: None) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not done():
+            self._executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+            each()
+            if self._request.requested:
+                raise Interrupted(what)
+            exited = self._processes.first_exited()
+            if exited:
+                raise RuntimeError(f'{exited[0]} exited with status {exited[1]} {what}')
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'timed out {what}')
+
+
+class ControllerLifecycle:
+    """Drives the valve controller (started with ``autostart:=false``) through its lifecycle
+    transitions over its ``change_state`` service."""
+
+    NODE = 'worm_valve_controller'
+    LABELS = {Transition.TRANSITION_CONFIGURE: 'configure',
+              Transition.TRANSITION_ACTIVATE: 'activate'}
+    #: s a transition may take: configure waits for the board's handshake (its
+    #: ``configure_timeout_s``, 10 s by default) and answers then, success or not.
+    TIMEOUT_S = 120.0
+
+    def __init__(self, node: Node) -> None:
+        self._client = node.create_client(ChangeState, f'{self.NODE}/change_state')
+
+    def transition(self, spin_until: SpinUntil, transition_id: int) -> None:
+        """Make the transition; RuntimeError naming it if the controller refuses."""
+        label = self.LABELS[transition_id]
+        spin_until(self._client.service_is_ready,
+                   f'waiting for {self._client.srv_name}', 30.0)
+        reply = self._client.call_async(ChangeState.Request(
+            transition=Transition(id=transition_id)))
+        spin_until(reply.done, f'waiting for the {self.NODE} to {label}', self.TIMEOUT_S)
+        if not reply.result().success:
+            raise RuntimeError(f'{self.NODE}: the {label} transition failed (its log says why)')
 
 
 def repair_bag(bag: Path) -> str:
@@ -442,9 +481,13 @@ def main(argv: list[str] | None = None) -> int:
     reason = 'completed'
     client = CrawlClient(node)
     meter = ClockMeter(node)
+    controller = ControllerLifecycle(node)
+    spin_until = SpinUntil(executor, processes, request)
     started = time.monotonic()
     try:
+        controller.transition(spin_until, Transition.TRANSITION_CONFIGURE)
         if args.cycles == 0:
+            controller.transition(spin_until, Transition.TRANSITION_ACTIVATE)
             emit(f'worm_bringup: serving {node.resolve_topic_name(topics.CRAWL)}; Ctrl-C stops '
                  'every node')
             while not request.requested and processes.first_exited() is None:
@@ -455,8 +498,8 @@ def main(argv: list[str] | None = None) -> int:
                 reason = f'{name} exited with status {code}'
                 status = 1
         else:
-            result = client.run(executor, args.cycles, args.pressure_kpa * 1e3, processes,
-                                request, meter)
+            result = client.run(spin_until, args.cycles, args.pressure_kpa * 1e3, meter,
+                                controller)
             if not result.success:
                 reason = f'crawl failed: {result.message}'
                 status = 1

@@ -191,8 +191,8 @@ class GaitManagerNode(Node):
                 return
             if not now_ns:
                 return  # no /clock yet (discovery under way): wait, up to start_timeout_s
-            if msg.fault:
-                return  # a link still coming up (other faults end the goal): wait, as above
+            if msg.fault or not msg.active:
+                return  # a link still coming up, a controller not yet active: wait, as above
             run.sequencer.start(now_ns * 1e-9, state.front_position, state.rear_position)
             run.started = True
             # The stopped-clock check counts from the start, not from before this goal.
@@ -240,12 +240,15 @@ class GaitManagerNode(Node):
                 return self._fault_cause(status)
             if now_s - run.accepted_s > self._start_timeout_s:
                 topic = self.resolve_topic_name(topics.PUMP_STATUS)
-                why = self._fault_cause(status) if status is not None else \
-                    f'no {topic} (is the valve controller running?)'
+                why = f'no {topic} (is the valve controller running?)' if status is None else \
+                    self._fault_cause(status) if status.fault else \
+                    'the valve controller is not active (lifecycle state inactive)'
                 return f'not started within {self._start_timeout_s:g} s: {why}'
             return None
         if status.fault:
             return self._fault_cause(status)
+        if not status.active:
+            return 'the valve controller was deactivated'
         if state is not None and not state.stable:
             return f'twin unstable: {state.unstable_reason}'
         timeout_s = self._feedback_timeout_s

@@ -35,6 +35,10 @@ DISCOVERY_RANGE_ENV = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
+class TransitionFailed(RuntimeError):
+    """A lifecycle node could not reach the state it starts in; the node logged why."""
+
+
 def limit_discovery() -> str:
     """Keep DDS discovery on this host (``LOCALHOST``) unless the environment already chose a
     range; return the range in force. Must run before ``rclpy.init``."""
@@ -85,7 +89,8 @@ def end_process(status: int) -> NoReturn:
 def run_node(make_node: Callable[..., Node], args: Sequence[str] | None = None) -> NoReturn:
     """Run one node as the whole program: create it, spin it until SIGINT, SIGTERM, SIGHUP,
     shutdown or (when started by ``worm_bringup``) the death of bringup, destroy it, and end
-    the process (``end_process``) with status 0, 1 if bringup was gone at the start, or 2.
+    the process (``end_process``) with status 0, 1 if bringup was gone at the start or a
+    lifecycle node failed its start-up transitions (``TransitionFailed``), or 2.
 
     ``kill -USR1`` makes a node print every thread's Python stack to stderr and go on.
     A node whose parameters are refused exits with status 2 and a message naming the
@@ -124,6 +129,9 @@ def _spin_node(make_node: Callable[..., Node], args: Sequence[str] | None) -> in
     except ParameterError as error:
         print(f'{sys.argv[0]}: bad parameter: {error}', file=sys.stderr)
         return 2
+    except TransitionFailed as error:
+        print(f'{sys.argv[0]}: {error}', file=sys.stderr)
+        return 1
     except ExternalShutdownException:
         pass
     finally:

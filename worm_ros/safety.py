@@ -144,6 +144,11 @@ class SafetySupervisor:
             return
         self._requested, self._requested_at_s = Action(action), now_s
 
+    def release(self) -> None:
+        """Drop the command in force (the controller was deactivated): vent, no fault; only a
+        new command restarts anything."""
+        self._requested = None
+
     def estop(self) -> None:
         """Latch the emergency stop."""
         self._estop = True

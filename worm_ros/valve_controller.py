@@ -12,6 +12,19 @@ carries no publisher identity, so the ROS graph is watched instead, and any othe
 topic makes the controller refuse every command and vent (FAULT_COMMANDER) while it is there.
 Every exit (SIGINT, SIGTERM, an exception, ``destroy_node``) ends with pump off and vent, sent
 to the plant and published on ``/worm/actuator`` before the node goes away.
+
+It is a lifecycle node (as a ros2_control hardware interface separates "communication
+started" from "power circuits active"):
+
+- configure: open the backend (the serial link, with its handshake within
+  ``configure_timeout_s``, or the twin's state), create the topics, services and timers;
+- activate: arm the board; valve commands are obeyed from now on (``PumpStatus.active``);
+- deactivate: drop the command in force, vent, disarm the board; commands are ignored;
+- cleanup, shutdown, error: vent and close the backend.
+
+With ``autostart`` (the default) it configures and activates itself at start, so it runs alone
+(``ros2 run``); ``worm_bringup`` starts it with ``autostart:=false`` and drives the transitions
+(``ros2 lifecycle set /worm_valve_controller activate`` does the same by hand).
 """
 from __future__ import annotations
 
@@ -22,16 +35,21 @@ from typing import NoReturn
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.publisher import Publisher
+from rclpy.service import Service
+from rclpy.subscription import Subscription
+from rclpy.timer import Timer
 from std_srvs.srv import Trigger
 from worm_msgs.msg import ActuatorCommand, PumpStatus, ValveCommand
 
 from worm_ros import topics
 from worm_ros.backends import BACKEND_NAMES, backend_class
+from worm_ros.backends.base import PumpBackend
 from worm_ros.params import (ParameterError, declare_bool, declare_choice, declare_float,
                              declare_string)
 from worm_ros.qos import STATE_QOS
-from worm_ros.runtime import run_node
+from worm_ros.runtime import TransitionFailed, run_node
 from worm_ros.safety import (DEFAULT_MAX_PRESSURE_PA, VALVE_VENT, Action, SafetyLimits,
                              SafetySupervisor)
 
@@ -44,11 +62,17 @@ UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
 EXIT_ACK_TIMEOUT_S = 0.3
 
 
-class ValveControllerNode(Node):
+class ValveControllerNode(LifecycleNode):
     """Turns valve commands into pump duty and valve state, under the safety policy."""
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('worm_valve_controller', **node_kwargs)
+        autostart = declare_bool(self, 'autostart', True,
+                                 'configure and activate at start (false: a lifecycle manager '
+                                 'such as worm_bringup drives the transitions)')
+        self._configure_timeout_s = declare_float(
+            self, 'configure_timeout_s', 10.0,
+            's: configure fails if the backend\'s link is not up within it', 0.1, 600.0)
         backend_name = declare_choice(self, 'backend', 'sim', 'pump driver', BACKEND_NAMES)
         limits = SafetyLimits(
             max_pressure_pa=declare_float(
@@ -78,36 +102,89 @@ class ValveControllerNode(Node):
                                  'node name, such as /worm_gait_manager')
         self._commander_seen = False
         self._limits = limits
+        self._control_period_s = control_period_s
         self._supervisor = SafetySupervisor(limits)
         self._lock = threading.Lock()
-
-        cls = backend_class(backend_name)
-        cls.declare_parameters(self)
-        self._backend = cls.from_node(self)
-        self._backend.safe_stop()
-
-        self._actuator_pub = self.create_publisher(ActuatorCommand, topics.ACTUATOR, STATE_QOS)
-        self._status_pub = self.create_publisher(PumpStatus, topics.PUMP_STATUS, STATE_QOS)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
-        self.create_subscription(ValveCommand, topics.VALVE_COMMAND, self._on_command, STATE_QOS)
-        self.create_service(Trigger, topics.ESTOP, self._on_estop)
-        self.create_service(Trigger, topics.RESET, self._on_reset)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(control_period_s, self._control_step, clock=steady)
-        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
-        self.create_timer(WRITER_CHECK_PERIOD_S, self._check_writers, clock=steady)
-        # A fresh reading (from the serial link's I/O thread, or the twin's state) wakes the
-        # executor, and the control step runs there: the I/O thread only ever waits on its
-        # port, never on this node's lock or on a publish, so the board's watchdog is fed.
-        self._reading_guard = self.create_guard_condition(self._control_step)
-        self._backend.on_reading = self._reading_guard.trigger
+        self._backend_class = backend_class(backend_name)
+        self._backend_class.declare_parameters(self)
+        self._backend: PumpBackend | None = None  # from configure to cleanup
+        self._active = False
+        self._entities: list = []  # what configure created, destroyed by cleanup
         self.get_logger().info(
             f'backend {backend_name}, max_pressure_pa {limits.max_pressure_pa:g}, '
             f'command_timeout_s {limits.command_timeout_s:g}, commander {self._commander}')
+        if autostart:
+            for name, transition in (('configure', self.trigger_configure),
+                                     ('activate', self.trigger_activate)):
+                if transition() != TransitionCallbackReturn.SUCCESS:
+                    raise TransitionFailed(f'{self.get_name()}: {name} failed (see its log)')
+
+    # Lifecycle ---------------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        backend = self._backend_class.from_node(self)
+        error = backend.connect(self._configure_timeout_s)
+        if error is not None:
+            backend.close()
+            self.get_logger().error(f'configure failed: {error}')
+            return TransitionCallbackReturn.FAILURE
+        self._backend = backend
+        self._actuator_pub = self.create_publisher(ActuatorCommand, topics.ACTUATOR, STATE_QOS)
+        self._status_pub = self.create_publisher(PumpStatus, topics.PUMP_STATUS, STATE_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # A fresh reading (from the serial link's I/O thread, or the twin's state) wakes the
+        # executor, and the control step runs there: the I/O thread only ever waits on its
+        # port, never on this node's lock or on a publish, so the board's watchdog is fed.
+        guard = self.create_guard_condition(self._control_step)
+        self._entities = [
+            self._actuator_pub, self._status_pub, self._diagnostics_pub, guard,
+            self.create_subscription(ValveCommand, topics.VALVE_COMMAND, self._on_command,
+                                     STATE_QOS),
+            self.create_service(Trigger, topics.ESTOP, self._on_estop),
+            self.create_service(Trigger, topics.RESET, self._on_reset),
+            self.create_timer(self._control_period_s, self._control_step, clock=steady),
+            self.create_timer(1.0, self._publish_diagnostics, clock=steady),
+            self.create_timer(WRITER_CHECK_PERIOD_S, self._check_writers, clock=steady)]
+        backend.on_reading = guard.trigger
+        self._control_step()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._backend.activate()
+        self._active = True
+        self.get_logger().info('active: obeying valve commands')
+        self._control_step()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        with self._lock:
+            self._active = False
+            self._supervisor.release()
+        self._control_step()
+        self._backend.deactivate()
+        self.get_logger().info('inactive: vented; valve commands are ignored')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._close()
+        return TransitionCallbackReturn.SUCCESS
 
     def _on_command(self, msg: ValveCommand, info: dict) -> None:
         """A valve command with its message info (``source_timestamp``: the writer's wall
         clock, ns)."""
+        if not self._active:
+            self.get_logger().warning(
+                f'inactive: valve command {msg.action} ignored (activate the node first)',
+                throttle_duration_sec=5.0)
+            return
         if msg.action not in VALID_ACTIONS:
             self.get_logger().error(
                 f'valve_command: unknown action {msg.action}, ignored (expected 0, 1 or 2)',
@@ -183,7 +260,7 @@ class ValveControllerNode(Node):
                 pressure=reading.pressure_pa, pump_duty=decision.pump_duty,
                 valve=decision.valve, action=int(decision.action), backend=self._backend.name,
                 link_ok=reading.link_ok, fault=decision.fault, fault_text=decision.fault_text,
-                max_pressure=self._limits.max_pressure_pa)
+                max_pressure=self._limits.max_pressure_pa, active=self._active)
             status.header.stamp = stamp
             self._status_pub.publish(status)
 
@@ -199,12 +276,16 @@ class ValveControllerNode(Node):
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(array)
 
-    def destroy_node(self) -> None:
-        """Leave the pump off and the chamber vented, whatever ends the node: the plant is told
+    def _close(self) -> None:
+        """Leave the pump off and the chamber vented and close the backend: the plant is told
         (the board vents and disarms before its port closes), and the last ``/worm/actuator``
-        message, which the twin obeys, is the vent, acknowledged before the node goes away."""
+        message, which the twin obeys, is the vent, acknowledged before it goes on. Nothing
+        to do if not configured."""
+        if self._backend is None:
+            return
         self._backend.on_reading = None
         with self._lock:
+            self._active = False
             self._backend.safe_stop()
             command = ActuatorCommand(pump_duty=0.0, valve=VALVE_VENT)
             command.header.stamp = self.get_clock().now().to_msg()
@@ -215,6 +296,18 @@ class ValveControllerNode(Node):
             self.get_logger().info(f'exit: vent sent on {self._actuator_pub.topic_name}, not yet '
                                    f'acknowledged after {EXIT_ACK_TIMEOUT_S:g} s')
         self._backend.close()
+        self._backend = None
+        for entity in self._entities:
+            self.destroy_publisher(entity) if isinstance(entity, Publisher) else \
+                self.destroy_subscription(entity) if isinstance(entity, Subscription) else \
+                self.destroy_service(entity) if isinstance(entity, Service) else \
+                self.destroy_timer(entity) if isinstance(entity, Timer) else \
+                self.destroy_guard_condition(entity)
+        self._entities = []
+
+    def destroy_node(self) -> None:
+        """Vent and close whatever ends the node (``_close``)."""
+        self._close()
         super().destroy_node()
 
 

@@ -20,3 +20,4 @@ bool link_ok           # the backend delivers fresh readings
 uint8 fault            # FAULT_* bit flags, 0 = none
 string fault_text      # human-readable description of the active faults
 float64 max_pressure   # Pa, gauge: the controller's over-pressure limit in force
+bool active            # lifecycle state active: valve commands are obeyed (else vented, ignored)

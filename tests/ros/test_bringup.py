@@ -93,6 +93,24 @@ def test_two_robots_in_namespaces_crawl_at_once_each_on_its_own_clock(ros_domain
         assert_phase_sequence(bag[f'/{name}/worm/gait'], 2)
 
 
+def test_a_failed_configure_of_the_controller_is_reported_and_stops_the_run(ros_domain, tmp_path):
+    """Bringup drives the controller's lifecycle: with no board on the port, configure fails
+    (no handshake within configure_timeout_s), bringup says which transition failed, the
+    controller's log says why, and every node is stopped."""
+    port = tmp_path / 'no-board'
+    done = subprocess.run(bringup(
+        tmp_path, '--cycles', '1', '--backend', 'serial',
+        '--node-arg', f'worm_valve_controller:serial_port:={port}',
+        '--node-arg', 'worm_valve_controller:configure_timeout_s:=1.0'),
+        capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1, done.stderr[-3000:]
+    assert 'worm_valve_controller: the configure transition failed' in done.stderr
+    assert f'no handshake with the pump driver on {port}' in done.stderr
+    summary = json.loads((tmp_path / 'run' / 'summary.json').read_text())
+    assert 'configure' in summary['reason'] and summary['cycles'] == []
+    assert all(code == 0 for code in summary['node_exit_codes'].values()), summary
+
+
 def test_a_bad_namespace_is_refused_by_name(tmp_path):
     done = subprocess.run(bringup(tmp_path, '--cycles', '1', '--namespace', '2robots'),
                           capture_output=True, text=True, timeout=60)

@@ -120,7 +120,7 @@ def test_a_goal_waits_for_the_link_to_come_up_before_its_first_command(ros):
     (FAULT_LINK only, as before the board's first telemetry). The accepted goal sends no
     INFLATE while the link is down, and crawls once the status is fault-free."""
     commands = ros.record(ValveCommand, '/worm/valve_command')
-    status = PumpStatus(max_pressure=15000.0, fault=PumpStatus.FAULT_LINK,
+    status = PumpStatus(max_pressure=15000.0, fault=PumpStatus.FAULT_LINK, active=True,
                         fault_text='no telemetry from the board yet')
     state_pub = ros.probe.create_publisher(WormState, '/worm/state', CONTROL_QOS)
     status_pub = ros.probe.create_publisher(PumpStatus, '/worm/pump_status', CONTROL_QOS)

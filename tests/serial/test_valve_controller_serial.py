@@ -9,6 +9,8 @@ import sys
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 from worm_msgs.msg import ActuatorCommand, PumpStatus, ValveCommand
@@ -34,15 +36,32 @@ def serial_params(port, **extra) -> list[Parameter]:
 
 
 class Controller:
+    """A serial valve controller in-process; with ``autostart=False`` it waits, unconfigured,
+    for ``transition``."""
+
     def __init__(self, ros, port, **extra) -> None:
         self.ros = ros
-        self.node = ros.add(ValveControllerNode, parameter_overrides=serial_params(port, **extra))
         self.status = ros.record(PumpStatus, '/worm/pump_status')
         self.diagnostics = ros.record(DiagnosticArray, '/diagnostics')
+        self.node = ros.add(ValveControllerNode, parameter_overrides=serial_params(port, **extra))
         self.commands = ros.probe.create_publisher(ValveCommand, '/worm/valve_command', STATE_QOS)
-        ros.wait_for(lambda: ros.probe.count_subscribers('/worm/valve_command') > 0, TIMEOUT_S,
-                     'the controller to subscribe')
+        self._lifecycle = ros.probe.create_client(ChangeState,
+                                                  '/worm_valve_controller/change_state')
+        if extra.get('autostart', True):
+            self.wait_configured()
+
+    def wait_configured(self) -> None:
+        self.ros.wait_for(lambda: self.ros.probe.count_subscribers('/worm/valve_command') > 0,
+                          TIMEOUT_S, 'the controller to subscribe')
         self.wait(lambda s: s.link_ok and s.backend == 'serial', 'the board link')
+
+    def transition(self, transition_id: int) -> None:
+        self.ros.wait_for(self._lifecycle.service_is_ready, TIMEOUT_S, 'the lifecycle service')
+        reply = self.ros.wait_future(self._lifecycle.call_async(ChangeState.Request(
+            transition=Transition(id=transition_id))), TIMEOUT_S, f'transition {transition_id}')
+        assert reply.success, f'transition {transition_id} failed'
+        if transition_id == Transition.TRANSITION_CONFIGURE:
+            self.wait_configured()
 
     def last(self) -> PumpStatus:
         return self.status[-1]
@@ -71,23 +90,30 @@ def pins(board, duty: float, vent: int):
     return lambda s: abs(s['duty'] - duty) < 1e-3 and s['vent'] == vent
 
 
-def test_the_board_is_armed_by_the_first_command_that_needs_it(ros, make_board):
-    """Until a command asks for the pump or a closed valve, the board stays disarmed with its
-    link watchdog off, so a host whose nodes are still starting cannot trip it; INFLATE arms
-    it. (Two diagnostics after the link came up are a second apart: arming at the handshake,
-    as before, shows by then.)"""
+def test_the_lifecycle_arms_the_board_on_activate_and_disarms_it_on_deactivate(ros, make_board):
+    """configure opens the link and handshakes but leaves the board disarmed, its watchdog off
+    (a host still starting cannot trip it), and commands are ignored; activate arms it and
+    commands are obeyed; deactivate vents and disarms it. (Two diagnostics are a second apart:
+    an ARM sent at configure shows by then.)"""
     board = make_board('emu')
-    c = Controller(ros, board.link)
-    c.send(ValveCommand.DEFLATE)
+    c = Controller(ros, board.link, autostart=False)
+    verbs = lambda: [e.split(' ', 1)[1] for e in board.executed()]  # without the sequence numbers
+    c.transition(Transition.TRANSITION_CONFIGURE)
+    c.wait(lambda s: s.link_ok and not s.active, 'the link up, inactive')
+    c.send(ValveCommand.INFLATE)
     seen = len(c.diagnostics)
     ros.wait_for(lambda: len(c.diagnostics) >= seen + 2, TIMEOUT_S, 'two diagnostics')
     assert c.value('board_state') == 'DISARMED'
-    verbs = [e.split(' ', 1)[1] for e in board.executed()]  # without the sequence numbers
-    assert not any(v.startswith('ARM') for v in verbs), verbs
+    assert not any(v.startswith('ARM') for v in verbs()), verbs()
+    assert all(s.pump_duty == 0.0 for s in c.status), 'pumped while inactive'
+    c.transition(Transition.TRANSITION_ACTIVATE)
+    c.wait(lambda s: s.active, 'active')
     c.send(ValveCommand.INFLATE)
     board.wait_status(pins(board, 0.8, 0))
-    verbs = [e.split(' ', 1)[1] for e in board.executed()]
-    assert verbs.index('ARM 500') < verbs.index('SET 800 0'), verbs
+    assert verbs().index('ARM 500') < verbs().index('SET 800 0'), verbs()
+    c.transition(Transition.TRANSITION_DEACTIVATE)
+    board.wait_status(lambda st: st['duty'] == 0.0 and st['vent'] == 1 and st['state'] == 0)
+    c.wait(lambda s: not s.active and s.action == ValveCommand.DEFLATE, 'inactive, venting')
 
 
 def test_inflate_hold_deflate_reach_the_valve_and_pressure_comes_back(ros, make_board):

@@ -67,12 +67,25 @@ class PumpBackend(ABC):
 
     @classmethod
     def declare_parameters(cls, node: Node) -> None:
-        """Declare this backend's own ROS parameters on ``node`` (with descriptors and ranges)."""
+        """Declare this backend's own ROS parameters on ``node`` (with descriptors and ranges)
+        and refuse (ParameterError) a combination of them that cannot work."""
 
     @classmethod
     @abstractmethod
     def from_node(cls, node: Node) -> PumpBackend:
         """Build the backend from ``node``'s parameters; may create subscriptions on ``node``."""
+
+    def connect(self, timeout_s: float) -> str | None:
+        """Wait up to ``timeout_s`` for the link to the plant (the node's configure); return
+        None when it is up, else why not. The default has no link to wait for."""
+        return None
+
+    def activate(self) -> None:
+        """Enable the plant's outputs (the node's activate); the default has none to enable."""
+
+    def deactivate(self) -> None:
+        """Disable the plant's outputs, safe state (the node's deactivate); default: nothing
+        beyond the vent the node commands."""
 
     @abstractmethod
     def apply(self, pump_duty: float, valve: int) -> None:

@@ -1,10 +1,12 @@
 """The pump-driver board over USB serial (docs/protocol.md), through ``worm_ros.pump_link``.
 
-The board is armed with the first command that is not the safe state (pump off, vent), and
-stays armed; before that it holds the safe state by itself and its link watchdog does not run,
-so a host slow to start (five processes importing numpy, scipy and MuJoCo on a busy machine)
-does not trip it. The link keeps the board in the state the node commands; the board's own
-safety (link watchdog, over-pressure vent, on-time limit, sensor check) works without us. Faults the board latched come back as PumpStatus bits with FAULT_BOARD set;
+The node's configure opens the port and waits for the handshake (``connect``); its activate
+arms the board, its deactivate disarms it. Until armed the board holds the safe state by
+itself and its link watchdog does not run, so a host slow to start (five processes importing
+numpy, scipy and MuJoCo on a busy machine) does not trip it: ``worm_bringup`` activates the
+controller just before the crawl. The link keeps the board in the state the node commands; the
+board's own safety (link watchdog, over-pressure vent, on-time limit, sensor check) works
+without us. Faults the board latched come back as PumpStatus bits with FAULT_BOARD set;
 ``reset`` (the node's ``/worm/reset``) clears them on the board.
 """
 from __future__ import annotations
@@ -91,9 +93,16 @@ class SerialBackend(PumpBackend):
         declare_float(node, 'serial_pump_on_time_limit_s', 10.0,
                       's: the board stops a pump that ran continuously for longer', 0.1, 60.0,
                       old_name='serial_pump_on_time_limit')
+        cls.link_config(node)  # refuse a bad combination at start, not at configure
 
     @classmethod
     def from_node(cls, node: Node) -> SerialBackend:
+        return cls(cls.link_config(node), _RosLog(node.get_logger()))
+
+    @staticmethod
+    def link_config(node: Node) -> LinkConfig:
+        """The link's configuration from ``node``'s parameters; ParameterError naming the
+        parameter for a combination the board or the link refuses (checked when declared)."""
         p = {name: node.get_parameter(name).value for name in (
             'serial_port', 'serial_baud_bps', 'serial_arm_timeout_s', 'serial_heartbeat_s',
             'serial_reply_timeout_s', 'serial_reconnect_period_s', 'serial_telemetry_rate_hz',
@@ -102,7 +111,7 @@ class SerialBackend(PumpBackend):
             raise ParameterError(
                 f'serial_heartbeat_s: {p["serial_heartbeat_s"]} s must be at most half of '
                 f'serial_arm_timeout_s ({p["serial_arm_timeout_s"]} s)')
-        config = LinkConfig(
+        return LinkConfig(
             port=p['serial_port'], baud=p['serial_baud_bps'],
             arm_timeout_ms=round(p['serial_arm_timeout_s'] * 1000),
             heartbeat_s=p['serial_heartbeat_s'], reply_timeout_s=p['serial_reply_timeout_s'],
@@ -111,11 +120,20 @@ class SerialBackend(PumpBackend):
             stale_s=max(p['serial_arm_timeout_s'], 5.0 / p['serial_telemetry_rate_hz']),
             max_pressure_pa=round(p['serial_board_max_pressure_pa']),
             max_on_ms=round(p['serial_pump_on_time_limit_s'] * 1000))
-        return cls(config, _RosLog(node.get_logger()))
+
+    def connect(self, timeout_s: float) -> str | None:
+        if self._link.wait_for(lambda: self._link.ready, timeout_s):
+            return None
+        return (f'no handshake with the pump driver on {self._link.config.port} within '
+                f'{timeout_s:g} s (is it plugged in, and running the worm firmware?)')
+
+    def activate(self) -> None:
+        self._link.arm()  # from here on the board's watchdog guards the outputs
+
+    def deactivate(self) -> None:
+        self._link.safe_stop()  # pump off, vent, disarmed
 
     def apply(self, pump_duty: float, valve: int) -> None:
-        if pump_duty > 0.0 or valve != ActuatorCommand.VALVE_VENT:
-            self._link.arm()  # idempotent; from here on the board's watchdog guards the outputs
         self._link.set_output(pump_duty, valve)
 
     def reading(self) -> BackendReading:

@@ -31,7 +31,9 @@ class SimBackend(PumpBackend):
         self._stamp_s: float | None = None
         self._duty = 0.0
         self._valve = ActuatorCommand.VALVE_VENT
-        node.create_subscription(WormState, topics.STATE, self._on_state, CONTROL_QOS)
+        self._node = node
+        self._subscription = node.create_subscription(WormState, topics.STATE, self._on_state,
+                                                      CONTROL_QOS)
 
     @classmethod
     def declare_parameters(cls, node: Node) -> None:
@@ -67,6 +69,10 @@ class SimBackend(PumpBackend):
             fault, text = PumpStatus.FAULT_SENSOR, f'twin unstable: {state.unstable_reason}'
         return BackendReading(state.pressure, duty, valve, link_ok=fresh, fault=fault,
                               fault_text=text, stamp_s=stamp_s)
+
+    def close(self) -> None:
+        """Stop listening to the twin (the node's cleanup)."""
+        self._node.destroy_subscription(self._subscription)
 
     def estop(self) -> None:
         """Nothing to forward: the node commands the safe state on ``/worm/actuator``."""
