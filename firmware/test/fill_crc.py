@@ -1,15 +1,11 @@
 """Fills the '*????' placeholders of vectors.txt with the CRC of each frame (run after editing)."""
+import binascii
 import pathlib
 import re
 
 def crc16(data: bytes) -> int:
-    crc = 0xFFFF
-    for b in data:
-        crc ^= b << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else crc << 1
-            crc &= 0xFFFF
-    return crc
+    """CRC-16/CCITT-FALSE, as binascii computes it from the initial value 0xFFFF."""
+    return binascii.crc_hqx(data, 0xFFFF)
 
 def unescape(s: str) -> bytes:
     return s.encode("latin-1").decode("unicode_escape").encode("latin-1")

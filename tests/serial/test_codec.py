@@ -107,3 +107,26 @@ def test_encoder_refuses_out_of_range_seq_and_long_frames():
     with pytest.raises(ValueError):
         codec.encode_frame('1 ' + 'X' * 80)
     assert codec.next_seq(65535) == 1
+
+
+def bitwise_crc16_ccitt_false(data: bytes) -> int:
+    """The CRC the protocol defines, bit by bit (poly 0x1021, init 0xFFFF, MSB first)."""
+    crc = 0xFFFF
+    for byte in data:
+        crc ^= byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else crc << 1
+            crc &= 0xFFFF
+    return crc
+
+
+def test_library_crc_equals_the_defined_crc_on_every_vector_frame_and_random_bodies():
+    import random
+    bodies = [line[1:line.index('*')].encode() for _, kind, line, _ in RECORDS
+              if kind in ('in', 'out', 'check') and '*' in line]
+    rng = random.Random(15)
+    bodies += [bytes(rng.randrange(0x20, 0x7F) for _ in range(rng.randrange(0, 75)))
+               for _ in range(300)]
+    assert len(bodies) > 300
+    for body in bodies:
+        assert codec.crc16(body) == bitwise_crc16_ccitt_false(body), body

@@ -5,6 +5,7 @@ both are tested against ``firmware/test/vectors.txt``.
 """
 from __future__ import annotations
 
+import binascii
 import enum
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -15,6 +16,10 @@ SEQ_MAX = 65535
 
 DUTY_FULL = 1000  # permille
 VALVE_CLOSED, VALVE_VENT = 0, 1
+#: The board refuses CLEAR after OVERPRESSURE while the pressure is at or above this fraction
+#: of its limit (``CLEAR_REARM_PERMILLE`` in firmware/src/control.h).
+REARM_FRACTION = 0.9
+UPTIME_MODULUS_MS = 1 << 32  # the board's uptime is a 32-bit count of ms
 
 
 class State(enum.IntEnum):
@@ -29,6 +34,19 @@ class Fault(enum.IntFlag):
     ONTIME = 0x04
     SENSOR = 0x08
     ESTOP = 0x10
+
+
+class Verb(enum.Enum):
+    """The commands of protocol version 1; the value is the word on the wire."""
+    HELLO = 'HELLO'
+    ARM = 'ARM'
+    DISARM = 'DISARM'
+    SET = 'SET'
+    LIM = 'LIM'
+    RATE = 'RATE'
+    PING = 'PING'
+    ESTOP = 'ESTOP'
+    CLEAR = 'CLEAR'
 
 
 ERROR_CODES = ('CRC', 'SYNTAX', 'UNKNOWN', 'RANGE', 'STATE', 'VERSION')
@@ -50,13 +68,9 @@ class ProtocolError(ValueError):
 
 
 def crc16(data: bytes) -> int:
-    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF)."""
-    crc = 0xFFFF
-    for byte in data:
-        crc ^= byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
-    return crc
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final XOR), which is
+    what ``binascii.crc_hqx`` computes when started at 0xFFFF."""
+    return binascii.crc_hqx(data, 0xFFFF)
 
 
 def encode_frame(body: str) -> bytes:
@@ -68,11 +82,12 @@ def encode_frame(body: str) -> bytes:
     return line + b'\n'
 
 
-def encode_command(seq: int, verb: str, *args: int) -> bytes:
+def encode_command(seq: int, verb: Verb | str, *args: int) -> bytes:
     """A host command frame; arguments are unsigned integers."""
     if not 1 <= seq <= SEQ_MAX:
         raise ValueError(f'seq {seq} outside 1..{SEQ_MAX}')
-    return encode_frame(' '.join([str(seq), verb, *(str(int(a)) for a in args)]))
+    word = verb.value if isinstance(verb, Verb) else verb
+    return encode_frame(' '.join([str(seq), word, *(str(int(a)) for a in args)]))
 
 
 def next_seq(seq: int) -> int:

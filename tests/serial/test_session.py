@@ -1,0 +1,314 @@
+"""The host's protocol session (worm_ros/pump_link/session.py) without a port or real time.
+
+A fake clock and scripted board lines drive ``LinkSession``; each test reads the frames it
+returns. Deterministic: the first seq is fixed, nothing sleeps, no pty.
+"""
+from __future__ import annotations
+
+import pytest
+
+from worm_ros.pump_link import codec
+from worm_ros.pump_link.codec import Fault, State, Verb
+from worm_ros.pump_link.session import (BoardFault, BoardReset, LinkSession, LogRecord, Phase,
+                                        SessionConfig, UPTIME_WRAP_WINDOW_MS, uptime_went_back)
+
+CONFIG = SessionConfig(arm_timeout_ms=500, heartbeat_s=0.1, reply_timeout_s=0.2, max_retries=3,
+                       telemetry_hz=50, max_pressure_pa=12000, max_on_ms=8000, max_duty=900)
+FIRST_SEQ = 100
+
+
+def parse(frame: bytes) -> tuple[int, Verb, tuple[int, ...]]:
+    """(seq, verb, args) of a host frame."""
+    seq, verb, *args = codec.check_frame(frame.rstrip(b'\n')).split(' ')
+    return int(seq), Verb(verb), tuple(int(a) for a in args)
+
+
+class Rig:
+    """A session, a fake monotonic clock (s) and a scripted board with its uptime (ms)."""
+
+    def __init__(self, config: SessionConfig = CONFIG) -> None:
+        self.session = LinkSession(config, first_seq=FIRST_SEQ)
+        self.now = 1000.0
+        self.uptime_ms = 5000
+        self.sent: list[bytes] = []
+        self.events: list = []
+        self.last_answered = 0  # the board's last_seq
+
+    def step(self, dt: float = 0.0, *board_lines: str) -> list[tuple[int, Verb, tuple]]:
+        """Advance the clock by dt, deliver the board's lines; the frames sent, parsed."""
+        self.now += dt
+        data = b''.join(codec.encode_frame(body) for body in board_lines)
+        out = self.session.step(self.now, data)
+        self.sent += out.frames
+        self.events += out.events
+        return [parse(f) for f in out.frames]
+
+    def last(self) -> tuple[int, Verb, tuple]:
+        return parse(self.sent[-1])
+
+    def reply(self, dt: float = 0.001, body: str = 'OK') -> list[tuple[int, Verb, tuple]]:
+        """The board answers the last frame sent."""
+        seq, verb, _ = self.last()
+        self.last_answered = 0 if verb is Verb.HELLO and body.startswith('OK') else seq
+        if verb is Verb.HELLO and body == 'OK':
+            body = 'OK 1 wormpump 1.0.0 POR'
+        return self.step(dt, f'{seq} {body}')
+
+    def telemetry(self, dt: float = 0.001, state: State = State.DISARMED, faults: Fault = Fault(0),
+                  duty: int = 0, valve: int = codec.VALVE_VENT, pressure_pa: int = 0,
+                  uptime_ms: int | None = None) -> list[tuple[int, Verb, tuple]]:
+        self.uptime_ms = self.uptime_ms + 20 if uptime_ms is None else uptime_ms
+        return self.step(dt, f'T {self.uptime_ms} {pressure_pa} {duty} {valve} {int(state)} '
+                             f'{int(faults):02X} {self.last_answered}')
+
+    def ready(self, armed: bool = True) -> None:
+        """Connect, handshake, and (if armed) arm with the pump off and the valve vented."""
+        self.session.set_wish(armed=armed)
+        self.session.connected(self.now)
+        assert self.step()[0][1] is Verb.HELLO
+        assert self.reply()[0][1] is Verb.LIM
+        assert self.reply()[0][1] is Verb.RATE
+        assert self.reply() == []  # the board's state comes from current telemetry
+        sent = self.telemetry()
+        if armed:
+            assert sent[0][1] is Verb.ARM
+            assert self.reply() == []
+            assert self.telemetry(state=State.ARMED) == []
+        assert self.session.phase is Phase.READY and self.session.board_known
+
+
+def test_handshake_sends_hello_then_the_configured_limits_and_rate_then_arms():
+    rig = Rig()
+    rig.session.set_wish(armed=True)
+    assert rig.step() == []  # no port yet
+    rig.session.connected(rig.now)
+    assert rig.step() == [(FIRST_SEQ, Verb.HELLO, (codec.PROTO_VERSION,))]
+    assert rig.session.phase is Phase.HELLO
+    assert rig.reply() == [(FIRST_SEQ + 1, Verb.LIM, (12000, 8000, 900))]
+    assert rig.session.phase is Phase.SETUP
+    assert rig.reply() == [(FIRST_SEQ + 2, Verb.RATE, (50,))]
+    assert rig.reply() == []
+    # telemetry from before the last reply (an older last_seq) does not count as current
+    rig.last_answered = FIRST_SEQ + 1
+    assert rig.telemetry() == [] and not rig.session.board_known
+    rig.last_answered = FIRST_SEQ + 2
+    assert rig.telemetry() == [(FIRST_SEQ + 3, Verb.ARM, (500,))]
+    assert rig.session.phase is Phase.READY and rig.session.counts['handshakes'] == 1
+
+
+def test_hello_is_repeated_until_a_board_in_its_bootloader_answers():
+    rig = Rig()
+    rig.session.connected(rig.now)
+    hellos = rig.step()
+    for _ in range(12):
+        hellos += rig.step(CONFIG.reply_timeout_s)
+    assert {verb for _, verb, _ in hellos} == {Verb.HELLO}
+    assert len(hellos) >= 10 and rig.session.phase is Phase.HELLO
+
+
+def test_no_reply_retransmits_the_same_frame_after_the_reply_timeout():
+    rig = Rig()
+    rig.ready()
+    rig.session.set_wish(duty=400, valve=codec.VALVE_CLOSED)
+    first = rig.step()
+    assert first[0][1:] == (Verb.SET, (400, codec.VALVE_CLOSED))
+    frame = rig.sent[-1]
+    assert rig.step(CONFIG.reply_timeout_s * 0.99) == []
+    assert rig.step(CONFIG.reply_timeout_s * 0.02) == first
+    assert rig.sent[-1] == frame and rig.session.counts['retransmits'] == 1
+    assert rig.reply() == []
+    assert rig.session.counts['lost_commands'] == 0
+
+
+def test_a_crc_error_from_the_board_retransmits_at_once():
+    rig = Rig()
+    rig.ready()
+    rig.session.set_wish(duty=250, valve=codec.VALVE_CLOSED)
+    first = rig.step()
+    assert rig.step(0.0, '? ERR CRC') == first  # no wait for the reply timeout
+    assert rig.session.counts['board_crc_errors'] == 1
+
+
+def test_three_lost_commands_in_a_row_restart_the_handshake():
+    rig = Rig()
+    rig.ready()
+    lost = 0
+    sent = rig.step(CONFIG.heartbeat_s)  # a PING
+    while rig.session.phase is Phase.READY:
+        assert all(verb is Verb.PING for _, verb, _ in sent)
+        sent = rig.step(CONFIG.reply_timeout_s)
+        lost = rig.session.counts['lost_commands']
+        assert lost <= 3
+    assert lost == 3
+    assert rig.session.phase is Phase.HELLO and not rig.session.board_known
+    assert rig.step()[0][1] is Verb.HELLO
+    assert rig.session.counts['retransmits'] == 3 * CONFIG.max_retries
+
+
+def test_two_lost_commands_then_an_answer_do_not_restart():
+    rig = Rig()
+    rig.ready()
+    rig.step(CONFIG.heartbeat_s)
+    while rig.session.counts['lost_commands'] < 2:
+        rig.step(CONFIG.reply_timeout_s)
+    assert rig.step()[0][1] is Verb.PING  # a new command, answered
+    assert rig.reply() == [] and rig.session.phase is Phase.READY
+    rig.step(CONFIG.heartbeat_s)
+    while rig.session.counts['lost_commands'] < 4:  # two more are not three in a row
+        rig.step(CONFIG.reply_timeout_s)
+    assert rig.session.phase is Phase.READY
+
+
+def test_boot_restarts_the_handshake():
+    rig = Rig()
+    rig.ready()
+    assert rig.step(0.001, 'E BOOT 1 wormpump 1.0.0 WDT')[0][1] is Verb.HELLO
+    assert rig.session.boot.reset_cause == 'WDT'
+    assert any(isinstance(e, BoardReset) for e in rig.events)
+    assert rig.session.counts['board_resets'] == 1
+
+
+def test_uptime_going_backwards_restarts_the_handshake():
+    rig = Rig()
+    rig.ready()
+    assert rig.telemetry(state=State.DISARMED, uptime_ms=120)[0][1] is Verb.HELLO
+    assert rig.session.counts['board_resets'] == 1
+
+
+def test_the_uptime_wrap_is_no_reset():
+    rig = Rig()
+    rig.ready()
+    top = codec.UPTIME_MODULUS_MS - 10
+    assert rig.telemetry(state=State.ARMED, uptime_ms=top) == []
+    assert rig.telemetry(state=State.ARMED, uptime_ms=10) == []  # 20 ms later, wrapped
+    assert rig.session.phase is Phase.READY and rig.session.counts['board_resets'] == 0
+    assert rig.session.stats()['telemetry_hz_board'] > 0  # the board's clock counted on
+    assert not uptime_went_back(top, UPTIME_WRAP_WINDOW_MS - 11)
+    assert uptime_went_back(top, UPTIME_WRAP_WINDOW_MS)
+    assert uptime_went_back(2_000_000_000, 300)  # a reset after 23 days
+
+
+def test_a_link_only_fault_is_cleared_and_the_board_rearmed():
+    rig = Rig()
+    rig.ready()
+    rig.session.set_wish(duty=600, valve=codec.VALVE_CLOSED)
+    rig.step()
+    rig.reply()
+    assert rig.step(0.001, 'E FAULT 01 LINK') == [(rig.last_answered + 1, Verb.CLEAR, ())]
+    assert BoardFault(Fault.LINK, 'LINK') in rig.events
+    assert rig.reply() == [(rig.last_answered + 1, Verb.ARM, (500,))]
+    assert rig.reply() == [(rig.last_answered + 1, Verb.SET, (600, codec.VALVE_CLOSED))]
+    assert rig.session.counts['link_faults_cleared'] == 1
+
+
+@pytest.mark.parametrize('faults', [Fault.OVERPRESSURE, Fault.SENSOR, Fault.ONTIME,
+                                    Fault.LINK | Fault.OVERPRESSURE])
+def test_other_faults_wait_for_the_owners_clear(faults):
+    rig = Rig()
+    rig.ready()
+    for _ in range(5):
+        assert rig.telemetry(dt=CONFIG.heartbeat_s, state=State.FAULT, faults=faults) == []
+    warnings = [e for e in rig.events if isinstance(e, LogRecord) and e.key == 'boardfault']
+    assert len(warnings) == 1  # said once, not on every line
+    rig.session.request_clear()
+    assert rig.step()[0][1] is Verb.CLEAR
+    assert rig.reply()[0][1] is Verb.ARM
+
+
+def test_a_refused_clear_is_not_repeated():
+    rig = Rig()
+    rig.ready()
+    rig.telemetry(state=State.FAULT, faults=Fault.SENSOR)
+    rig.session.request_clear()
+    rig.step()
+    assert rig.reply(body='ERR STATE') == []
+    assert rig.telemetry(dt=1.0, state=State.FAULT, faults=Fault.SENSOR) == []
+    assert (rig.session.board.state, rig.session.board.faults) == (State.FAULT, Fault.SENSOR)
+
+
+def test_an_estop_asked_while_the_port_is_down_is_sent_once_it_is_back():
+    rig = Rig()
+    rig.session.set_wish(armed=True)
+    rig.session.request_estop()
+    assert rig.step() == []
+    rig.session.connected(rig.now)
+    assert [v for _, v, _ in rig.step()] == [Verb.HELLO]
+    assert rig.reply()[0][1] is Verb.LIM
+    assert rig.reply()[0][1] is Verb.RATE
+    assert rig.reply() == [(FIRST_SEQ + 3, Verb.ESTOP, ())]  # before anything else
+    assert rig.reply() == []
+    assert rig.telemetry(state=State.FAULT, faults=Fault.ESTOP) == []  # and not cleared
+
+
+def test_the_heartbeat_pings_once_per_period_while_nothing_changes():
+    rig = Rig()
+    rig.ready()
+    pings = []
+    dt = CONFIG.heartbeat_s / 10
+    for i in range(100):  # 1 s
+        sent = rig.telemetry(dt=dt, state=State.ARMED) if i % 2 else rig.step(dt)
+        if sent:
+            assert sent[0][1] is Verb.PING
+            pings.append(rig.now)
+            rig.reply(dt=0.0)
+    gaps = [b - a for a, b in zip(pings, pings[1:])]
+    assert len(pings) >= 9 and all(CONFIG.heartbeat_s - 1e-9 <= g < CONFIG.heartbeat_s + dt
+                                   for g in gaps), gaps
+
+
+def test_set_is_sent_only_when_the_wish_changes():
+    rig = Rig()
+    rig.ready()
+    rig.session.set_wish(duty=500, valve=codec.VALVE_CLOSED)
+    assert rig.step()[0][1:] == (Verb.SET, (500, codec.VALVE_CLOSED))
+    rig.reply()
+    rig.session.set_wish(duty=500, valve=codec.VALVE_CLOSED)
+    assert rig.telemetry(state=State.ARMED, duty=500, valve=codec.VALVE_CLOSED) == []
+    rig.session.set_wish(duty=0, valve=codec.VALVE_CLOSED)
+    assert rig.step()[0][1:] == (Verb.SET, (0, codec.VALVE_CLOSED))
+
+
+def test_a_board_that_disagrees_with_the_model_is_driven_back():
+    rig = Rig()
+    rig.ready()
+    rig.session.set_wish(duty=500, valve=codec.VALVE_CLOSED)
+    rig.step()
+    rig.reply()
+    # current telemetry says the outputs are elsewhere: the wish is sent again
+    assert rig.telemetry(state=State.ARMED, duty=0)[0][1:] == (Verb.SET, (500, codec.VALVE_CLOSED))
+
+
+def test_disarm_wish_disarms_and_a_link_fault_log_says_how_long_the_host_was_silent():
+    rig = Rig()
+    rig.ready()
+    rig.session.set_wish(armed=False)
+    assert rig.step()[0][1] is Verb.DISARM
+    reply_dt, silence = 0.001, 0.7
+    rig.reply(dt=reply_dt)
+    assert rig.step(silence, 'E FAULT 01 LINK')[0][1] is Verb.CLEAR
+    log = [e for e in rig.events if isinstance(e, LogRecord) and e.key == 'fault-LINK'][0]
+    assert f'last wrote {reply_dt + silence:.3f} s ago' in log.message
+    assert rig.session.stats()['tx_gap_max_s'] == pytest.approx(reply_dt + silence)
+
+
+def test_replies_to_other_seqs_and_garbage_are_counted_not_obeyed():
+    rig = Rig()
+    rig.ready()
+    rig.session.set_wish(duty=300, valve=codec.VALVE_CLOSED)
+    seq = rig.step()[0][0]
+    rig.step(0.001, f'{seq - 1} OK')
+    data = b'noise$1 PI' + codec.encode_frame('T 1 2 3')[:-1] + b'\n'
+    out = rig.session.step(rig.now, data)
+    assert out.frames == []
+    counts = rig.session.counts
+    assert counts['stray_replies'] == 1 and counts['garbage_bytes'] == 5
+    assert counts['resyncs'] == 1 and counts['syntax_errors'] == 1
+    assert rig.reply() == []  # the real reply still lands
+
+
+def test_latency_summary_uses_quantiles():
+    rig = Rig()
+    rig.ready()
+    stats = rig.session.stats()
+    assert stats['rtt_ms_p50'] == pytest.approx(1.0)
+    assert stats['rtt_ms_max'] == pytest.approx(1.0)
