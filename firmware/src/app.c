@@ -1,7 +1,7 @@
 #include "app.h"
 
 static const char *const cause_names[] = {"POR", "EXT", "BOR", "WDT"};
-static const char *const fault_names[] = {"LINK", "OVERPRESSURE", "ONTIME", "SENSOR", "ESTOP"};
+static const char *const fault_names[FAULT_BIT_COUNT] = {"LINK", "OVERPRESSURE", "ONTIME", "SENSOR", "ESTOP"};
 
 static void send(struct app *a, struct line_out *o)
 {
@@ -83,7 +83,10 @@ static uint8_t execute(struct app *a, const struct tokens *t, struct line_out *o
             return e;
         if (x != PROTO_VERSION)
             return PROTO_E_VERSION;
+        /* A new session starts as after boot, but latched faults stay latched. */
         ctl_disarm(&a->ctl);
+        ctl_default(&a->ctl); /* cannot fail: disarmed now */
+        set_rate(a, TLM_DEFAULT_HZ);
         lo_u32(o, PROTO_VERSION);
         lo_str(o, FW_NAME);
         lo_str(o, FW_VERSION);
@@ -145,7 +148,17 @@ static void handle_line(struct app *a)
         reply_unaddressed(a, e);
         return;
     }
-    if (seq == a->last_seq && seq != 0 && !streq(t.tok[1], "HELLO")) {
+    if (seq == 0) {
+        /* Reserved: refused, and the remembered seq and reply stay as they were. */
+        struct line_out r;
+        lo_begin(&r);
+        lo_u32(&r, 0);
+        lo_str(&r, "ERR");
+        lo_str(&r, proto_err_name(PROTO_E_RANGE));
+        send(a, &r);
+        return;
+    }
+    if (seq == a->last_seq && !streq(t.tok[1], "HELLO")) {
         /* A retransmission: answer again, do not execute again. */
         if (a->last_ok)
             ctl_feed(&a->ctl, a->now);
@@ -156,7 +169,7 @@ static void handle_line(struct app *a)
     lo_begin(o);
     lo_u32(o, seq);
     lo_str(o, "OK");
-    e = seq == 0 ? PROTO_E_RANGE : execute(a, &t, o);
+    e = execute(a, &t, o);
     if (e == PROTO_OK) {
         ctl_feed(&a->ctl, a->now);
         if (a->on_exec)
@@ -205,10 +218,10 @@ void app_tick(struct app *a, uint32_t now, uint16_t adc_raw)
 {
     a->now = now;
     uint8_t fresh = ctl_tick(&a->ctl, now, adc_raw);
-    if (fresh) {
-        uint8_t bit = 0;
-        while (!(fresh & (1u << bit)))
-            bit++;
+    /* One event per newly latched bit, lowest bit first, each with the whole flag set. */
+    for (uint8_t bit = 0; bit < FAULT_BIT_COUNT; bit++) {
+        if (!(fresh & (1u << bit)))
+            continue;
         struct line_out o;
         lo_begin(&o);
         lo_str(&o, "E FAULT");

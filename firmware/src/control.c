@@ -68,6 +68,11 @@ uint8_t ctl_limits(struct control *c, const struct limits *l)
     return PROTO_OK;
 }
 
+uint8_t ctl_default(struct control *c)
+{
+    return ctl_limits(c, &ctl_default_limits);
+}
+
 static uint8_t latch(struct control *c, uint8_t fault)
 {
     uint8_t fresh = (uint8_t)(fault & ~c->faults);
@@ -85,7 +90,7 @@ void ctl_estop(struct control *c)
 uint8_t ctl_clear(struct control *c)
 {
     if ((c->faults & F_OVERPRESSURE) &&
-        c->pressure_pa >= (int32_t)c->lim.max_pressure_pa * 9 / 10)
+        c->pressure_pa >= (int32_t)c->lim.max_pressure_pa * CLEAR_REARM_PERMILLE / 1000)
         return PROTO_E_STATE;
     if (c->sensor_bad)
         return PROTO_E_STATE;

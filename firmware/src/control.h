@@ -23,6 +23,11 @@ enum ctl_fault {
 #define LIM_ONTIME_MIN 100u
 #define LIM_ONTIME_MAX 60000u
 #define SENSOR_BAD_TICKS 10u /* consecutive implausible samples before SENSOR latches */
+/* After OVERPRESSURE, CLEAR is refused while the filtered pressure is at or above this
+ * permille of the limit (REARM_FRACTION in worm_ros/pump_link/codec.py; a test compares). */
+#define CLEAR_REARM_PERMILLE 900
+/* Fault bits in the order "$E FAULT" names them (one event per newly latched bit). */
+#define FAULT_BIT_COUNT 5
 
 struct limits {
     uint16_t max_pressure_pa;
@@ -46,6 +51,8 @@ struct control {
 };
 
 void ctl_init(struct control *c);
+/* Back to the boot limits (HELLO); refused (PROTO_E_STATE) while armed. */
+uint8_t ctl_default(struct control *c);
 uint8_t ctl_arm(struct control *c, uint32_t now, uint16_t timeout_ms); /* proto_err */
 void ctl_disarm(struct control *c);
 uint8_t ctl_set(struct control *c, uint32_t now, uint16_t duty, uint8_t valve);

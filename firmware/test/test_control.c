@@ -2,6 +2,7 @@
 #include "check.h"
 #include "control.h"
 #include "proto.h"
+#include "sensor.h"
 
 #define ZERO_PA 41 /* raw ADC reading of about 0 Pa */
 
@@ -119,8 +120,38 @@ static void test_estop_latches_until_clear(void)
     CHECK(c.state == CS_DISARMED && c.faults == 0 && safe(&c));
 }
 
+/* docs/protocol.md: Pa = trunc((trunc(raw * 10^6 / 1023) - 40000) / 18), i.e. the sensor's
+ * Vout/Vs = 0.04 + 0.018 * P[kPa] solved for P and truncated; within 1 Pa of the exact value. */
+static void test_adc_to_pa_is_the_documented_transfer_function(void)
+{
+    for (uint16_t raw = SENSOR_RAW_MIN; raw <= SENSOR_RAW_MAX; raw++) {
+        double exact_pa = (raw / 1023.0 - 0.04) / 0.018 * 1000.0;
+        int32_t pa = sensor_raw_to_pa(raw);
+        CHECK(pa - exact_pa < 1.0 && exact_pa - pa < 1.0 + 1e-9);
+    }
+    CHECK(sensor_raw_to_pa(41) == 4);     /* the vectors' "about 0 Pa" */
+}
+
+/* The re-arm level after OVERPRESSURE: CLEAR refused at or above 90 % of the limit. */
+static void test_clear_after_overpressure_waits_for_the_rearm_level(void)
+{
+    struct control c;
+    ctl_init(&c);
+    struct limits l = {10000u, 10000u, DUTY_FULL};
+    CHECK(ctl_limits(&c, &l) == PROTO_OK);
+    c.faults = F_OVERPRESSURE;
+    c.state = CS_FAULT;
+    c.have_pressure = 1;
+    c.pressure_pa = 10000 * CLEAR_REARM_PERMILLE / 1000;
+    CHECK(ctl_clear(&c) == PROTO_E_STATE);
+    c.pressure_pa -= 1;
+    CHECK(ctl_clear(&c) == PROTO_OK && c.faults == 0);
+}
+
 int main(void)
 {
+    test_adc_to_pa_is_the_documented_transfer_function();
+    test_clear_after_overpressure_waits_for_the_rearm_level();
     test_boot_is_safe();
     test_watchdog_across_millis_wrap();
     test_feed_stamped_after_the_tick_is_no_timeout();

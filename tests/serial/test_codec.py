@@ -80,7 +80,8 @@ def test_host_encoder_produces_the_vector_lines(record):
     body = line[1:line.index('*')]
     assert codec.encode_frame(body) == line.encode() + b'\n'
     seq, verb, *args = body.split(' ')
-    if body.count('  ') == 0 and seq.isdigit() and int(seq) > 0 and all(a.isdigit() for a in args):
+    if (body.count('  ') == 0 and seq.isdigit() and 0 < int(seq) <= codec.SEQ_MAX
+            and all(a.isdigit() for a in args)):
         assert codec.encode_command(int(seq), verb, *map(int, args)) == line.encode() + b'\n'
 
 
