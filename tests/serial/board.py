@@ -96,10 +96,14 @@ class Board:
                 raise TimeoutError(f'{self.kind}: status never matched; last {st}')
             time.sleep(0.02)  # polling interval of an external process, not a wait for it
 
+    def exec_lines(self) -> list[str]:
+        """``EXEC <board ms> <body>`` for every command the firmware executed (emulator only)."""
+        with self._cond:
+            return [l for l in self.lines if l.startswith('EXEC ')]
+
     def executed(self) -> list[str]:
         """Bodies of the commands the firmware executed (emulator only)."""
-        with self._cond:
-            return [l.split(' ', 2)[2] for l in self.lines if l.startswith('EXEC ')]
+        return [l.split(' ', 2)[2] for l in self.exec_lines()]
 
     def close(self) -> None:
         if self.proc.poll() is None:

@@ -29,8 +29,9 @@ def make_board(tmp_path):
 def make_link():
     links = []
 
-    def make(port, **overrides) -> PumpLink:
-        link = PumpLink(LinkConfig(port=str(port), **overrides)).start()
+    def make(port, on_telemetry=None, **overrides) -> PumpLink:
+        link = PumpLink(LinkConfig(port=str(port), **overrides),
+                        on_telemetry=on_telemetry).start()
         links.append(link)
         return link
     yield make

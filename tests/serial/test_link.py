@@ -1,6 +1,9 @@
 """The host link against the firmware on a pty: the host-built emulator and the .hex in simavr.
 
-Both run in real time; every wait is on a condition with a timeout.
+Both run in real time; every wait is on a condition with a timeout. Timing properties are
+asserted on the board's clock (telemetry uptime, the emulator's EXEC stamps), never on the
+host's, which a loaded machine stretches. The protocol logic itself is tested without a pty in
+test_session.py.
 """
 from __future__ import annotations
 
@@ -10,13 +13,17 @@ import random
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 from tests.serial.board import ROOT, WAIT_S
 from tests.serial.noise import NoisyProxy
-from worm_ros.pump_link import Fault, State, codec
+from worm_ros.pump_link import Fault, LinkConfig, State, codec
 
 CLOSED, VENT = codec.VALVE_CLOSED, codec.VALVE_VENT
+#: s: the board's own watchdogs must have vented within this (4x its 500 ms link watchdog); a
+#: deadline of the wait, on a machine that may be loaded, not a measurement.
+VENT_DEADLINE_S = 3.0
 
 
 def tlm(link):
@@ -28,6 +35,28 @@ def wait_tlm(link, predicate, timeout_s=WAIT_S):
     ok = link.wait_for(lambda: tlm(link) is not None and predicate(tlm(link)), timeout_s)
     assert ok, f'telemetry never matched; last {tlm(link)}'
     return tlm(link)
+
+
+class TelemetryLog:
+    """Every telemetry line the link hands on, in order (an ``on_telemetry`` callback)."""
+
+    def __init__(self) -> None:
+        self.lines: list[codec.Telemetry] = []
+        self._cond = threading.Condition()
+
+    def __call__(self, line: codec.Telemetry) -> None:
+        with self._cond:
+            self.lines.append(line)
+            self._cond.notify_all()
+
+    def first(self, predicate, timeout_s=WAIT_S) -> int:
+        """The index of the first line that satisfies predicate, waiting for it."""
+        def found():
+            return next((i for i, line in enumerate(self.lines) if predicate(line)), None)
+        with self._cond:
+            assert self._cond.wait_for(lambda: found() is not None, timeout_s), \
+                f'telemetry never matched; last {self.lines[-1:]}'
+            return found()
 
 
 def armed_with(link, duty_permille, valve):
@@ -77,15 +106,18 @@ def test_watchdog_vents_when_the_host_is_killed(board_kind, make_board):
         assert host.stdout.readline().strip() == 'ARMED'
         board.wait_status(lambda s: s['duty'] == 1.0 and s['vent'] == 0)
         os.kill(host.pid, signal.SIGKILL)
-        killed = time.monotonic()
-        board.wait_status(safe, 3.0)
-        assert time.monotonic() - killed < 2.0  # ARM 500 ms, plus polling on a loaded machine
+        host.wait()
+        vented = board.wait_status(safe, VENT_DEADLINE_S)
     finally:
         host.kill()
         host.wait()
         host.stdout.close()
     if board_kind == 'emu':
+        # By its link watchdog: LINK latched, and not before the ARM timeout had run out
+        # since the last command it executed (both on the board's clock).
         assert board.status()['faults'] == Fault.LINK
+        last_heard_ms = int(board.exec_lines()[-1].split(' ')[1])
+        assert vented['t'] - last_heard_ms > LinkConfig(port='').arm_timeout_ms
 
 
 def test_watchdog_vents_when_the_port_is_closed(board_kind, make_board, make_link):
@@ -96,12 +128,21 @@ def test_watchdog_vents_when_the_port_is_closed(board_kind, make_board, make_lin
 
 def test_overpressure_vents_and_latches_until_cleared(board_kind, make_board, make_link):
     board = make_board(board_kind)
-    link = make_link(board.link, max_pressure_pa=3000)
+    limit_pa, log = 3000, TelemetryLog()
+    link = make_link(board.link, on_telemetry=log, max_pressure_pa=limit_pa, telemetry_hz=200)
     link.arm()
     link.set_output(1.0, CLOSED)  # the host would inflate forever
-    t = wait_tlm(link, lambda t: t.state == State.FAULT)
+    fault_at = log.first(lambda t: t.state == State.FAULT)
+    t = log.lines[fault_at]
     assert t.faults == Fault.OVERPRESSURE and t.duty == 0 and t.valve == VENT
     assert safe(board.status())
+    # It tripped at the limit: not above it (no pumping line above the limit) and not early
+    # (the last pumping line within two telemetry steps of the rise below the limit).
+    pumping = [line.pressure_pa for line in log.lines[:fault_at]
+               if line.state == State.ARMED and line.duty == 1000]
+    steps = [b - a for a, b in zip(pumping, pumping[1:])]
+    assert len(pumping) > 3 and max(pumping) <= limit_pa, pumping
+    assert pumping[-1] >= limit_pa - 2 * max(steps), pumping
     wait_tlm(link, lambda t: t.pressure_pa < 1000)
     assert link.board_state == (State.FAULT, Fault.OVERPRESSURE)  # not cleared by the link
     link.set_output(0.0, VENT)
@@ -213,10 +254,20 @@ def test_estop_is_forwarded_and_latched(board_kind, make_board, make_link):
 
 def test_pump_on_time_limit(make_board, make_link):
     board = make_board('emu', '--leak-tau', '0.5')
-    link = make_link(board.link, max_on_ms=400)
+    limit_ms, log = 400, TelemetryLog()
+    link = make_link(board.link, on_telemetry=log, max_on_ms=limit_ms)
     link.arm()
+    wait_tlm(link, armed_with(link, 0, VENT))
     link.set_output(0.3, CLOSED)
-    start = time.monotonic()
-    t = wait_tlm(link, lambda t: t.state == State.FAULT)
-    assert t.faults == Fault.ONTIME and time.monotonic() - start >= 0.4
+    fault_at = log.first(lambda t: t.state == State.FAULT)
+    lines, t = log.lines, log.lines[fault_at]
+    assert t.faults == Fault.ONTIME
     assert safe(board.status())
+    # On the board's clock: the pump went on after the last line showing it off, and ran at
+    # most the limit (+1 ms tick) from the first line showing it on to the last.
+    on = [i for i, line in enumerate(lines[:fault_at]) if line.duty > 0]
+    assert on and on == list(range(on[0], fault_at)), 'the pump stopped before the fault'
+    off_ms = lines[on[0] - 1].uptime_ms
+    first_on_ms, last_on_ms = lines[on[0]].uptime_ms, lines[on[-1]].uptime_ms
+    assert t.uptime_ms - off_ms > limit_ms  # not early
+    assert last_on_ms - first_on_ms <= limit_ms + 1  # not late

@@ -146,13 +146,22 @@ def test_cable_cut_while_inflating_the_board_vents(board_kind, ros, make_board, 
 def test_board_overpressure_trips_and_latches(board_kind, ros, make_board):
     board = make_board(board_kind)
     # The board's own limit below the node's: the board must act by itself.
-    c = Controller(ros, board.link, serial_board_max_pressure=2500.0, max_pressure=12000.0)
+    board_limit_pa = 2500.0
+    c = Controller(ros, board.link, serial_board_max_pressure=board_limit_pa,
+                   max_pressure=12000.0)
     c.send(ValveCommand.INFLATE)
     # (A loaded machine may also trip the board's link watchdog on the way; the host clears a
     # LINK-only fault itself, so wait for the over-pressure bit rather than the first fault.)
     tripped = c.wait(lambda s: s.fault & PumpStatus.FAULT_OVERPRESSURE, 'the board to trip')
     assert tripped.fault & PumpStatus.FAULT_BOARD and 'OVERPRESSURE' in tripped.fault_text
     assert tripped.pump_duty == 0.0 and tripped.valve == VENT
+    # At its limit, neither above it (no status with the pump on reads more) nor early (the
+    # last one with the pump on is within two steps of the rise below the limit).
+    before = list(c.status)
+    pumping = [s.pressure for s in before[:before.index(tripped)] if s.pump_duty > 0.0]
+    steps = [b - a for a, b in zip(pumping, pumping[1:])]
+    assert len(pumping) > 2 and max(pumping) <= board_limit_pa, pumping
+    assert pumping[-1] >= board_limit_pa - 2 * max(steps), pumping
     board.wait_status(lambda s: s['duty'] == 0 and s['vent'] == 1, VENT_DEADLINE_S)
     c.send(ValveCommand.DEFLATE)
     c.wait(lambda s: s.pressure < 1000, 'the board to vent')
