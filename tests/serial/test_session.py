@@ -10,7 +10,8 @@ import pytest
 from worm_ros.pump_link import codec
 from worm_ros.pump_link.codec import Fault, State, Verb
 from worm_ros.pump_link.session import (BoardFault, BoardReset, LinkSession, LogRecord, Phase,
-                                        SessionConfig, UPTIME_WRAP_WINDOW_MS, uptime_went_back)
+                                        Replied, SessionConfig, UPTIME_WRAP_WINDOW_MS,
+                                        uptime_went_back)
 
 CONFIG = SessionConfig(arm_timeout_ms=500, heartbeat_s=0.1, reply_timeout_s=0.2, max_retries=3,
                        telemetry_hz=50, max_pressure_pa=12000, max_on_ms=8000, max_duty=900)
@@ -64,7 +65,7 @@ class Rig:
     def ready(self, armed: bool = True) -> None:
         """Connect, handshake, and (if armed) arm with the pump off and the valve vented."""
         self.session.set_wish(armed=armed)
-        self.session.connected(self.now)
+        self.session.connected()
         assert self.step()[0][1] is Verb.HELLO
         assert self.reply()[0][1] is Verb.LIM
         assert self.reply()[0][1] is Verb.RATE
@@ -81,7 +82,7 @@ def test_handshake_sends_hello_then_the_configured_limits_and_rate_then_arms():
     rig = Rig()
     rig.session.set_wish(armed=True)
     assert rig.step() == []  # no port yet
-    rig.session.connected(rig.now)
+    rig.session.connected()
     assert rig.step() == [(FIRST_SEQ, Verb.HELLO, (codec.PROTO_VERSION,))]
     assert rig.session.phase is Phase.HELLO
     assert rig.reply() == [(FIRST_SEQ + 1, Verb.LIM, (12000, 8000, 900))]
@@ -94,11 +95,13 @@ def test_handshake_sends_hello_then_the_configured_limits_and_rate_then_arms():
     rig.last_answered = FIRST_SEQ + 2
     assert rig.telemetry() == [(FIRST_SEQ + 3, Verb.ARM, (500,))]
     assert rig.session.phase is Phase.READY and rig.session.counts['handshakes'] == 1
+    replied = [(e.verb, e.reply.ok) for e in rig.events if isinstance(e, Replied)]
+    assert replied == [(Verb.HELLO, True), (Verb.LIM, True), (Verb.RATE, True)]
 
 
 def test_hello_is_repeated_until_a_board_in_its_bootloader_answers():
     rig = Rig()
-    rig.session.connected(rig.now)
+    rig.session.connected()
     hellos = rig.step()
     for _ in range(12):
         hellos += rig.step(CONFIG.reply_timeout_s)
@@ -215,6 +218,17 @@ def test_other_faults_wait_for_the_owners_clear(faults):
     assert rig.reply()[0][1] is Verb.ARM
 
 
+def test_two_faults_latched_in_one_tick_are_two_events_and_wait_for_clear():
+    rig = Rig()
+    rig.ready()
+    both = Fault.OVERPRESSURE | Fault.SENSOR
+    assert rig.step(0.001, f'E FAULT {int(both):02X} OVERPRESSURE',
+                    f'E FAULT {int(both):02X} SENSOR') == []
+    assert [e for e in rig.events if isinstance(e, BoardFault)] == [
+        BoardFault(both, 'OVERPRESSURE'), BoardFault(both, 'SENSOR')]
+    assert (rig.session.board.state, rig.session.board.faults) == (State.FAULT, both)
+
+
 def test_a_refused_clear_is_not_repeated():
     rig = Rig()
     rig.ready()
@@ -231,7 +245,7 @@ def test_an_estop_asked_while_the_port_is_down_is_sent_once_it_is_back():
     rig.session.set_wish(armed=True)
     rig.session.request_estop()
     assert rig.step() == []
-    rig.session.connected(rig.now)
+    rig.session.connected()
     assert [v for _, v, _ in rig.step()] == [Verb.HELLO]
     assert rig.reply()[0][1] is Verb.LIM
     assert rig.reply()[0][1] is Verb.RATE

@@ -15,7 +15,7 @@ import select
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import serial
 
@@ -34,24 +34,13 @@ __all__ = ['LinkConfig', 'PumpLink', 'RateLimitedLog', 'WRITE_TIMEOUT_S', 'fault
 WRITE_TIMEOUT_S = 2.0
 
 
-@dataclass(frozen=True)
-class LinkConfig:
+@dataclass(frozen=True, kw_only=True)
+class LinkConfig(SessionConfig):
+    """The session's settings plus the port's."""
     port: str
     baud: int = 115200
-    arm_timeout_ms: int = 500       # the board's link watchdog
-    heartbeat_s: float = 0.1        # a command or PING at least this often while armed
-    reply_timeout_s: float = 0.2    # then retransmit
-    max_retries: int = 3            # then the command is lost; 3 lost in a row: re-handshake
-    reconnect_s: float = 1.0
-    telemetry_hz: int = 50
-    stale_s: float = 0.25           # telemetry older than this: link not ok
-    max_pressure_pa: int = 15000    # board's own over-pressure vent
-    max_on_ms: int = 10000          # board's pump on-time limit
-    max_duty: int = codec.DUTY_FULL
+    reconnect_s: float = 1.0        # between attempts to open a missing port
     log_period_s: float = 30.0      # repeated link complaints are logged at most this often
-
-    def session_config(self) -> SessionConfig:
-        return SessionConfig(**{f.name: getattr(self, f.name) for f in fields(SessionConfig)})
 
 
 class RateLimitedLog:
@@ -95,7 +84,7 @@ class PumpLink:
         self._on_telemetry = on_telemetry
         self._lock = threading.RLock()  # guards the session; predicates of wait_for take it
         self._changed = threading.Condition(self._lock)
-        self._session = LinkSession(config.session_config())
+        self._session = LinkSession(config)
         # I/O thread only
         self._ser: serial.Serial | None = None
         self._next_connect_s = 0.0
@@ -270,7 +259,7 @@ class PumpLink:
             counts = self._session.counts
             if self._connect_failures or counts['handshakes']:
                 counts['reconnects'] += 1
-            self._session.connected(time.monotonic())
+            self._session.connected()
             self._changed.notify_all()
         self._log('connected', Level.INFO,
                   f'pump link: opened {self.config.port} after {self._connect_failures + 1} '

@@ -40,15 +40,15 @@ class Level(enum.Enum):
 
 @dataclass(frozen=True)
 class SessionConfig:
-    """The session's share of ``LinkConfig``: times in s, pressure in Pa, duty in permille."""
-    arm_timeout_ms: int = 500
-    heartbeat_s: float = 0.1
-    reply_timeout_s: float = 0.2
-    max_retries: int = 3
+    """What the session needs to know; ``link.LinkConfig`` adds the port's settings."""
+    arm_timeout_ms: int = 500       # the board's link watchdog
+    heartbeat_s: float = 0.1        # a command or PING at least this often while armed
+    reply_timeout_s: float = 0.2    # then retransmit
+    max_retries: int = 3            # then the command is lost; 3 lost in a row: re-handshake
     telemetry_hz: int = 50
-    stale_s: float = 0.25
-    max_pressure_pa: int = 15000
-    max_on_ms: int = 10000
+    stale_s: float = 0.25           # telemetry older than this: link not ok
+    max_pressure_pa: int = 15000    # board's own over-pressure vent
+    max_on_ms: int = 10000          # board's pump on-time limit
     max_duty: int = codec.DUTY_FULL
 
 
@@ -208,7 +208,7 @@ class LinkSession:
 
     # ---- the transport's calls ------------------------------------------------------------
 
-    def connected(self, now: float) -> None:
+    def connected(self) -> None:
         """A port was opened: handshake from scratch."""
         self.last_tx_s = None  # the time unplugged was no silence of this host
         self._assembler = codec.FrameAssembler()
