@@ -88,8 +88,8 @@ def test_protocol_version_line_length_error_codes_and_verbs_agree():
     assert proto['PROTO_VERSION'] == codec.PROTO_VERSION
     assert proto['PROTO_MAX_LINE'] == codec.MAX_LINE
     errors = c_enum('proto.h', 'proto_err')
-    assert [name.removeprefix('PROTO_E_') for name, v in sorted(errors.items(), key=lambda kv: kv[1])
-            if v] == list(codec.ERROR_CODES)
+    by_value = sorted(errors.items(), key=lambda kv: kv[1])
+    assert [name.removeprefix('PROTO_E_') for name, v in by_value if v] == list(codec.ERROR_CODES)
     assert c_strings('proto.c', 'err_names')[1:] == list(codec.ERROR_CODES)
     verbs = re.findall(r'\{"([A-Z]+)",\s*\d+\}', c_source('app.c'))
     assert verbs == [v.value for v in codec.Verb]

@@ -9,8 +9,9 @@ import pytest
 
 from worm_ros.pump_link import codec
 from worm_ros.pump_link.codec import Fault, State, Verb
-from worm_ros.pump_link.session import (BoardFault, BoardReset, LinkSession, LogRecord, Phase,
-                                        Replied, SessionConfig, UPTIME_WRAP_WINDOW_MS,
+from worm_ros.pump_link.link import RateLimitedLog
+from worm_ros.pump_link.session import (BoardFault, BoardReset, Level, LinkSession, LogRecord,
+                                        Phase, Replied, SessionConfig, UPTIME_WRAP_WINDOW_MS,
                                         uptime_went_back)
 
 CONFIG = SessionConfig(arm_timeout_ms=500, heartbeat_s=0.1, reply_timeout_s=0.2, max_retries=3,
@@ -326,3 +327,30 @@ def test_latency_summary_uses_quantiles():
     stats = rig.session.stats()
     assert stats['rtt_ms_p50'] == pytest.approx(1.0)
     assert stats['rtt_ms_max'] == pytest.approx(1.0)
+
+
+def test_the_link_log_limits_each_key_on_its_own_and_counts_what_it_held():
+    class Logger:
+        def __init__(self):
+            self.lines = []
+
+        def info(self, text):
+            self.lines.append(('info', text))
+
+        def warning(self, text):
+            self.lines.append(('warning', text))
+
+        def error(self, text):
+            self.lines.append(('error', text))
+
+    clock = [0.0]
+    logger = Logger()
+    log = RateLimitedLog(logger, period_s=30.0, clock=lambda: clock[0])
+    for second in range(61):
+        clock[0] = float(second)
+        log('connect', 'warning', 'cannot open')
+        if second == 5:
+            log('reset', Level.ERROR, 'board reset')
+    assert logger.lines == [('warning', 'cannot open'), ('error', 'board reset'),
+                            ('warning', 'cannot open (29 similar messages held back)'),
+                            ('warning', 'cannot open (29 similar messages held back)')]
