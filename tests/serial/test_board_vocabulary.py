@@ -83,6 +83,14 @@ def test_the_rearm_level_after_overpressure_agrees():
     assert not re.search(r'\*\s*9\s*/\s*10', c_source('control.c'))
 
 
+def test_argument_ranges_agree():
+    control, app = c_defines('control.h'), c_defines('app.h')
+    assert (control['ARM_TIMEOUT_MIN'], control['ARM_TIMEOUT_MAX']) == codec.ARM_TIMEOUT_MS_RANGE
+    assert (control['LIM_PRESSURE_MIN'], control['LIM_PRESSURE_MAX']) == codec.LIM_PRESSURE_PA_RANGE
+    assert (control['LIM_ONTIME_MIN'], control['LIM_ONTIME_MAX']) == codec.LIM_ON_MS_RANGE
+    assert app['TLM_MAX_HZ'] == codec.TELEMETRY_HZ_MAX
+
+
 def test_protocol_version_line_length_error_codes_and_verbs_agree():
     proto = c_defines('proto.h')
     assert proto['PROTO_VERSION'] == codec.PROTO_VERSION

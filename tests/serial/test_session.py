@@ -354,3 +354,16 @@ def test_the_link_log_limits_each_key_on_its_own_and_counts_what_it_held():
     assert logger.lines == [('warning', 'cannot open'), ('error', 'board reset'),
                             ('warning', 'cannot open (29 similar messages held back)'),
                             ('warning', 'cannot open (29 similar messages held back)')]
+
+
+@pytest.mark.parametrize('field, value', [
+    ('arm_timeout_ms', codec.ARM_TIMEOUT_MS_RANGE[0] - 1),
+    ('max_pressure_pa', codec.LIM_PRESSURE_PA_RANGE[1] + 1),
+    ('max_on_ms', codec.LIM_ON_MS_RANGE[0] - 1),
+    ('telemetry_hz', 0), ('telemetry_hz', codec.TELEMETRY_HZ_MAX + 1),
+    ('max_duty', codec.DUTY_FULL + 1), ('max_pressure_pa', 15000.0),
+    ('heartbeat_s', 0.5), ('reply_timeout_s', 0.0)])
+def test_a_setting_the_board_would_refuse_is_refused_by_name(field, value):
+    with pytest.raises(ValueError, match=field):
+        SessionConfig(**{field: value})
+    assert SessionConfig(**{field: getattr(SessionConfig(), field)})  # the default is fine

@@ -20,6 +20,12 @@ VALVE_CLOSED, VALVE_VENT = 0, 1
 #: of its limit (``CLEAR_REARM_PERMILLE`` in firmware/src/control.h).
 REARM_FRACTION = 0.9
 UPTIME_MODULUS_MS = 1 << 32  # the board's uptime is a 32-bit count of ms
+#: Inclusive ranges of the board's ARM and LIM arguments and its highest RATE
+#: (firmware/src/control.h, app.h; a test compares).
+ARM_TIMEOUT_MS_RANGE = (50, 5000)
+LIM_PRESSURE_PA_RANGE = (500, 40000)
+LIM_ON_MS_RANGE = (100, 60000)
+TELEMETRY_HZ_MAX = 200
 
 
 class State(enum.IntEnum):

@@ -51,6 +51,25 @@ class SessionConfig:
     max_on_ms: int = 10000          # board's pump on-time limit
     max_duty: int = codec.DUTY_FULL
 
+    def __post_init__(self) -> None:
+        """Refuse, by name, what the board would refuse at every handshake."""
+        ranges = {'arm_timeout_ms': codec.ARM_TIMEOUT_MS_RANGE,
+                  'telemetry_hz': (1, codec.TELEMETRY_HZ_MAX),
+                  'max_pressure_pa': codec.LIM_PRESSURE_PA_RANGE,
+                  'max_on_ms': codec.LIM_ON_MS_RANGE,
+                  'max_duty': (0, codec.DUTY_FULL),
+                  'max_retries': (0, 100)}
+        for name, (low, high) in ranges.items():
+            value = getattr(self, name)
+            if not (isinstance(value, int) and low <= value <= high):
+                raise ValueError(f'{name}: must be an integer in {low}..{high}, got {value!r}')
+        if not 0.0 < self.heartbeat_s < self.arm_timeout_ms / 1000:
+            raise ValueError(f'heartbeat_s: must be in (0, arm_timeout_ms = '
+                             f'{self.arm_timeout_ms} ms), got {self.heartbeat_s} s')
+        for name in ('reply_timeout_s', 'stale_s'):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f'{name}: must be > 0 s, got {getattr(self, name)}')
+
 
 #: Lost commands in a row after which the board counts as gone and the handshake restarts.
 LOST_IN_ROW_LIMIT = 3
