@@ -142,7 +142,7 @@ static void test_clear_after_overpressure_waits_for_the_rearm_level(void)
     c.faults = F_OVERPRESSURE;
     c.state = CS_FAULT;
     c.have_pressure = 1;
-    c.pressure_pa = 10000 * CLEAR_REARM_PERMILLE / 1000;
+    c.pressure_pa = 9000; /* docs/protocol.md: 90 % of the limit, not the header's symbol */
     CHECK(ctl_clear(&c) == PROTO_E_STATE);
     c.pressure_pa -= 1;
     CHECK(ctl_clear(&c) == PROTO_OK && c.faults == 0);
