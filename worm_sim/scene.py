@@ -16,7 +16,6 @@ scene does not list adds that effect with defaults for its other keys.
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,9 +23,9 @@ from pathlib import Path
 import yaml
 
 from . import gait, robot
-from .effects import REGISTRY, effect_class, effect_params
+from .effects import REGISTRY, effect_params
 from .params import SceneError
-from .reduced_model import ReducedModel, load_reduced_model
+from .plant import BuildContext, Plant, build_plant  # noqa: F401  (re-exported: scene.build_plant)
 
 #: where scene names are looked up, first match wins; WORM_SIM_SCENES may add a folder
 SCENE_DIRS = (Path(__file__).resolve().parent.parent / "config" / "scenes", Path("config") / "scenes")
@@ -185,52 +184,3 @@ def _cross_check(scene: Scene) -> None:
                                  f"friction.mu_static_{surface} = {mu_s:g}")
     if "contact3d" in scene.effects and scene.effects.get("friction", {}).get("model") != "coulomb":
         raise SceneError("effects.contact3d: needs the friction effect with model coulomb")
-
-
-@dataclass
-class Plant:
-    """The built effects of a scene (``None`` for an effect the scene does not list)."""
-
-    scene: Scene
-    bellows: object
-    cellular: object | None
-    pneumatics: object | None
-    friction: object | None
-    contact3d: object | None
-    reduced_model: ReducedModel | None
-    rest_length: float
-    mass_front: float      # [kg] incl. payload
-    mass_rear: float
-    normal_front: float    # [N] normal load
-    normal_rear: float
-    along_front: float     # [N] gravity along the crawl direction (negative uphill)
-    along_rear: float
-
-
-@dataclass(frozen=True)
-class BuildContext:
-    """What every effect constructor may read besides its own parameters."""
-
-    robot: dict
-    reduced_model: ReducedModel | None
-    bellows_area: float        # [m^2] pressure area of the bellows (the chamber grows with it)
-
-
-def build_plant(scene: Scene) -> Plant:
-    """Construct the effects the scene lists (and only those)."""
-    model = None
-    if scene.robot["reduced_model"]:
-        rm_path = Path(scene.robot["reduced_model"])
-        model = load_reduced_model(rm_path if rm_path.is_absolute() else scene.base_dir / rm_path)
-    context = BuildContext(scene.robot, model, scene.effects["bellows"]["effective_area_m2"])
-    built = {name: effect_class(name)(params, context) for name, params in scene.effects.items()}
-    payload, incline = built.get("payload"), built.get("incline")
-    angle = incline.angle_rad if incline else 0.0
-    g = scene.robot["gravity_m_s2"]
-    m_f = scene.robot["front_mass_kg"] + (payload.front_kg if payload else 0.0)
-    m_r = scene.robot["rear_mass_kg"] + (payload.rear_kg if payload else 0.0)
-    cos_a, sin_a = math.cos(angle), math.sin(angle)
-    return Plant(scene, built["bellows"], built.get("cellular"), built.get("pneumatics"),
-                 built.get("friction"), built.get("contact3d"), model,
-                 scene.robot["rest_length_m"], m_f, m_r, m_f * g * cos_a, m_r * g * cos_a,
-                 -m_f * g * sin_a, -m_r * g * sin_a)

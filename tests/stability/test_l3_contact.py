@@ -113,10 +113,9 @@ def test_l3_pad_load_comes_from_the_weight_through_the_cs_stiffness():
     weight = twin.plant.mass_rear * scene.robot["gravity_m_s2"] * math.cos(math.radians(angle))
     assert normal[rear_casing] == 0.0
     assert normal[rear_pad] == pytest.approx(weight, rel=0.02)
-    actuator = m.actuator("rear_cs").id
-    compression = float(d.ctrl[actuator] - d.qpos[tier._qcs[1]])      # pad pushed up by the load
+    compression = float(d.actuator("rear_cs").ctrl[0] - d.joint("rear_cs").qpos[0])  # pad pushed up by the load
     stiffness = scene.effects["contact3d"]["cs2_stiffness_n_per_m"]
-    pad_weight = m.body_mass[m.body("rear_cs_body").id] * scene.robot["gravity_m_s2"] * math.cos(math.radians(angle))
+    pad_weight = m.body("rear_cs_body").mass[0] * scene.robot["gravity_m_s2"] * math.cos(math.radians(angle))
     assert -compression * stiffness == pytest.approx(normal[rear_pad] - pad_weight, rel=0.02)
 
 
@@ -143,7 +142,7 @@ def test_l3_gravity_is_tilted_into_the_ground_frame():
 def test_l3_reports_a_casing_through_the_ground():
     twin = worm_sim.Twin("flat3d", "L3")
     tier = twin.tier
-    tier.data.qpos[tier._qz[0]] = -5e-3          # the front casing 5 mm below the ground
+    tier.data.joint("front_z").qpos[0] = -5e-3          # the front casing 5 mm below the ground
     state = twin.step(0.002, 0.0, 1)
     assert not state.stable and "into the ground" in state.unstable_reason
 

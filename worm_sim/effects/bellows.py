@@ -39,7 +39,10 @@ PARAMS = ParamGroup("bellows", (
 
 
 class Bellows:
-    """Free elongation, stiffness and force of the bellows stack. SI units throughout."""
+    """Free elongation, stiffness and force of the bellows stack (the plant's ``actuator``
+    role). SI units throughout."""
+
+    ROLE = "actuator"
 
     def __init__(self, params: dict, context) -> None:
         model = context.reduced_model

@@ -45,7 +45,10 @@ def _direction(x: float) -> int:
 
 
 class Cellular:
-    """Maps the CS input (the casing stroke) to CS outputs and the surface of each extreme."""
+    """Maps the CS input (the casing stroke) to CS outputs and the surface of each extreme
+    (the plant's ``anchoring`` role: the phase's direction drives the input to its stop)."""
+
+    ROLE = "anchoring"
 
     def __init__(self, params: dict, context) -> None:
         model = context.reduced_model
@@ -62,6 +65,24 @@ class Cellular:
         """CS input [m] when the actuation force pushes (+1), pulls (-1) or is absent (0): the
         casing stop on that side."""
         return self.input_max * direction
+
+    @property
+    def gap_m(self) -> float:
+        """CS2 pad height above the ground at rest [m]."""
+        return self.gap
+
+    def engaged(self, direction: int) -> tuple[bool, bool]:
+        """(front pad engaged, rear pad engaged) with the CS at the stop of ``direction``."""
+        return self.anchors(self.input_for_direction(direction))
+
+    def clearances(self, direction: int) -> tuple[float, float]:
+        """(front, rear) pad height above the ground [m] with the CS at the stop of ``direction``."""
+        return self.pad_clearances(self.input_for_direction(direction))
+
+    def pad_targets(self, direction: int) -> tuple[float, float]:
+        """(CS1 smaller pad lift, CS2 output toward the ground) [m] at the stop of ``direction``."""
+        u = self.input_for_direction(direction)
+        return self.front_lift(u)[0], self.rear_output(u)
 
     def input_for_force(self, force: float) -> float:
         """CS input [m] under an actuation force ``force`` [N] (pushing > 0): the stop on the

@@ -62,27 +62,29 @@ FRONT_PAD_HALF_Z = 0.0025                              # CS1 pad, 5 mm tall
 REAR_PAD_HALF_Z = 0.0015                               # CS2 pad, 3 mm tall
 #: MuJoCo contact impedance (dmin, dmax, width [m])
 CONTACT_SOLIMP = "0.95 0.99 0.0005"
-#: CS2 pad height above the ground at rest [m] when the scene has no cellular effect
-DEFAULT_GAP_M = 0.002
 
 
 class Contact3D:
-    """Builds the MuJoCo model for a plant; see :meth:`build`."""
+    """Builds the MuJoCo model for a plant (the plant's ``contact_model`` role); see :meth:`build`."""
+
+    ROLE = "contact_model"
 
     def __init__(self, params: dict, context) -> None:
         import mujoco   # only scenes that ask for 3D contact import MuJoCo
 
         self.mujoco = mujoco
         self.params = params
+        self.cs_time_constant_s = params["cs_time_constant_s"]
 
-    def build(self, plant, friction):
-        """(MjModel, MjData) for ``plant`` with ``friction`` coefficients (the kinetic ones;
-        the tier switches them), on the ground of the scene's ``incline`` (uphill along +x)."""
+    def build(self, plant):
+        """(MjModel, MjData) for ``plant``: its ground's friction coefficients (the kinetic
+        ones; the tier switches them), its masses, on its slope (uphill along +x)."""
         p = self.params
-        slope_rad = math.radians(plant.scene.effects.get("incline", {}).get("angle_deg", 0.0))
+        friction = plant.ground
+        slope_rad = plant.slope_rad
         cx, cz = CASING_HALF[0], CASING_HALF[2]
-        gap = plant.cellular.gap if plant.cellular else DEFAULT_GAP_M
-        k, c = plant.bellows.stiffness, plant.bellows.damping
+        gap = plant.anchoring.gap_m
+        k, c = plant.actuator.stiffness, plant.actuator.damping
         g = plant.scene.robot["gravity_m_s2"]
         gx, gz = -g * math.sin(slope_rad), -g * math.cos(slope_rad)
         rear = self._extreme("rear", plant.mass_rear, REAR_PAD_HALF_Z, gap, friction)

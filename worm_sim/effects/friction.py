@@ -13,6 +13,7 @@ and payload; the pad values only need to exceed the actuator force.
 from __future__ import annotations
 
 from ..params import Param, ParamGroup, SceneError
+from .roles import IDEAL_HOLD_N
 
 PARAMS = ParamGroup("friction", (
     Param("model", "-", "coulomb", "ideal (perfect anchors) or coulomb (stick-slip)", kind=str,
@@ -23,12 +24,12 @@ PARAMS = ParamGroup("friction", (
     Param("mu_kinetic_casing", "1", 0.125, "PLA casing kinetic coefficient (assumption)", lo=0.0),
 ), doc="ground friction of pads and casings")
 
-#: an "infinite" friction capacity [N] for ideal anchors; finite so arithmetic stays finite
-IDEAL_HOLD_N = 1e9
-
 
 class Friction:
-    """Friction capacities [N] of one extreme, given its surface and normal load."""
+    """Friction capacities [N] of one extreme, given its surface and normal load (the plant's
+    ``ground`` role)."""
+
+    ROLE = "ground"
 
     def __init__(self, params: dict, context) -> None:
         for surface in ("pad", "casing"):

@@ -16,7 +16,13 @@ PARAMS = ParamGroup("incline", (
 
 
 class Incline:
-    """Slope angle [rad] of the ground."""
+    """Slope angle [rad] of the ground (a ``loads`` role: it tilts the gravity the ends feel)."""
+
+    ROLE = "loads"
 
     def __init__(self, params: dict, context) -> None:
         self.angle_rad = math.radians(params["angle_deg"])
+
+    def apply_loads(self, loads) -> None:
+        """Tilt the ground by the slope."""
+        loads.slope_rad += self.angle_rad

@@ -15,8 +15,15 @@ PARAMS = ParamGroup("payload", (
 
 
 class Payload:
-    """Added masses [kg] on the two extremes."""
+    """Added masses [kg] on the two extremes (a ``loads`` role)."""
+
+    ROLE = "loads"
 
     def __init__(self, params: dict, context) -> None:
         self.front_kg = params["front_kg"]
         self.rear_kg = params["rear_kg"]
+
+    def apply_loads(self, loads) -> None:
+        """Add the weights to the extremes' masses."""
+        loads.mass_front_kg += self.front_kg
+        loads.mass_rear_kg += self.rear_kg

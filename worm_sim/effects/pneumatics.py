@@ -19,6 +19,9 @@ decay of the sealed chamber), incompressible orifice law (valid for p << pa; at 
 overestimates the flow, which only speeds venting). A check valve stops back-flow through a
 stalled pump. Below atmosphere the orifice lets air in; the pressure never goes below vacuum.
 
+The effect fills the plant's ``chamber`` role (:class:`worm_sim.effects.roles.Chamber`); its
+:meth:`Pneumatics.predict` is the air-spring predictor the dynamic tiers share.
+
 The step is backward Euler with the volume's compliance frozen over the step; in
 ``s = sqrt(|p|)`` it is a quadratic solved in closed form, so it is unconditionally stable,
 never crosses vacuum and its steady states are exactly those of the ODE for every step size.
@@ -27,6 +30,8 @@ never crosses vacuum and its steady states are exactly those of the ODE for ever
 from __future__ import annotations
 
 import math
+
+from typing import NamedTuple
 
 from ..params import Param, ParamGroup, SceneError
 
@@ -51,11 +56,29 @@ VALVE_CLOSED = 0
 VALVE_VENT = 1
 
 
+class AirFlows(NamedTuple):
+    """Free-air volume flows [m^3/s] of the chamber, each positive in its own direction."""
+
+    pump_m3_s: float       # in through the pump (and its check valve): never negative
+    vent_m3_s: float       # out through the vent valve (negative: air drawn in below atmosphere)
+    leak_m3_s: float       # out through the leak
+
+
+class AirSpring(NamedTuple):
+    """The chamber's pressure predicted over one step, for a tier that couples it to motion."""
+
+    pressure_pa: float           # at the end of the step, the elongation held at its start
+    stiffness_pa_per_m: float    # -dp/de of the sealed chamber (0 for a prescribed supply)
+
+
 class Pneumatics:
     """Chamber pressure model; see the module doc. Pressures are gauge [Pa]."""
 
+    ROLE = "chamber"
+
     def __init__(self, params: dict, context) -> None:
         self.ideal = params["model"] == "ideal"
+        self.resolves_flows = not self.ideal
         self.stall = params["pump_stall_pa"]
         if params["ideal_pressure_pa"] > self.stall:
             raise SceneError(f"pneumatics.ideal_pressure_pa: {params['ideal_pressure_pa']} Pa is above "
@@ -69,6 +92,8 @@ class Pneumatics:
         area = math.pi * 0.25 * params["orifice_diameter_m"] ** 2
         self.orifice = params["orifice_cd"] * area * math.sqrt(2.0 / params["air_density_kg_m3"])
         self.leak = params["leak_m3_per_s_pa"]
+        self.atmosphere_pa = self.pa
+        self.pressure_limit_pa = self.ideal_pressure if self.ideal else self.stall
 
     def volume(self, elongation: float) -> tuple[float, float]:
         """Chamber volume [m^3] at ``elongation`` [m] and its slope dV/de [m^2]. The volume never
@@ -90,6 +115,24 @@ class Pneumatics:
             return self._ideal_step(p, h, duty, valve)
         return self._dynamic_step(p, h, self.q0 * duty, valve == VALVE_VENT,
                                   volume + (p + self.pa) * dvolume_dp, volume_rate)
+
+    def predict(self, p: float, h: float, duty: float, valve: int, volume: float,
+                dvolume_de: float, elongation_rate: float) -> AirSpring:
+        """The air-spring predictor of a tier that moves the bellows within the step.
+
+        From ``p`` [Pa] in a chamber of ``volume`` [m^3] and slope ``dvolume_de`` [m^2] whose
+        elongation changes at ``elongation_rate`` [m/s] at the start of the step: the pressure
+        after ``h`` [s] with the volume held at its start, and the sealed chamber's stiffness
+        ``beta = (p + pa) dV/de / V = -dp/de`` [Pa/m], so the tier takes the end-of-step
+        pressure as ``pressure - beta * (e1 - e0)`` implicitly with the motion. The flows are
+        backward Euler (:meth:`step`), the volume change linearised about the start. An ideal
+        supply ignores the volume: its pressure, stiffness 0.
+        """
+        if self.ideal:
+            return AirSpring(self._ideal_step(p, h, duty, valve), 0.0)
+        beta = (p + self.pa) * dvolume_de / volume
+        p_pred = self.step(p, h, duty, valve, volume, 0.0, dvolume_de * elongation_rate)
+        return AirSpring(p_pred + beta * h * elongation_rate, beta)
 
     def step_doubled(self, p: float, h: float, duty: float, valve: int, volume: float,
                      volume_rate: float) -> tuple[float, float]:
@@ -115,13 +158,20 @@ class Pneumatics:
             p1 = self._solve(compliance, h * pa * self.leak, a, c0 - h * pa * pump)
         return max(p1, -pa)
 
+    def flows(self, p: float, duty: float, valve: int) -> AirFlows:
+        """Free-air flows [m^3/s] of the dynamic model at gauge ``p`` [Pa]. The pump's flow
+        falls linearly to its stall; the check valve stops any flow back through it, so it is
+        never negative (a stopped pump, or one beyond its stall, passes no air)."""
+        pump = self.q0 * duty * (1.0 - p / self.stall) if p < self.stall else 0.0
+        vent = self.orifice * math.copysign(math.sqrt(abs(p)), p) if valve == VALVE_VENT else 0.0
+        return AirFlows(pump, vent, self.leak * p)
+
     def rate(self, p: float, duty: float, valve: int, volume: float, volume_rate: float) -> float:
         """dp/dt [Pa/s] of the dynamic model at gauge ``p`` [Pa] in a chamber of ``volume``
         [m^3] changing at ``volume_rate`` [m^3/s] (the ODE the step integrates)."""
         pa = self.pa
-        pump = self.q0 * duty * (1.0 - p / self.stall) if p < self.stall else 0.0
-        vent = self.orifice * math.copysign(math.sqrt(abs(p)), p) if valve == VALVE_VENT else 0.0
-        return (pa * (pump - vent - self.leak * p) - (p + pa) * volume_rate) / volume
+        pump, vent, leak = self.flows(p, duty, valve)
+        return (pa * (pump - vent - leak) - (p + pa) * volume_rate) / volume
 
     def time_constant(self, p: float, duty: float, valve: int, volume: float, p_floor: float) -> float:
         """The chamber's time constant ``V / (pa |dQ/dp|)`` [s] at ``p`` [Pa] (free-air flow

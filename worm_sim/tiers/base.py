@@ -1,5 +1,9 @@
 """What all tiers share: the plant state, the pressure source, anchoring and health checks.
 
+A tier reads the plant only through its roles (:mod:`worm_sim.effects.roles`): the actuator's
+force, the chamber's pressure, the anchoring's pads and the ground's friction limits, so it
+never depends on which effects a scene lists.
+
 State (SI): time ``t`` [s]; gauge pressure ``p`` [Pa]; world positions ``xf`` (front edge of
 the front extreme) and ``xr`` (rear edge of the rear extreme) [m], velocities ``vf``/``vr``
 [m/s]; the axial force ``force`` [N] the body exerts on the extremes (pushing > 0); which
@@ -10,8 +14,8 @@ from __future__ import annotations
 
 import math
 
-from ..effects.friction import IDEAL_HOLD_N
 from ..effects.pneumatics import VALVE_VENT
+from ..effects.roles import IdealGround
 
 #: |velocity| [m/s] of an end beyond which a run is declared unstable (positions are unbounded:
 #: a crawl may go any distance, and a runaway shows in the velocity first)
@@ -20,10 +24,6 @@ VELOCITY_BOUND_M_S = 1e2
 BODY_LENGTH_FACTOR = 10.0
 #: relative margin [1] above the pump's stall (or the ideal supply) before a pressure is an error
 PRESSURE_TOLERANCE = 0.01
-#: atmosphere [Pa] for the vacuum bound of a scene without pneumatics
-STANDARD_ATMOSPHERE_PA = 101325.0
-#: pad height [m] reported for a lifted end when the scene has no cellular effect (nominal)
-NOMINAL_LIFT_M = 1e-3
 
 
 class Tier:
@@ -46,30 +46,13 @@ class Tier:
         self.front_slipping = self.rear_slipping = False
         self.stable, self.unstable_reason = True, ""
         self._cs_direction = 0       # rest: the CS undeformed, the front pad on the ground
-        fr = plant.friction
-        self._ideal = self.ideal_anchoring or fr is None or fr.ideal
-        pneu = plant.pneumatics
-        if pneu is None:
-            self._pump_limit, self._atmosphere = plant.scene.gait["target_pressure_pa"], STANDARD_ATMOSPHERE_PA
-        else:
-            self._pump_limit = pneu.ideal_pressure if pneu.ideal else pneu.stall
-            self._atmosphere = pneu.pa
+        self.ground = IdealGround() if self.ideal_anchoring else plant.ground
+        self.chamber = plant.chamber
 
     # -- shared physics -------------------------------------------------------------------
     @property
     def elongation(self) -> float:
         return self.xf - self.xr - self.plant.rest_length
-
-    def supply_step(self, h: float, duty: float, valve: int, volume: float, dvdp: float,
-                    volume_rate: float) -> float:
-        """Pressure after ``h`` from the pneumatics effect, or an instantaneous ideal supply
-        at the gait's target pressure when the scene has no pneumatics."""
-        pneu = self.plant.pneumatics
-        if pneu is None:
-            if valve == VALVE_VENT:
-                return 0.0
-            return self.plant.scene.gait["target_pressure_pa"] if duty > 0.0 else self.p
-        return pneu.step(self.p, h, duty, valve, volume, dvdp, volume_rate)
 
     def note_command(self, duty: float, valve: int) -> None:
         """The phase sets the direction of the actuation force on the CS: venting pulls,
@@ -78,11 +61,6 @@ class Tier:
             self._cs_direction = -1
         elif duty > 0.0:
             self._cs_direction = 1
-
-    def cs_input(self) -> float:
-        """CS input [m]: the casing stop on the side of the actuation force (0 at rest)."""
-        cellular = self.plant.cellular
-        return cellular.input_for_direction(self._cs_direction) if cellular else 0.0
 
     def anchors(self, force: float | None = None) -> tuple[bool, bool]:
         """(front pad engaged, rear pad engaged).
@@ -94,20 +72,12 @@ class Tier:
         """
         if force is not None and force != 0.0:
             self._cs_direction = 1 if force > 0.0 else -1
-        cellular = self.plant.cellular
-        if cellular is None:
-            return self._cs_direction <= 0, self._cs_direction > 0
-        return cellular.anchors(self.cs_input())
+        return self.plant.anchoring.engaged(self._cs_direction)
 
     def limits(self, front: bool, rear: bool) -> tuple[float, float, float, float]:
         """(static, kinetic) friction limits [N] of the front then the rear."""
-        fr = self.plant.friction
-        if self._ideal:
-            hold_f = IDEAL_HOLD_N if front else 0.0
-            hold_r = IDEAL_HOLD_N if rear else 0.0
-            return hold_f, hold_f, hold_r, hold_r
-        sf, kf = fr.limits(front, self.plant.normal_front)
-        sr, kr = fr.limits(rear, self.plant.normal_rear)
+        sf, kf = self.ground.limits(front, self.plant.normal_front)
+        sr, kr = self.ground.limits(rear, self.plant.normal_rear)
         return sf, kf, sr, kr
 
     def check(self) -> bool:
@@ -118,11 +88,11 @@ class Tier:
         values = (self.p, self.xf, self.xr, self.vf, self.vr, self.force)
         if not all(math.isfinite(v) for v in values):
             return self.fail("state is not finite (NaN or inf)")
-        if self.p < -self._atmosphere:
+        if self.p < -self.chamber.atmosphere_pa:
             return self.fail(f"pressure {self.p:.0f} Pa below vacuum")
-        if self.p > self._pump_limit * (1.0 + PRESSURE_TOLERANCE):
-            return self.fail(f"pressure {self.p:.0f} Pa beyond the pump's reach "
-                             f"({self._pump_limit:.0f} Pa)")
+        limit = self.chamber.pressure_limit_pa
+        if self.p > limit * (1.0 + PRESSURE_TOLERANCE):
+            return self.fail(f"pressure {self.p:.0f} Pa beyond the pump's reach ({limit:.0f} Pa)")
         if max(abs(self.vf), abs(self.vr)) > VELOCITY_BOUND_M_S:
             return self.fail(f"velocity beyond {VELOCITY_BOUND_M_S} m/s")
         length = self.xf - self.xr
@@ -146,8 +116,4 @@ class Tier:
 
     def pad_clearances(self) -> tuple[float, float]:
         """(front, rear) pad height above the ground [m]; 0 when touching, never negative."""
-        cellular = self.plant.cellular
-        if cellular is None:
-            return ((0.0 if self.front_anchor else NOMINAL_LIFT_M),
-                    (0.0 if self.rear_anchor else NOMINAL_LIFT_M))
-        return cellular.pad_clearances(self.cs_input())
+        return self.plant.anchoring.clearances(self._cs_direction)

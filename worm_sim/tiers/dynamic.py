@@ -67,9 +67,8 @@ class DynamicTier(Tier):
         self.front_stuck = self.rear_stuck = True
         self._h_next = math.inf
         self._p_scale = plant.scene.gait["target_pressure_pa"]
-        self._length_scale = plant.bellows.free_elongation(self._p_scale)
-        pneu = plant.pneumatics
-        self._guarded = pneu is not None and not pneu.ideal
+        self._length_scale = plant.actuator.free_elongation(self._p_scale)
+        self._guarded = self.chamber.resolves_flows
         self.rejected_steps = 0
 
     def advance(self, h: float, duty: float, valve: int) -> None:
@@ -77,7 +76,7 @@ class DynamicTier(Tier):
         self.note_command(duty, valve)
         front, rear = self.anchors()              # the phase sets the pads for the whole call
         limits = self.limits(front, rear)
-        pneu = self.plant.pneumatics
+        chamber_model = self.chamber
         t_end = self.t + h
         while self.t < t_end:
             proposal = self._h_next
@@ -87,7 +86,7 @@ class DynamicTier(Tier):
                 dt = remaining / math.ceil(remaining / proposal - 1e-9)
             else:
                 dt = remaining
-            chamber = pneu.volume(self.elongation) if self._guarded else None
+            chamber = chamber_model.volume(self.elongation) if self._guarded else None
             if chamber is not None:
                 dt = min(dt, self._pressure_step_cap(duty, valve, *chamber))
             last = remaining - dt < 1e-9 * h
@@ -121,7 +120,7 @@ class DynamicTier(Tier):
         ``tau |dp/dt|``, below the pressure tolerance), the backward-Euler pneumatic step
         follows the slowly moving equilibrium at any step, and the error checks alone decide.
         """
-        pneu = self.plant.pneumatics
+        pneu = self.chamber
         tau = pneu.time_constant(self.p, duty, valve, volume, 1e-2 * self._p_scale)
         if tau >= self._h_next:
             return tau                              # not binding: skip the equilibrium test
@@ -150,18 +149,14 @@ class DynamicTier(Tier):
         estimate, <= 1 to accept and inf if an invariant is violated; the arguments of
         :meth:`_commit`)."""
         plant = self.plant
-        bellows, pneu = plant.bellows, plant.pneumatics
+        bellows, pneu = plant.actuator, self.chamber
         k, c = bellows.stiffness, bellows.damping
         e = self.xf - self.xr - plant.rest_length
         u0 = self.vf - self.vr
         p0 = self.p
-        if chamber is not None:
-            volume, dv_de = chamber
-            beta = (p0 + pneu.pa) * dv_de / volume         # -dp/de of a sealed chamber [Pa/m]
-            p_pred = pneu.step(p0, h, duty, valve, volume, 0.0, dv_de * u0) + beta * h * u0
-        else:
-            beta = 0.0
-            p_pred = self.supply_step(h, duty, valve, 0.0, 0.0, 0.0)
+        volume, dv_de = chamber if chamber is not None else (0.0, 0.0)
+        # beta: -dp/de of the sealed chamber [Pa/m], 0 for a prescribed supply
+        p_pred, beta = pneu.predict(p0, h, duty, valve, volume, dv_de, u0)
         sf, kf, sr, kr = limits
         # static if at rest, or if the surface has just touched down (a pad landing)
         cap_f = sf if self.front_stuck or front != self.front_anchor else kf
@@ -197,7 +192,7 @@ class DynamicTier(Tier):
         rate = dv_de * u1
         p1, p_two = pneu.step_doubled(p0, h, duty, valve, volume, rate)
         result = (vf1, vr1, p1, f_star - stiff * u1, front, rear)
-        if not (math.isfinite(p_linear) and p_linear >= -pneu.pa):
+        if not (math.isfinite(p_linear) and p_linear >= -pneu.atmosphere_pa):
             return math.inf, result
         gap = max(abs(p_linear - p1), abs(p_two - p1))
         # positions: symplectic Euler against the trapezoidal rule, h/2 |v1 - v0| per end

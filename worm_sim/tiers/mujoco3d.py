@@ -4,7 +4,7 @@ Every MuJoCo step: the pneumatics advance the pressure (as in L2, volume from th
 elongation); the bellows are a tendon spring between the extremes, whose rest length
 is set to the free elongation ``e_free(p)`` and whose stiffness includes the sealed chamber's
 air spring (so the pressure follows the elongation within the step, as in L2); the phase
-drives each CS to its casing stop (:meth:`Tier.cs_input`, as in L1 and L2), and the CS
+drives each CS to its casing stop (the anchoring role's pad targets, as in L1 and L2), and the CS
 outputs (through the CS lag) are the targets of the CS position actuators, compliant with the
 CS's stiffness, that carry the pads; each end's friction is its static coefficient while it
 is at rest and its kinetic one while it slides. MuJoCo integrates the rest: contact,
@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..effects.contact3d import DEFAULT_GAP_M
 from .base import Tier
 
 #: speed [m/s] above which an end counts as slipping (and takes its kinetic coefficient)
@@ -52,55 +51,55 @@ class MujocoTier(Tier):
     fixed_step = True
 
     def __init__(self, plant) -> None:
-        if plant.contact3d is None:
+        contact = plant.contact_model
+        if contact is None:
             raise ValueError("tier: L3 needs the contact3d effect in the scene (e.g. scene flat3d)")
         super().__init__(plant)
-        self.model, self.data = plant.contact3d.build(plant, plant.friction)
+        self.model, self.data = contact.build(plant)
         self.default_step_s = self.model.opt.timestep
-        self._mj_step = plant.contact3d.mujoco.mj_step
-        m = self.model
-        qadr = {n: int(m.jnt_qposadr[m.joint(n).id]) for n in
-                ("front_x", "rear_x", "front_z", "rear_z")}
-        self._qf, self._qr = qadr["front_x"], qadr["rear_x"]
-        self._qz = (qadr["front_z"], qadr["rear_z"])
-        self._vf, self._vr = (int(m.jnt_dofadr[m.joint(n).id]) for n in ("front_x", "rear_x"))
+        self._mj_step = contact.mujoco.mj_step
+        m, d = self.model, self.data
+        ends = ("front", "rear")
+        # MuJoCo's named views, live 1-element slices of qpos, qvel, ctrl, geom_friction
+        self._x = tuple(d.joint(f"{n}_x").qpos for n in ends)        # extreme along the crawl [m]
+        self._v = tuple(d.joint(f"{n}_x").qvel for n in ends)        # [m/s]
+        self._z = tuple(d.joint(f"{n}_z").qpos for n in ends)        # casing bottom height [m]
+        self._cs = tuple(d.joint(f"{n}_cs").qpos for n in ends)      # pad height on its extreme [m]
+        self._cs_ctrl = tuple(d.actuator(f"{n}_cs").ctrl for n in ends)
+        # MuJoCo 4's tendon views name their fields with a leading underscore: index by name's id
         self._spring = m.tendon("bellows").id
-        # CS joints (pad height relative to its extreme [m], up > 0) and their actuators
-        self._qcs = tuple(int(m.jnt_qposadr[m.joint(f"{n}_cs").id]) for n in ("front", "rear"))
-        self._cs_actuators = (m.actuator("front_cs").id, m.actuator("rear_cs").id)
         self._cs_target = [0.0, 0.0]        # CS (front lift, rear output) through the lag [m]
-        self._cs_tau = plant.contact3d.params["cs_time_constant_s"]
-        self._gap = plant.cellular.gap if plant.cellular else DEFAULT_GAP_M
-        fr = plant.friction
-        # (casing geom, pad geom) of each end, and (static, kinetic) of (casing, pad)
-        self._geoms = ((m.geom("front_casing").id, m.geom("front_pad").id),
-                       (m.geom("rear_casing").id, m.geom("rear_pad").id))
+        self._cs_tau = contact.cs_time_constant_s
+        self._gap = plant.anchoring.gap_m
+        fr = plant.ground
+        # (casing, pad) friction of each end, and (static, kinetic) of (casing, pad)
+        self._friction = tuple((m.geom(f"{n}_casing").friction, m.geom(f"{n}_pad").friction)
+                               for n in ends)
         self._mu = ((fr.casing[0], fr.pad[0]), (fr.casing[1], fr.pad[1]))
         self._set_friction(0, True)
         self._set_friction(1, True)
         self._stuck = [True, True]
-        # gravity potential = -(weights . qpos) + const; the source-energy terms of the bound
-        gravity, weights = m.opt.gravity, np.zeros(m.nq)
-        for body, qcs in zip(("front", "rear"), self._qcs):
-            mass = float(m.body_subtreemass[m.body(body).id])
-            weights[qadr[f"{body}_x"]] = mass * gravity[0]
-            weights[qadr[f"{body}_z"]] = mass * gravity[2]
-            weights[qcs] = float(m.body_mass[m.body(f"{body}_cs_body").id]) * gravity[2]
-        self._weights = weights
+        # gravity potential = -sum(weight * q) + const over these joints; the source-energy terms
+        gravity = m.opt.gravity
+        self._gravity_terms = []
+        for n, x, z, cs in zip(ends, self._x, self._z, self._cs):
+            mass = float(m.body(n).subtreemass[0])
+            self._gravity_terms += [(x, mass * gravity[0]), (z, mass * gravity[2]),
+                                    (cs, float(m.body(f"{n}_cs_body").mass[0]) * gravity[2])]
         self._cs_work = 0.0                 # positive work the CS actuators have done [J]
         self._peak_p = 0.0
         self._phase_anchor = (0, 0.0)       # (CS direction, the anchoring end's x at its start)
         #: the anchor slip [m] per phase beyond which L3 is not valid (:data:`ANCHOR_SLIP_FRACTION`)
-        self.anchor_slip_limit_m = ANCHOR_SLIP_FRACTION * plant.bellows.free_elongation(
+        self.anchor_slip_limit_m = ANCHOR_SLIP_FRACTION * plant.actuator.free_elongation(
             plant.scene.gait["target_pressure_pa"])
         self._mj_time = float(self.data.time)
 
     def _set_friction(self, end: int, stuck: bool) -> None:
         """Static (``stuck``) or kinetic coefficients on end ``end`` (0 front, 1 rear)."""
         mu_casing, mu_pad = self._mu[0 if stuck else 1]
-        casing, pad = self._geoms[end]
-        self.model.geom_friction[casing, 0] = mu_casing
-        self.model.geom_friction[pad, 0] = mu_pad
+        casing, pad = self._friction[end]
+        casing[0] = mu_casing
+        pad[0] = mu_pad
 
     def refuse(self, reason: str) -> bool:
         """Mark the run unstable because L3's model does not hold here (not a numerical fault)."""
@@ -117,9 +116,8 @@ class MujocoTier(Tier):
 
     def heights(self) -> tuple[float, float, float, float]:
         """Bottoms [m] above the ground of (front casing, front pad, rear casing, rear pad)."""
-        q = self.data.qpos
-        fz, rz = float(q[self._qz[0]]), float(q[self._qz[1]])
-        front_cs, rear_cs = float(q[self._qcs[0]]), float(q[self._qcs[1]])
+        fz, rz = float(self._z[0][0]), float(self._z[1][0])
+        front_cs, rear_cs = float(self._cs[0][0]), float(self._cs[1][0])
         return fz, fz + front_cs, rz, rz + self._gap + rear_cs
 
     def pad_clearances(self) -> tuple[float, float]:
@@ -130,31 +128,27 @@ class MujocoTier(Tier):
     def advance(self, h: float, duty: float, valve: int) -> None:
         """One MuJoCo step of the model's time step ``h`` (Twin steps fixed-step tiers exactly)."""
         plant, m, d = self.plant, self.model, self.data
-        bellows, pneu, cellular = plant.bellows, plant.pneumatics, plant.cellular
-        qpos, qvel = d.qpos, d.qvel
-        e = float(qpos[self._qf] - qpos[self._qr])
-        u = float(qvel[self._vf] - qvel[self._vr])
+        bellows, chamber = plant.actuator, self.chamber
+        (xf, xr), (vf, vr) = self._x, self._v
+        e = float(xf[0] - xr[0])
+        u = float(vf[0] - vr[0])
         self.note_command(duty, valve)
         k = bellows.stiffness
-        if pneu is not None and not pneu.ideal:
-            # as in L2: the sealed chamber's dp/de goes into the spring, so the air spring is
-            # integrated by MuJoCo with the bellows instead of lagging one step behind it
-            volume, dv_de = pneu.volume(e)
-            beta = (self.p + pneu.pa) * dv_de / volume
-            p_star = pneu.step(self.p, h, duty, valve, volume, 0.0, dv_de * u) + beta * h * u
-        else:
-            beta, p_star = 0.0, self.supply_step(h, duty, valve, 0.0, 0.0, 0.0)
+        # as in L2: the sealed chamber's dp/de goes into the spring, so the air spring is
+        # integrated by MuJoCo with the bellows instead of lagging one step behind it
+        volume, dv_de = chamber.volume(e)
+        p_star, beta = chamber.predict(self.p, h, duty, valve, volume, dv_de, u)
         e_free = bellows.free_elongation(p_star)
         air = k * bellows.free_elongation_slope(p_star) * beta       # air-spring stiffness [N/m]
         self.force = k * (e_free - e) - bellows.damping * u
-        if cellular is not None:
-            cs_u = self.cs_input()              # the phase drives the CS to its stop
-            alpha = h / (self._cs_tau + h)          # backward-Euler first-order lag
-            target = self._cs_target
-            target[0] += alpha * (cellular.front_lift(cs_u)[0] - target[0])
-            target[1] += alpha * (cellular.rear_output(cs_u) - target[1])
-            d.ctrl[self._cs_actuators[0]] = target[0]
-            d.ctrl[self._cs_actuators[1]] = -target[1]
+        # the phase drives the CS to its stop; the pads follow through a backward-Euler lag
+        front_lift, rear_output = plant.anchoring.pad_targets(self._cs_direction)
+        alpha = h / (self._cs_tau + h)
+        target = self._cs_target
+        target[0] += alpha * (front_lift - target[0])
+        target[1] += alpha * (rear_output - target[1])
+        self._cs_ctrl[0][0] = target[0]
+        self._cs_ctrl[1][0] = -target[1]
         stuck = self._stuck
         for end, slipping in enumerate((self.front_slipping, self.rear_slipping)):
             if stuck[end] == slipping:
@@ -166,13 +160,12 @@ class MujocoTier(Tier):
         self._cs_work += h * float(np.maximum(d.actuator_force * d.actuator_velocity, 0.0).sum())
         self.t += h
         self._mj_time += h
-        self.xr = float(qpos[self._qr])
-        self.xf = float(qpos[self._qf]) + plant.rest_length
-        self.p = p_star - beta * (self.xf - self.xr - plant.rest_length - e)
-        if pneu is not None and self.p < -pneu.pa:
-            self.p = -pneu.pa
+        self.xr = float(xr[0])
+        self.xf = float(xf[0]) + plant.rest_length
+        self.p = max(p_star - beta * (self.xf - self.xr - plant.rest_length - e),
+                     -chamber.atmosphere_pa)
         self._peak_p = max(self._peak_p, self.p)
-        self.vr, self.vf = float(qvel[self._vr]), float(qvel[self._vf])
+        self.vr, self.vf = float(vr[0]), float(vf[0])
         self.front_slipping = abs(self.vf) > SLIP_SPEED_M_S
         self.rear_slipping = abs(self.vr) > SLIP_SPEED_M_S
         heights = self.heights()
@@ -208,14 +201,12 @@ class MujocoTier(Tier):
                 "friction near the casing's, or no weight: use L1/L2)")
         if abs(d.time - self._mj_time) > 0.5 * self.model.opt.timestep:
             return self.fail("MuJoCo found invalid accelerations and reset its state")
-        if abs(d.time - self._mj_time) > 0.5 * self.model.opt.timestep:
-            return self.fail("MuJoCo found invalid accelerations and reset its state")
         if lowest < -PENETRATION_LIMIT_M:
             return self.fail(f"a surface is {-lowest * 1e3:.2f} mm into the ground "
                              f"(limit {PENETRATION_LIMIT_M * 1e3:g} mm)")
-        bellows = self.plant.bellows
+        bellows = self.plant.actuator
         chamber_work = self._peak_p * bellows.area * bellows.free_elongation(self._peak_p)
-        released = max(0.0, float(self._weights @ d.qpos))       # gravity's work so far [J]
+        released = max(0.0, sum(w * float(q[0]) for q, w in self._gravity_terms))   # [J] so far
         source = chamber_work + self._cs_work + released
         if d.energy[1] > source + 1e-9:
             return self.fail(f"kinetic energy {d.energy[1]:.3g} J exceeds the {source:.3g} J "

@@ -36,21 +36,20 @@ class QuasiStaticTier(Tier):
         """Pressure step, then force balance. The chamber's compliance includes the volume the
         elongation adds only while an end slides (the elongation then follows the pressure);
         if the sliding state changes during the step, the step is redone once with the other."""
-        plant = self.plant
-        bellows = plant.bellows
-        volume, dv_de = plant.pneumatics.volume(self.elongation) if plant.pneumatics else (0.0, 0.0)
-        grow = dv_de * bellows.free_elongation_slope(self.p)
+        actuator, chamber = self.plant.actuator, self.chamber
+        volume, dv_de = chamber.volume(self.elongation)
+        grow = dv_de * actuator.free_elongation_slope(self.p)
         saved = (self.p, self.xf, self.xr, self.force, self.front_anchor, self.rear_anchor,
                  self.front_slipping, self.rear_slipping, self._cs_direction)
         self.note_command(duty, valve)
         sliding = self.front_slipping or self.rear_slipping
-        self.p = self.supply_step(h, duty, valve, volume, grow if sliding else 0.0, 0.0)
+        self.p = chamber.step(self.p, h, duty, valve, volume, grow if sliding else 0.0, 0.0)
         self.settle()
         if (self.front_slipping or self.rear_slipping) != sliding:
             (self.p, self.xf, self.xr, self.force, self.front_anchor, self.rear_anchor,
              self.front_slipping, self.rear_slipping, self._cs_direction) = saved
             self.note_command(duty, valve)
-            self.p = self.supply_step(h, duty, valve, volume, 0.0 if sliding else grow, 0.0)
+            self.p = chamber.step(self.p, h, duty, valve, volume, 0.0 if sliding else grow, 0.0)
             self.settle()
         self.t += h
         self.vf, self.vr = (self.xf - saved[1]) / h, (self.xr - saved[2]) / h
@@ -59,9 +58,9 @@ class QuasiStaticTier(Tier):
     def settle(self) -> None:
         """Move the ends to force balance at the current pressure ``self.p``."""
         plant = self.plant
-        k = plant.bellows.stiffness
+        k = plant.actuator.stiffness
         e = self.xf - self.xr - plant.rest_length
-        e_free = plant.bellows.free_elongation(self.p)
+        e_free = plant.actuator.free_elongation(self.p)
         trial = k * (e_free - e)
         front, rear = self.anchors()
         sf, kf, sr, kr = self.limits(front, rear)
@@ -128,7 +127,7 @@ class KinematicTier(QuasiStaticTier):
 
     def cycle(self, peak_pa: float, increments: int = 1) -> tuple[float, float, float, float]:
         """Closed form: the rear holds while extending, the front while contracting."""
-        e = self.plant.bellows.free_elongation(peak_pa)
+        e = self.plant.actuator.free_elongation(peak_pa)
         self.xf += e
         self.xr += e
         return e, e, 0.0, 0.0
