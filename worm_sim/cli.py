@@ -175,7 +175,7 @@ def _params(args) -> tuple[dict, str]:
     groups = [robot.PARAMS, gait.PARAMS] + [effect_params(n) for n in REGISTRY]
     rows = [row for g in groups for row in g.describe()]
     text = "\n".join(f"{r['key']:38s} {str(r['default']):>12s} {r['unit']:12s} {r['doc']}" for r in rows)
-    ranges = [r.to_dict() for effect in REGISTRY for r in PARAMETER_RANGES[effect]]
+    ranges = [r.to_dict() for effect in REGISTRY for r in PARAMETER_RANGES.get(effect, ())]
     text += "\n\nvalidated ranges (a scene outside them runs with a warning):\n" + "\n".join(
         f"{r['effect']:11s} {r['key']:32s} {ValidRange(**r).span():22s} {r['basis']}" for r in ranges)
     text += ("\nstate: the chamber pressure up to 12 kPa (bellows) and within 20 kPa of the "

@@ -138,7 +138,7 @@ def parameter_warnings(plant) -> list[str]:
     sections = {"robot": scene.robot, "gait": scene.gait, **scene.effects}
     out = []
     for effect in scene.effects:
-        for rng in PARAMETER_RANGES[effect]:
+        for rng in PARAMETER_RANGES.get(effect, ()):
             if rng.only_if and scene.effects[effect][rng.only_if[0]] != rng.only_if[1]:
                 continue
             section, _, name = rng.key.partition(".")

@@ -1,7 +1,9 @@
 """Effects a scene can compose. Each lives in its own module, imported only when a scene lists it.
 
-``REGISTRY`` maps an effect name to ``module:Class``; the class has a ``PARAMS`` ParamGroup
-and is built as ``Class(params: dict, context: BuildContext)``.
+``REGISTRY`` maps an effect name to ``module:Class``; the module has a ``PARAMS`` ParamGroup,
+the class is built as ``Class(params: dict, context: BuildContext)`` and names in ``ROLE`` the
+role it fills for the tiers (:mod:`worm_sim.effects.roles`). A new effect is its module plus
+its line here (and, if its model has a validated range, an entry in ``validity``).
 """
 
 from __future__ import annotations
