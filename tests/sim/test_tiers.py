@@ -4,13 +4,15 @@ import pytest
 
 import worm_sim
 from worm_sim.bench import run_bench
+from worm_sim.plant import build_plant
 from worm_sim.runner import run
 
 
 def test_ladder_orders_the_losses():
     scene = worm_sim.load_scene("flat")
     d = {t: run(scene, t, 3)["cycles"][-1]["displacement_mm"] for t in ("L0", "L1", "L2")}
-    assert d["L0"] == pytest.approx(9.5504)
+    free_mm = build_plant(scene).actuator.free_elongation(scene.gait["target_pressure_pa"]) * 1e3
+    assert d["L0"] == pytest.approx(free_mm, rel=1e-12)    # ideal anchors: the free elongation
     assert d["L1"] < d["L0"] and d["L2"] < d["L0"]
     assert d["L2"] == pytest.approx(d["L1"], rel=0.02)      # dynamics add little at 3 kPa
 
