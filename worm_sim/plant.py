@@ -17,7 +17,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from .effects import REGISTRY, effect_class
-from .effects.roles import (ROLES, SHARED_ROLES, IdealGround, InstantSupply, Loads, PhaseAnchoring)
+from .effects.roles import (ROLES, SHARED_ROLES, FlowChamber, IdealGround, InstantSupply, Loads,
+                            PhaseAnchoring)
 from .params import SceneError
 from .reduced_model import ReducedModel, load_reduced_model
 
@@ -84,6 +85,9 @@ def build_plant(scene: Scene) -> Plant:
                              f"known: {', '.join(ROLES)})")
         if not isinstance(effect, ROLES[role]):
             raise SceneError(f"effects.{name}: does not implement the {role!r} role's protocol")
+        if role == "chamber" and effect.resolves_flows and not isinstance(effect, FlowChamber):
+            raise SceneError(f"effects.{name}: resolves its air flows but does not implement "
+                             "FlowChamber (flows, rate, time_constant, step_doubled)")
         if role in shared:
             shared[role].append(effect)
         elif role in roles:

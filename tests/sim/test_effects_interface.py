@@ -10,7 +10,8 @@ import pytest
 
 import worm_sim
 from worm_sim import effects
-from worm_sim.effects.roles import (ROLES, IdealGround, InstantSupply, PhaseAnchoring)
+from worm_sim.effects.roles import (ROLES, FlowChamber, IdealGround, InstantSupply,
+                                   PhaseAnchoring)
 from worm_sim.params import SceneError
 from worm_sim.plant import build_plant
 from worm_sim.runner import run
@@ -65,6 +66,26 @@ class HalfChamber:
 
     def __init__(self, params, context):
         pass
+
+
+class FlowlessChamber:
+    """Says it resolves its flows, but offers none of FlowChamber's methods."""
+    ROLE = "chamber"
+    resolves_flows = True
+    atmosphere_pa = 101325.0
+    pressure_limit_pa = 3000.0
+
+    def __init__(self, params, context):
+        pass
+
+    def volume(self, elongation):
+        return 60e-6, 0.0
+
+    def step(self, p, h, duty, valve, volume, dvolume_dp=0.0, volume_rate=0.0):
+        return p
+
+    def predict(self, p, h, duty, valve, volume, dvolume_de, elongation_rate):
+        return p, 0.0
 '''
 
 
@@ -74,7 +95,7 @@ def new_effects(tmp_path, monkeypatch):
     (tmp_path / "user_effects.py").write_text(textwrap.dedent(BALLAST_MODULE))
     monkeypatch.syspath_prepend(str(tmp_path))
     for name, cls in (("ballast", "Ballast"), ("claws", "Claws"), ("norole", "NoRole"),
-                      ("halfchamber", "HalfChamber")):
+                      ("halfchamber", "HalfChamber"), ("flowless", "FlowlessChamber")):
         monkeypatch.setitem(effects.REGISTRY, name, f"user_effects:{cls}")
 
 
@@ -86,6 +107,7 @@ def test_every_registered_effect_fills_its_role_through_the_protocol():
         assert isinstance(effect, ROLES[effect.ROLE]), name
     assert plant.actuator is plant.bellows
     assert plant.chamber is plant.pneumatics and plant.anchoring is plant.cellular
+    assert isinstance(plant.chamber, FlowChamber)      # the dynamic model resolves its flows
     assert plant.ground is plant.friction and plant.contact_model is plant.contact3d
 
 
@@ -143,6 +165,8 @@ def test_an_effect_that_fills_no_role_or_a_taken_one_is_refused(new_effects):
         build_plant(build_scene({"effects": {"bellows": {}, "cellular": {}, "claws": {}}}))
     with pytest.raises(SceneError, match=r"effects\.halfchamber: does not implement the 'chamber'"):
         build_plant(build_scene({"effects": {"bellows": {}, "halfchamber": {}}}))
+    with pytest.raises(SceneError, match=r"effects\.flowless: resolves its air flows but does not"):
+        build_plant(build_scene({"effects": {"bellows": {}, "flowless": {}}}))
 
 
 def test_the_stand_in_ground_is_the_ideal_friction_model():

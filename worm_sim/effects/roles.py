@@ -51,9 +51,9 @@ class Actuator(Protocol):
 class Chamber(Protocol):
     """Gauge pressure of the actuator's air under pump ``duty`` in [0, 1] and ``valve``.
 
-    ``resolves_flows`` is True for a chamber whose pressure is an ODE of its air flows (then
-    :meth:`flows`, :meth:`rate`, :meth:`time_constant` and :meth:`step_doubled` are defined
-    and the tiers couple its air spring to the motion), False for a prescribed supply.
+    ``resolves_flows`` is True for a chamber whose pressure is an ODE of its air flows (it is
+    then also a :class:`FlowChamber`, and the tiers couple its air spring to the motion), False
+    for a prescribed supply.
     """
 
     resolves_flows: bool
@@ -67,6 +67,19 @@ class Chamber(Protocol):
 
     def predict(self, p: float, h: float, duty: float, valve: int, volume: float,
                 dvolume_de: float, elongation_rate: float) -> AirSpring: ...
+
+
+@runtime_checkable
+class FlowChamber(Chamber, Protocol):
+    """A chamber whose pressure is an ODE of its air flows (L2's accuracy guard reads these)."""
+
+    def flows(self, p: float, duty: float, valve: int): ...            # AirFlows [m^3/s]
+    def rate(self, p: float, duty: float, valve: int, volume: float,
+             volume_rate: float) -> float: ...                          # dp/dt [Pa/s]
+    def time_constant(self, p: float, duty: float, valve: int, volume: float,
+                      p_floor: float) -> float: ...                     # [s]
+    def step_doubled(self, p: float, h: float, duty: float, valve: int, volume: float,
+                     volume_rate: float) -> tuple[float, float]: ...   # (one step, two halves) [Pa]
 
 
 @runtime_checkable
