@@ -19,13 +19,15 @@ def test_ladder_orders_the_losses():
 
 def test_l0_and_l1_quasi_static_path_equals_their_stepped_path():
     scene = worm_sim.load_scene("ideal")
+    bellows = build_plant(scene).actuator
     for tier in ("L0", "L1"):
         fast = run(scene, tier, 2)["cycles"][-1]
         stepped = run(scene, tier, 2, closed_loop=True)["cycles"][-1]
         # stepped: the gait stops at the first sample above 3 kPa, so the peak is a bit higher,
         # and the lagged vent leaves a few um of the stroke when CONTRACTED settles
-        free = 9.5504 * stepped["peak_pressure_kpa"] / 3.0
-        assert fast["displacement_mm"] == pytest.approx(9.5504)
+        free = bellows.free_elongation(stepped["peak_pressure_kpa"] * 1e3) * 1e3
+        assert fast["displacement_mm"] == pytest.approx(
+            bellows.free_elongation(scene.gait["target_pressure_pa"]) * 1e3, rel=1e-12)
         assert stepped["elongation_mm"] == pytest.approx(free, rel=1e-9)
         assert stepped["displacement_mm"] == pytest.approx(free, rel=2e-3)
 
