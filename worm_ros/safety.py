@@ -35,7 +35,8 @@ class Action(IntEnum):
 
 
 class Fault(IntEnum):
-    """worm_msgs/PumpStatus FAULT_* bits."""
+    """worm_msgs/PumpStatus FAULT_* bits (the board's own bits are
+    ``worm_ros.pump_link.codec.BoardFault``)."""
 
     OVERPRESSURE = 1
     WATCHDOG = 2

@@ -55,11 +55,11 @@ def test_parsers_read_what_the_headers_say():
 def test_fault_bits_and_their_names_agree():
     c_bits = c_enum('control.h', 'ctl_fault')
     assert {name.removeprefix('F_'): bit for name, bit in c_bits.items()} == {
-        f.name: int(f) for f in codec.Fault}
+        f.name: int(f) for f in codec.BoardFault}
     # "$E FAULT" names a bit by its position in app.c's table
     names = c_strings('app.c', 'fault_names')
-    assert len(names) == c_defines('control.h')['FAULT_BIT_COUNT'] == len(codec.Fault)
-    assert {1 << i: name for i, name in enumerate(names)} == {int(f): f.name for f in codec.Fault}
+    assert len(names) == c_defines('control.h')['FAULT_BIT_COUNT'] == len(codec.BoardFault)
+    assert {1 << i: name for i, name in enumerate(names)} == {int(f): f.name for f in codec.BoardFault}
 
 
 def test_states_valves_and_duty_agree():

@@ -18,7 +18,7 @@ import time
 
 from tests.serial.board import ROOT, WAIT_S
 from tests.serial.noise import NoisyProxy
-from worm_ros.pump_link import Fault, LinkConfig, State, codec
+from worm_ros.pump_link import BoardFault, LinkConfig, State, codec
 
 CLOSED, VENT = codec.VALVE_CLOSED, codec.VALVE_VENT
 #: s: the board's own watchdogs must have vented within this (4x its 500 ms link watchdog); a
@@ -115,7 +115,7 @@ def test_watchdog_vents_when_the_host_is_killed(board_kind, make_board):
     if board_kind == 'emu':
         # By its link watchdog: LINK latched, and not before the ARM timeout had run out
         # since the last command it executed (both on the board's clock).
-        assert board.status()['faults'] == Fault.LINK
+        assert board.status()['faults'] == BoardFault.LINK
         last_heard_ms = int(board.exec_lines()[-1].split(' ')[1])
         assert vented['t'] - last_heard_ms > LinkConfig(port='').arm_timeout_ms
 
@@ -134,7 +134,7 @@ def test_overpressure_vents_and_latches_until_cleared(board_kind, make_board, ma
     link.set_output(1.0, CLOSED)  # the host would inflate forever
     fault_at = log.first(lambda t: t.state == State.FAULT)
     t = log.lines[fault_at]
-    assert t.faults == Fault.OVERPRESSURE and t.duty == 0 and t.valve == VENT
+    assert t.faults == BoardFault.OVERPRESSURE and t.duty == 0 and t.valve == VENT
     assert safe(board.status())
     # It tripped at the limit: not above it (no pumping line above the limit) and not early
     # (the last pumping line within two telemetry steps of the rise below the limit).
@@ -144,7 +144,7 @@ def test_overpressure_vents_and_latches_until_cleared(board_kind, make_board, ma
     assert len(pumping) > 3 and max(pumping) <= limit_pa, pumping
     assert pumping[-1] >= limit_pa - 2 * max(steps), pumping
     wait_tlm(link, lambda t: t.pressure_pa < 1000)
-    assert link.board_state == (State.FAULT, Fault.OVERPRESSURE)  # not cleared by the link
+    assert link.board_state == (State.FAULT, BoardFault.OVERPRESSURE)  # not cleared by the link
     link.set_output(0.0, VENT)
     link.clear()
     wait_tlm(link, armed_with(link, 0, VENT))
@@ -229,10 +229,10 @@ def test_implausible_sensor_latches_until_cleared(board_kind, make_board, make_l
     board, link = running(make_board, make_link, 1000, board_kind)
     board.control('sensor 0')  # a broken wire
     t = wait_tlm(link, lambda t: t.state == State.FAULT)
-    assert t.faults == Fault.SENSOR and safe(board.status())
+    assert t.faults == BoardFault.SENSOR and safe(board.status())
     link.clear()
     assert link.wait_for(lambda: link.stats()['board_errors'] >= 1, 2.0)  # CLEAR refused
-    assert link.wait_for(lambda: link.board_state == (State.FAULT, Fault.SENSOR), 1.0)
+    assert link.wait_for(lambda: link.board_state == (State.FAULT, BoardFault.SENSOR), 1.0)
     board.control('sensor auto')
 
     def clear_once() -> bool:  # refused until the board has read a plausible value again
@@ -247,7 +247,7 @@ def test_estop_is_forwarded_and_latched(board_kind, make_board, make_link):
     board, link = running(make_board, make_link, 1000, board_kind)
     link.estop()
     t = wait_tlm(link, lambda t: t.state == State.FAULT)
-    assert t.faults == Fault.ESTOP and safe(board.status())
+    assert t.faults == BoardFault.ESTOP and safe(board.status())
     link.clear()
     wait_tlm(link, armed_with(link, 1000, CLOSED))
 
@@ -261,7 +261,7 @@ def test_pump_on_time_limit(make_board, make_link):
     link.set_output(0.3, CLOSED)
     fault_at = log.first(lambda t: t.state == State.FAULT)
     lines, t = log.lines, log.lines[fault_at]
-    assert t.faults == Fault.ONTIME
+    assert t.faults == BoardFault.ONTIME
     assert safe(board.status())
     # On the board's clock: the pump went on after the last line showing it off, and ran at
     # most the limit (+1 ms tick) from the first line showing it on to the last.

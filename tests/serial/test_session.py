@@ -8,9 +8,9 @@ from __future__ import annotations
 import pytest
 
 from worm_ros.pump_link import codec
-from worm_ros.pump_link.codec import Fault, State, Verb
+from worm_ros.pump_link.codec import BoardFault, State, Verb
 from worm_ros.pump_link.link import RateLimitedLog
-from worm_ros.pump_link.session import (BoardFault, BoardReset, Level, LinkSession, LogRecord,
+from worm_ros.pump_link.session import (FaultLatched, BoardReset, Level, LinkSession, LogRecord,
                                         Phase, Replied, SessionConfig, UPTIME_WRAP_WINDOW_MS,
                                         uptime_went_back)
 
@@ -56,7 +56,7 @@ class Rig:
             body = 'OK 1 wormpump 1.0.0 POR'
         return self.step(dt, f'{seq} {body}')
 
-    def telemetry(self, dt: float = 0.001, state: State = State.DISARMED, faults: Fault = Fault(0),
+    def telemetry(self, dt: float = 0.001, state: State = State.DISARMED, faults: BoardFault = BoardFault(0),
                   duty: int = 0, valve: int = codec.VALVE_VENT, pressure_pa: int = 0,
                   uptime_ms: int | None = None) -> list[tuple[int, Verb, tuple]]:
         self.uptime_ms = self.uptime_ms + 20 if uptime_ms is None else uptime_ms
@@ -199,14 +199,14 @@ def test_a_link_only_fault_is_cleared_and_the_board_rearmed():
     rig.step()
     rig.reply()
     assert rig.step(0.001, 'E FAULT 01 LINK') == [(rig.last_answered + 1, Verb.CLEAR, ())]
-    assert BoardFault(Fault.LINK, 'LINK') in rig.events
+    assert FaultLatched(BoardFault.LINK, 'LINK') in rig.events
     assert rig.reply() == [(rig.last_answered + 1, Verb.ARM, (500,))]
     assert rig.reply() == [(rig.last_answered + 1, Verb.SET, (600, codec.VALVE_CLOSED))]
     assert rig.session.counts['link_faults_cleared'] == 1
 
 
-@pytest.mark.parametrize('faults', [Fault.OVERPRESSURE, Fault.SENSOR, Fault.ONTIME,
-                                    Fault.LINK | Fault.OVERPRESSURE])
+@pytest.mark.parametrize('faults', [BoardFault.OVERPRESSURE, BoardFault.SENSOR, BoardFault.ONTIME,
+                                    BoardFault.LINK | BoardFault.OVERPRESSURE])
 def test_other_faults_wait_for_the_owners_clear(faults):
     rig = Rig()
     rig.ready()
@@ -222,23 +222,23 @@ def test_other_faults_wait_for_the_owners_clear(faults):
 def test_two_faults_latched_in_one_tick_are_two_events_and_wait_for_clear():
     rig = Rig()
     rig.ready()
-    both = Fault.OVERPRESSURE | Fault.SENSOR
+    both = BoardFault.OVERPRESSURE | BoardFault.SENSOR
     assert rig.step(0.001, f'E FAULT {int(both):02X} OVERPRESSURE',
                     f'E FAULT {int(both):02X} SENSOR') == []
-    assert [e for e in rig.events if isinstance(e, BoardFault)] == [
-        BoardFault(both, 'OVERPRESSURE'), BoardFault(both, 'SENSOR')]
+    assert [e for e in rig.events if isinstance(e, FaultLatched)] == [
+        FaultLatched(both, 'OVERPRESSURE'), FaultLatched(both, 'SENSOR')]
     assert (rig.session.board.state, rig.session.board.faults) == (State.FAULT, both)
 
 
 def test_a_refused_clear_is_not_repeated():
     rig = Rig()
     rig.ready()
-    rig.telemetry(state=State.FAULT, faults=Fault.SENSOR)
+    rig.telemetry(state=State.FAULT, faults=BoardFault.SENSOR)
     rig.session.request_clear()
     rig.step()
     assert rig.reply(body='ERR STATE') == []
-    assert rig.telemetry(dt=1.0, state=State.FAULT, faults=Fault.SENSOR) == []
-    assert (rig.session.board.state, rig.session.board.faults) == (State.FAULT, Fault.SENSOR)
+    assert rig.telemetry(dt=1.0, state=State.FAULT, faults=BoardFault.SENSOR) == []
+    assert (rig.session.board.state, rig.session.board.faults) == (State.FAULT, BoardFault.SENSOR)
 
 
 def test_an_estop_asked_while_the_port_is_down_is_sent_once_it_is_back():
@@ -252,7 +252,7 @@ def test_an_estop_asked_while_the_port_is_down_is_sent_once_it_is_back():
     assert rig.reply()[0][1] is Verb.RATE
     assert rig.reply() == [(FIRST_SEQ + 3, Verb.ESTOP, ())]  # before anything else
     assert rig.reply() == []
-    assert rig.telemetry(state=State.FAULT, faults=Fault.ESTOP) == []  # and not cleared
+    assert rig.telemetry(state=State.FAULT, faults=BoardFault.ESTOP) == []  # and not cleared
 
 
 def test_the_heartbeat_pings_once_per_period_while_nothing_changes():

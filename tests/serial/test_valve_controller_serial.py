@@ -266,13 +266,13 @@ def test_estop_is_forwarded_to_the_board_until_reset(ros, make_board):
 
 def test_board_faults_map_to_pump_status_bits():
     from worm_ros.backends.serial_backend import status_faults
-    from worm_ros.pump_link import Fault
-    assert status_faults(Fault(0)) == 0
-    assert status_faults(Fault.OVERPRESSURE) == PumpStatus.FAULT_BOARD | PumpStatus.FAULT_OVERPRESSURE
-    assert status_faults(Fault.SENSOR | Fault.ONTIME) == (
+    from worm_ros.pump_link import BoardFault
+    assert status_faults(BoardFault(0)) == 0
+    assert status_faults(BoardFault.OVERPRESSURE) == PumpStatus.FAULT_BOARD | PumpStatus.FAULT_OVERPRESSURE
+    assert status_faults(BoardFault.SENSOR | BoardFault.ONTIME) == (
         PumpStatus.FAULT_BOARD | PumpStatus.FAULT_SENSOR | PumpStatus.FAULT_PUMP_ON_TIME)
-    assert status_faults(Fault.ESTOP) & PumpStatus.FAULT_ESTOP
-    assert status_faults(Fault.LINK) & PumpStatus.FAULT_LINK
+    assert status_faults(BoardFault.ESTOP) & PumpStatus.FAULT_ESTOP
+    assert status_faults(BoardFault.LINK) & PumpStatus.FAULT_LINK
 
 
 @pytest.mark.parametrize('name, value, message', [

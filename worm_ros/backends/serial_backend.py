@@ -21,22 +21,22 @@ from worm_msgs.msg import ActuatorCommand, PumpStatus
 from worm_ros.backends.base import (BackendDiagnostics, BackendReading, PumpBackend,
                                     ResetOutcome)
 from worm_ros.params import ParameterError, declare_float, declare_int, declare_string
-from worm_ros.pump_link import Fault, LinkConfig, PumpLink, State
+from worm_ros.pump_link import BoardFault, LinkConfig, PumpLink, State
 from worm_ros.pump_link.link import fault_names
 
 #: s: the most the link's I/O thread waits for the GIL after each system call.
 GIL_SWITCH_INTERVAL_S = 0.0005
 
 BOARD_FAULT_BITS = {
-    Fault.LINK: PumpStatus.FAULT_LINK,
-    Fault.OVERPRESSURE: PumpStatus.FAULT_OVERPRESSURE,
-    Fault.ONTIME: PumpStatus.FAULT_PUMP_ON_TIME,
-    Fault.SENSOR: PumpStatus.FAULT_SENSOR,
-    Fault.ESTOP: PumpStatus.FAULT_ESTOP,
+    BoardFault.LINK: PumpStatus.FAULT_LINK,
+    BoardFault.OVERPRESSURE: PumpStatus.FAULT_OVERPRESSURE,
+    BoardFault.ONTIME: PumpStatus.FAULT_PUMP_ON_TIME,
+    BoardFault.SENSOR: PumpStatus.FAULT_SENSOR,
+    BoardFault.ESTOP: PumpStatus.FAULT_ESTOP,
 }
 
 
-def status_faults(faults: Fault) -> int:
+def status_faults(faults: BoardFault) -> int:
     """worm_msgs/PumpStatus FAULT_* bits for the board's latched faults."""
     bits = PumpStatus.FAULT_BOARD if faults else 0
     for board_bit, status_bit in BOARD_FAULT_BITS.items():
@@ -170,9 +170,9 @@ class SerialBackend(PumpBackend):
                          'fault while its condition lasts, e.g. pressure at or above 90 % of '
                          'its limit, or an implausible sensor)',) if left else ())
 
-    def _board_faults(self) -> Fault:
+    def _board_faults(self) -> BoardFault:
         tlm, _ = self._link.latest()
-        return tlm.faults if tlm is not None else Fault(0)
+        return tlm.faults if tlm is not None else BoardFault(0)
 
     def safe_stop(self) -> None:
         self._link.set_output(0.0, ActuatorCommand.VALVE_VENT)

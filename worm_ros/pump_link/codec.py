@@ -34,7 +34,11 @@ class State(enum.IntEnum):
     FAULT = 2
 
 
-class Fault(enum.IntFlag):
+class BoardFault(enum.IntFlag):
+    """The board's latched fault bits on the wire (docs/protocol.md, firmware/src/control.h).
+    Not the worm_msgs/PumpStatus FAULT_* bits (``worm_ros.safety.Fault``), which the serial
+    backend maps them to."""
+
     LINK = 0x01
     OVERPRESSURE = 0x02
     ONTIME = 0x04
@@ -159,7 +163,7 @@ class Telemetry:
     duty: int  # permille
     valve: int
     state: State
-    faults: Fault
+    faults: BoardFault
     last_seq: int
 
 
@@ -187,7 +191,7 @@ class Boot:
 
 @dataclass(frozen=True)
 class FaultEvent:
-    faults: Fault
+    faults: BoardFault
     name: str
 
 
@@ -208,14 +212,14 @@ def decode_body(body: str) -> Message:
             if len(fields) < 7:  # later versions may append fields
                 raise ProtocolError('SYNTAX', 'short telemetry')
             up, p, duty, valve, state = (_int(f) for f in fields[:5])
-            return Telemetry(up, p, duty, valve, State(state), Fault(int(fields[5], 16)),
+            return Telemetry(up, p, duty, valve, State(state), BoardFault(int(fields[5], 16)),
                              _int(fields[6]))
         if kind == 'E':
             name, *args = fields or ['']
             if name == 'BOOT' and len(args) >= 4:
                 return Boot(_int(args[0]), args[1], args[2], args[3])
             if name == 'FAULT' and len(args) >= 2:
-                return FaultEvent(Fault(int(args[0], 16)), args[1])
+                return FaultEvent(BoardFault(int(args[0], 16)), args[1])
             return Event(name, tuple(args))
         seq = None if kind == '?' else _int(kind)
         if fields[:1] == ['OK']:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import serial
 
 from worm_ros.pump_link import codec
-from worm_ros.pump_link.codec import Fault, State
+from worm_ros.pump_link.codec import BoardFault, State
 from worm_ros.pump_link.session import (Level, LinkSession, LogRecord, Phase, SessionConfig,
                                         fault_names)
 
@@ -151,7 +151,7 @@ class PumpLink:
         return self._session.phase is Phase.READY
 
     @property
-    def board_state(self) -> tuple[State, Fault] | None:
+    def board_state(self) -> tuple[State, BoardFault] | None:
         with self._lock:
             s = self._session
             return (s.board.state, s.board.faults) if s.board_known else None

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 from worm_ros.bits import flag_names
 from worm_ros.pump_link import codec
-from worm_ros.pump_link.codec import Fault, FrameEvent, State, Verb
+from worm_ros.pump_link.codec import BoardFault, FrameEvent, State, Verb
 
 
 class Phase(enum.Enum):
@@ -99,12 +99,12 @@ class BoardReset:
 
 
 @dataclass(frozen=True)
-class BoardFault:
-    faults: Fault
+class FaultLatched:
+    faults: BoardFault
     name: str
 
 
-Event = codec.Telemetry | Replied | BoardReset | BoardFault | LogRecord
+Event = codec.Telemetry | Replied | BoardReset | FaultLatched | LogRecord
 
 
 @dataclass
@@ -127,7 +127,7 @@ class _Inflight:
 class BoardModel:
     """What the host knows of the board, from replies and current telemetry."""
     state: State = State.DISARMED
-    faults: Fault = Fault(0)
+    faults: BoardFault = BoardFault(0)
     duty: int = 0
     valve: int = codec.VALVE_VENT
 
@@ -166,9 +166,9 @@ def uptime_went_back(previous_ms: int, now_ms: int) -> bool:
     return forward_ms > UPTIME_WRAP_WINDOW_MS
 
 
-def fault_names(faults: Fault) -> str:
-    """``OVERPRESSURE|ESTOP``; a bit no ``Fault`` names is given by its value (``0x40``)."""
-    return flag_names(faults, Fault)
+def fault_names(faults: BoardFault) -> str:
+    """``OVERPRESSURE|ESTOP``; a bit no ``BoardFault`` names is given by its value (``0x40``)."""
+    return flag_names(faults, BoardFault)
 
 
 class LinkSession:
@@ -301,9 +301,9 @@ class LinkSession:
             self._board_reset(f'board booted ({msg.reset_cause})', out)
         elif isinstance(msg, codec.FaultEvent):
             self.board.state, self.board.faults = State.FAULT, msg.faults
-            out.events.append(BoardFault(msg.faults, msg.name))
+            out.events.append(FaultLatched(msg.faults, msg.name))
             silent = ''
-            if msg.faults & Fault.LINK and self.last_tx_s is not None:
+            if msg.faults & BoardFault.LINK and self.last_tx_s is not None:
                 silent = (f'; this host last wrote {now - self.last_tx_s:.3f} s ago, '
                           f'its longest silence so far {self.tx_gap_max_s:.3f} s')
             self._log(out, 'fault-' + msg.name, Level.WARNING, f'pump link: board latched fault '
@@ -378,11 +378,11 @@ class LinkSession:
                 board.state = State.DISARMED
             board.duty, board.valve = 0, codec.VALVE_VENT
         elif cmd.verb is Verb.ESTOP:
-            board.state, board.faults = State.FAULT, board.faults | Fault.ESTOP
+            board.state, board.faults = State.FAULT, board.faults | BoardFault.ESTOP
             board.duty, board.valve = 0, codec.VALVE_VENT
             self.estop_pending = False
         elif cmd.verb is Verb.CLEAR:
-            board.state, board.faults = State.DISARMED, Fault(0)
+            board.state, board.faults = State.DISARMED, BoardFault(0)
             board.duty, board.valve = 0, codec.VALVE_VENT
             self.clear_pending = False
             self.board_known = True
@@ -477,7 +477,7 @@ class LinkSession:
             return (Verb.PING, ()) if heartbeat_due else None
         board = self.board
         if board.state is State.FAULT:
-            if board.faults == Fault.LINK:
+            if board.faults == BoardFault.LINK:
                 # The board vented because it heard nothing; we are back, so resume.
                 self.counts['link_faults_cleared'] += 1
                 self._log(out, 'linkfault', Level.WARNING, 'pump link: board had tripped its '
