@@ -30,7 +30,8 @@ from worm_msgs.action import Crawl
 from worm_msgs.msg import CycleReport, GaitStatus, PumpStatus, ValveCommand, WormState
 
 from worm_sim.gait import PARAMS as GAIT_PARAMS
-from worm_sim.gait import GaitConfig, GaitSequencer, Phase, ValveAction
+from worm_sim.gait import GaitConfig, GaitSequencer, Phase
+from worm_sim.vocabulary import Action
 from worm_ros import topics
 from worm_ros.params import ParameterError, declare_float
 from worm_ros.qos import CONTROL_QOS, REPORT_QOS, STATE_QOS
@@ -110,7 +111,7 @@ class GaitManagerNode(Node):
         self._status_s: float | None = None
         self._clock_ns: int | None = None
         self._clock_moved_s = time.monotonic()
-        self._action = ValveAction.DEFLATE
+        self._action = Action.DEFLATE
 
         self._valve_pub = self.create_publisher(ValveCommand, topics.VALVE_COMMAND, STATE_QOS)
         self._gait_pub = self.create_publisher(GaitStatus, topics.GAIT, STATE_QOS)
@@ -273,7 +274,7 @@ class GaitManagerNode(Node):
         return f'pump fault {fault_names(status.fault)}{text}'
 
     def _finish(self, run: _Run, outcome: str, message: str) -> None:
-        self._command(ValveAction.DEFLATE)
+        self._command(Action.DEFLATE)
         run.result.success = outcome == 'succeed'
         run.result.message = message
         getattr(run.goal_handle, outcome)()
@@ -284,7 +285,7 @@ class GaitManagerNode(Node):
         run.done.set_result(True)
 
     # Outputs ---------------------------------------------------------------------------------
-    def _command(self, action: ValveAction) -> None:
+    def _command(self, action: Action) -> None:
         changed = action != self._action
         self._action = action
         if changed:
@@ -301,7 +302,7 @@ class GaitManagerNode(Node):
                 self._send(self._action)
         self._publish_gait(self._run)
 
-    def _send(self, action: ValveAction) -> None:
+    def _send(self, action: Action) -> None:
         msg = ValveCommand(action=int(action))
         msg.header.stamp = self.get_clock().now().to_msg()
         self._valve_pub.publish(msg)
@@ -329,7 +330,7 @@ class GaitManagerNode(Node):
         """Deflate, and end a running goal so that its client gets a result."""
         if self._run is not None:
             self._finish(self._run, 'abort', 'the gait manager is shutting down')
-        self._send(ValveAction.DEFLATE)
+        self._send(Action.DEFLATE)
         self._action_server.destroy()
         super().destroy_node()
 

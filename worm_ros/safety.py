@@ -20,19 +20,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum
 
+from worm_sim.vocabulary import REARM_FRACTION, Action, Valve, actuation
 from worm_ros.bits import flag_names
-
-# Mirrors of the worm_msgs constants, so this module stays free of ROS imports.
-VALVE_CLOSED, VALVE_VENT = 0, 1
-
-
-class Action(IntEnum):
-    """worm_msgs/ValveCommand actions."""
-
-    HOLD = 0
-    INFLATE = 1
-    DEFLATE = 2
-
 
 class Fault(IntEnum):
     """worm_msgs/PumpStatus FAULT_* bits (the board's own bits are
@@ -85,7 +74,7 @@ class SafetyLimits:
     command_timeout_s: float
     inflate_duty: float
     vent_on_overpressure: bool = True
-    rearm_fraction: float = 0.9
+    rearm_fraction: float = REARM_FRACTION
 
     def __post_init__(self) -> None:
         if not self.max_pressure_pa > 0.0:
@@ -182,7 +171,7 @@ class SafetySupervisor:
                               f'valve commands refused: {", ".join(self._intruders)} is not '
                               'the commander', backend_fault_text)
         if self._requested is None:
-            return Decision(0.0, VALVE_VENT, Action.DEFLATE, backend_fault, backend_fault_text)
+            return Decision(0.0, Valve.VENT, Action.DEFLATE, backend_fault, backend_fault_text)
 
         action = self._requested
         fault, texts = backend_fault, [backend_fault_text] if backend_fault_text else []
@@ -198,11 +187,10 @@ class SafetySupervisor:
                 action = Action.DEFLATE
             elif action == Action.INFLATE:
                 action = Action.HOLD
-        duty = limits.inflate_duty if action == Action.INFLATE else 0.0
-        valve = VALVE_VENT if action == Action.DEFLATE else VALVE_CLOSED
+        duty, valve = actuation(action, limits.inflate_duty)
         return Decision(duty, valve, action, fault, '; '.join(texts))
 
     @staticmethod
     def _vent(fault: int, text: str, backend_text: str) -> Decision:
         joined = '; '.join(t for t in (text, backend_text) if t)
-        return Decision(0.0, VALVE_VENT, Action.DEFLATE, int(fault), joined)
+        return Decision(0.0, Valve.VENT, Action.DEFLATE, int(fault), joined)

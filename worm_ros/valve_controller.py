@@ -43,6 +43,7 @@ from rclpy.timer import Timer
 from std_srvs.srv import Trigger
 from worm_msgs.msg import ActuatorCommand, PumpStatus, ValveCommand
 
+from worm_sim.vocabulary import Action, Valve
 from worm_ros import topics
 from worm_ros.backends import BACKEND_NAMES, backend_class
 from worm_ros.backends.base import PumpBackend
@@ -50,8 +51,7 @@ from worm_ros.params import (ParameterError, declare_bool, declare_choice, decla
                              declare_string)
 from worm_ros.qos import STATE_QOS
 from worm_ros.runtime import TransitionFailed, run_node
-from worm_ros.safety import (DEFAULT_MAX_PRESSURE_PA, VALVE_VENT, Action, SafetyLimits,
-                             SafetySupervisor)
+from worm_ros.safety import DEFAULT_MAX_PRESSURE_PA, SafetyLimits, SafetySupervisor
 
 VALID_ACTIONS = {int(a) for a in Action}
 #: s (steady) between looks at who writes the valve command topic.
@@ -287,7 +287,7 @@ class ValveControllerNode(LifecycleNode):
         with self._lock:
             self._active = False
             self._backend.safe_stop()
-            command = ActuatorCommand(pump_duty=0.0, valve=VALVE_VENT)
+            command = ActuatorCommand(pump_duty=0.0, valve=Valve.VENT)
             command.header.stamp = self.get_clock().now().to_msg()
             self._actuator_pub.publish(command)
         if not self._actuator_pub.wait_for_all_acked(Duration(seconds=EXIT_ACK_TIMEOUT_S)):

@@ -13,6 +13,7 @@ import enum
 from dataclasses import dataclass, fields
 
 from .params import Param, ParamGroup
+from .vocabulary import Action
 
 
 class Phase(enum.IntEnum):
@@ -21,12 +22,6 @@ class Phase(enum.IntEnum):
     ELONGATED = 2
     DEFLATING = 3
     CONTRACTED = 4
-
-
-class ValveAction(enum.IntEnum):
-    HOLD = 0
-    INFLATE = 1
-    DEFLATE = 2
 
 
 PARAMS = ParamGroup("gait", (
@@ -46,19 +41,24 @@ PARAMS = ParamGroup("gait", (
 ), doc="four-phase sequencer")
 
 
+def _default(name: str) -> float:
+    return PARAMS.by_name[name].default
+
+
 @dataclass(frozen=True)
 class GaitConfig:
-    """Sequencer settings; each is checked against :data:`PARAMS` (SceneError names the key)."""
+    """Sequencer settings; the defaults and checks are :data:`PARAMS`' (SceneError names the
+    key)."""
 
-    target_pressure_pa: float = 3000.0
-    vent_pressure_pa: float = 50.0
-    settle_rate_m_s: float = 2e-3
-    settle_time_s: float = 0.1
-    inflate_duty: float = 1.0
-    inflate_timeout_s: float = 10.0
-    elongated_timeout_s: float = 5.0
-    deflate_timeout_s: float = 10.0
-    contracted_timeout_s: float = 5.0
+    target_pressure_pa: float = _default("target_pressure_pa")
+    vent_pressure_pa: float = _default("vent_pressure_pa")
+    settle_rate_m_s: float = _default("settle_rate_m_s")
+    settle_time_s: float = _default("settle_time_s")
+    inflate_duty: float = _default("inflate_duty")
+    inflate_timeout_s: float = _default("inflate_timeout_s")
+    elongated_timeout_s: float = _default("elongated_timeout_s")
+    deflate_timeout_s: float = _default("deflate_timeout_s")
+    contracted_timeout_s: float = _default("contracted_timeout_s")
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -88,7 +88,7 @@ class CycleRecord:
 @dataclass(frozen=True)
 class GaitStep:
     phase: Phase
-    action: ValveAction
+    action: Action
     cycle: int                 # completed cycles
     distance_m: float          # front displacement since start()
     done: bool
@@ -96,9 +96,9 @@ class GaitStep:
     cycle_record: CycleRecord | None = None
 
 
-_ACTION = {Phase.IDLE: ValveAction.DEFLATE, Phase.INFLATING: ValveAction.INFLATE,
-           Phase.ELONGATED: ValveAction.HOLD, Phase.DEFLATING: ValveAction.DEFLATE,
-           Phase.CONTRACTED: ValveAction.DEFLATE}
+_ACTION = {Phase.IDLE: Action.DEFLATE, Phase.INFLATING: Action.INFLATE,
+           Phase.ELONGATED: Action.HOLD, Phase.DEFLATING: Action.DEFLATE,
+           Phase.CONTRACTED: Action.DEFLATE}
 
 
 class GaitSequencer:

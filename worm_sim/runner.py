@@ -17,12 +17,11 @@ import numbers
 import time
 from typing import NamedTuple
 
-from .gait import GaitConfig, GaitSequencer, ValveAction
+from .gait import GaitConfig, GaitSequencer
 from .scene import Scene
 from .twin import Twin
+from .vocabulary import actuation
 
-#: (pump duty factor, valve) for each valve action; INFLATE uses the gait's inflate_duty
-COMMANDS = {ValveAction.INFLATE: (1.0, 0), ValveAction.HOLD: (0.0, 0), ValveAction.DEFLATE: (0.0, 1)}
 
 
 class CycleReport(NamedTuple):
@@ -107,8 +106,7 @@ def _closed_loop(twin: Twin, cycles: int, dt: float) -> tuple[list[CycleReport],
     step = seq.start(s.time_s, s.front_position_m, s.rear_position_m)
     reports: list[CycleReport] = []
     while not step.done:
-        duty, valve = COMMANDS[step.action]
-        s = twin.step(dt, duty * cfg.inflate_duty, valve)
+        s = twin.step(dt, *actuation(step.action, cfg.inflate_duty))
         if not s.stable:
             return reports, ""
         step = seq.update(s.time_s, s.pressure_pa, s.elongation_m, s.front_position_m,

@@ -6,7 +6,7 @@ import math
 import numbers
 from dataclasses import dataclass
 
-from .effects.pneumatics import VALVE_CLOSED, VALVE_VENT
+from .vocabulary import Valve
 from .scene import Scene, build_plant, load_scene
 from .tiers import tier_class
 from .validity import Monitor
@@ -71,8 +71,8 @@ class Twin:
             raise ValueError(f"dt_s: must be a finite number of seconds >= 0, got {dt_s!r}")
         if not (isinstance(pump_duty, numbers.Real) and 0.0 <= pump_duty <= 1.0):
             raise ValueError(f"pump_duty: must be in [0, 1], got {pump_duty!r}")
-        if valve not in (VALVE_CLOSED, VALVE_VENT):
-            raise ValueError(f"valve: must be {VALVE_CLOSED} (closed) or {VALVE_VENT} (vent), got {valve!r}")
+        if valve not in (Valve.CLOSED, Valve.VENT):
+            raise ValueError(f"valve: must be {int(Valve.CLOSED)} (closed) or {int(Valve.VENT)} (vent), got {valve!r}")
         tier = self.tier
         if dt_s == 0 or not tier.stable:
             return self.state

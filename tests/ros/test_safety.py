@@ -1,8 +1,8 @@
 """The valve controller's safety policy, rule by rule (no ROS needed)."""
 import pytest
 
-from worm_ros.safety import (VALVE_CLOSED, VALVE_VENT, Action, Fault, SafetyLimits,
-                             SafetySupervisor)
+from worm_sim.vocabulary import Action, Valve
+from worm_ros.safety import Fault, SafetyLimits, SafetySupervisor
 
 LIMITS = SafetyLimits(max_pressure_pa=10000.0, command_timeout_s=1.0, inflate_duty=0.8)
 
@@ -13,12 +13,12 @@ def supervisor(**changes) -> SafetySupervisor:
 
 def test_vents_without_fault_before_the_first_command():
     d = supervisor().decide(0.0, 0.0, link_ok=True)
-    assert (d.pump_duty, d.valve, d.action, d.fault) == (0.0, VALVE_VENT, Action.DEFLATE, 0)
+    assert (d.pump_duty, d.valve, d.action, d.fault) == (0.0, Valve.VENT, Action.DEFLATE, 0)
 
 
 @pytest.mark.parametrize('action, duty, valve', [
-    (Action.INFLATE, 0.8, VALVE_CLOSED), (Action.HOLD, 0.0, VALVE_CLOSED),
-    (Action.DEFLATE, 0.0, VALVE_VENT)])
+    (Action.INFLATE, 0.8, Valve.CLOSED), (Action.HOLD, 0.0, Valve.CLOSED),
+    (Action.DEFLATE, 0.0, Valve.VENT)])
 def test_actions_map_to_pump_and_valve(action, duty, valve):
     s = supervisor()
     s.command(action, 0.0)
@@ -32,7 +32,7 @@ def test_watchdog_vents_a_stale_inflate_or_hold(action):
     s.command(action, 0.0)
     assert s.decide(0.99, 0.0, link_ok=True).fault == 0
     d = s.decide(1.01, 0.0, link_ok=True)
-    assert d.fault & Fault.WATCHDOG and d.valve == VALVE_VENT and d.pump_duty == 0.0
+    assert d.fault & Fault.WATCHDOG and d.valve == Valve.VENT and d.pump_duty == 0.0
     s.command(action, 1.02)
     assert s.decide(1.03, 0.0, link_ok=True).fault == 0
 
@@ -43,7 +43,7 @@ def test_watchdog_leaves_deflate_alone():
     assert s.decide(100.0, 0.0, link_ok=True).fault == 0
 
 
-@pytest.mark.parametrize('vent, expected_valve', [(True, VALVE_VENT), (False, VALVE_CLOSED)])
+@pytest.mark.parametrize('vent, expected_valve', [(True, Valve.VENT), (False, Valve.CLOSED)])
 def test_overpressure_stops_the_pump_until_pressure_falls_below_rearm(vent, expected_valve):
     s = supervisor(vent_on_overpressure=vent)
     s.command(Action.INFLATE, 0.0)
@@ -61,7 +61,7 @@ def test_estop_latches_until_reset_and_reset_needs_a_new_command():
     s.estop()
     s.command(Action.INFLATE, 0.1)
     d = s.decide(0.2, 0.0, link_ok=True)
-    assert d.fault & Fault.ESTOP and d.pump_duty == 0.0 and d.valve == VALVE_VENT
+    assert d.fault & Fault.ESTOP and d.pump_duty == 0.0 and d.valve == Valve.VENT
     s.reset()
     d = s.decide(0.3, 0.0, link_ok=True)
     assert d.fault == 0 and d.action == Action.DEFLATE
@@ -74,7 +74,7 @@ def test_lost_link_and_backend_faults_vent():
     s.command(Action.INFLATE, 0.0)
     assert s.decide(0.1, 0.0, link_ok=False).fault & Fault.LINK
     d = s.decide(0.1, 0.0, link_ok=True, backend_fault=Fault.SENSOR, backend_fault_text='x')
-    assert d.valve == VALVE_VENT and d.fault_text == 'x'
+    assert d.valve == Valve.VENT and d.fault_text == 'x'
 
 
 @pytest.mark.parametrize('key, value', [('max_pressure_pa', 0.0), ('command_timeout_s', -1.0),
@@ -91,11 +91,11 @@ def test_a_foreign_writer_vents_and_its_commands_never_count():
     s.writers(('/intruder',), commander_lost=False, now_ns=100)
     s.command(Action.INFLATE, 0.1, sent_ns=150)          # cannot be told from the commander's
     d = s.decide(0.2, 1000.0, link_ok=True)
-    assert (d.pump_duty, d.valve) == (0.0, VALVE_VENT) and d.fault & Fault.COMMANDER
+    assert (d.pump_duty, d.valve) == (0.0, Valve.VENT) and d.fault & Fault.COMMANDER
     assert '/intruder' in d.fault_text
     s.writers((), commander_lost=False, now_ns=300)      # gone: nothing restarts by itself
     d = s.decide(0.3, 1000.0, link_ok=True)
-    assert (d.pump_duty, d.valve, d.fault) == (0.0, VALVE_VENT, 0)
+    assert (d.pump_duty, d.valve, d.fault) == (0.0, Valve.VENT, 0)
     s.command(Action.INFLATE, 0.4, sent_ns=250)          # sent before it was seen gone: still queued
     assert s.decide(0.4, 1000.0, link_ok=True).pump_duty == 0.0
     s.command(Action.INFLATE, 0.5, sent_ns=350)          # the commander's next command counts
@@ -107,7 +107,7 @@ def test_a_lost_commander_drops_its_command():
     s.command(Action.INFLATE, 0.0)
     s.writers((), commander_lost=True, now_ns=0)
     d = s.decide(0.1, 1000.0, link_ok=True)
-    assert (d.pump_duty, d.valve, d.fault) == (0.0, VALVE_VENT, 0)
+    assert (d.pump_duty, d.valve, d.fault) == (0.0, Valve.VENT, 0)
 
 
 def test_reset_reports_what_it_cleared():

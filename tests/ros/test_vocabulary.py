@@ -1,8 +1,8 @@
 """The ROS-free mirrors of the worm_msgs constants agree with the messages: a value changed on
 one side only fails here."""
-import pytest
 from worm_msgs.msg import ActuatorCommand, PumpStatus, ValveCommand
 
+from worm_sim.vocabulary import Action, Valve
 from worm_ros import safety
 
 
@@ -13,10 +13,11 @@ def test_fault_bits_are_the_pump_status_constants():
 
 
 def test_actions_are_the_valve_command_constants():
-    assert {a.name: int(a) for a in safety.Action} == {
+    assert {a.name: int(a) for a in Action} == {
         name: getattr(ValveCommand, name) for name in ('HOLD', 'INFLATE', 'DEFLATE')}
 
 
-@pytest.mark.parametrize('name', ['VALVE_CLOSED', 'VALVE_VENT'])
-def test_valve_states_are_the_actuator_command_constants(name):
-    assert getattr(safety, name) == getattr(ActuatorCommand, name)
+def test_valve_states_are_the_actuator_command_constants():
+    assert {f'VALVE_{v.name}': int(v) for v in Valve} == {
+        name: getattr(ActuatorCommand, name) for name in dir(ActuatorCommand)
+        if name.startswith('VALVE_')}

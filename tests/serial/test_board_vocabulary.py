@@ -9,6 +9,7 @@ import re
 import pytest
 
 from tests.serial.board import FIRMWARE
+from worm_sim.vocabulary import REARM_FRACTION, Valve
 from worm_ros import safety
 from worm_ros.pump_link import codec
 
@@ -67,17 +68,16 @@ def test_states_valves_and_duty_agree():
     assert {name.removeprefix('CS_'): v for name, v in states.items()} == {
         s.name: int(s) for s in codec.State}
     valves = c_enum('control.h', 'ctl_valve')
-    assert valves == {'VALVE_CLOSED': codec.VALVE_CLOSED, 'VALVE_VENT': codec.VALVE_VENT}
-    assert (safety.VALVE_CLOSED, safety.VALVE_VENT) == (codec.VALVE_CLOSED, codec.VALVE_VENT)
+    assert valves == {'VALVE_CLOSED': Valve.CLOSED, 'VALVE_VENT': Valve.VENT}
     assert c_defines('control.h')['DUTY_FULL'] == codec.DUTY_FULL
 
 
 def test_the_rearm_level_after_overpressure_agrees():
     """The board refuses CLEAR above it; the host's policy re-arms below the same fraction."""
     board = c_defines('control.h')['CLEAR_REARM_PERMILLE'] / 1000
-    assert board == pytest.approx(codec.REARM_FRACTION, abs=1e-12)
+    assert board == pytest.approx(REARM_FRACTION, abs=1e-12)
     policy_default = {f.name: f.default for f in dataclasses.fields(safety.SafetyLimits)}
-    assert policy_default['rearm_fraction'] == pytest.approx(codec.REARM_FRACTION, abs=1e-12)
+    assert policy_default['rearm_fraction'] == pytest.approx(REARM_FRACTION, abs=1e-12)
     # and the C code uses the named level, not a literal of its own
     assert 'CLEAR_REARM_PERMILLE' in c_source('control.c')
     assert not re.search(r'\*\s*9\s*/\s*10', c_source('control.c'))

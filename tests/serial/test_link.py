@@ -20,7 +20,7 @@ from tests.serial.board import ROOT, WAIT_S
 from tests.serial.noise import NoisyProxy
 from worm_ros.pump_link import BoardFault, LinkConfig, State, codec
 
-CLOSED, VENT = codec.VALVE_CLOSED, codec.VALVE_VENT
+CLOSED, VENT = Valve.CLOSED, Valve.VENT
 #: s: the board's own watchdogs must have vented within this (4x its 500 ms link watchdog); a
 #: deadline of the wait, on a machine that may be loaded, not a measurement.
 VENT_DEADLINE_S = 3.0

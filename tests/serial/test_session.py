@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import pytest
 
+from worm_sim.vocabulary import Valve
 from worm_ros.pump_link import codec
 from worm_ros.pump_link.codec import BoardFault, State, Verb
 from worm_ros.pump_link.link import RateLimitedLog
@@ -57,7 +58,7 @@ class Rig:
         return self.step(dt, f'{seq} {body}')
 
     def telemetry(self, dt: float = 0.001, state: State = State.DISARMED, faults: BoardFault = BoardFault(0),
-                  duty: int = 0, valve: int = codec.VALVE_VENT, pressure_pa: int = 0,
+                  duty: int = 0, valve: int = Valve.VENT, pressure_pa: int = 0,
                   uptime_ms: int | None = None) -> list[tuple[int, Verb, tuple]]:
         self.uptime_ms = self.uptime_ms + 20 if uptime_ms is None else uptime_ms
         return self.step(dt, f'T {self.uptime_ms} {pressure_pa} {duty} {valve} {int(state)} '
@@ -113,9 +114,9 @@ def test_hello_is_repeated_until_a_board_in_its_bootloader_answers():
 def test_no_reply_retransmits_the_same_frame_after_the_reply_timeout():
     rig = Rig()
     rig.ready()
-    rig.session.set_wish(duty=400, valve=codec.VALVE_CLOSED)
+    rig.session.set_wish(duty=400, valve=Valve.CLOSED)
     first = rig.step()
-    assert first[0][1:] == (Verb.SET, (400, codec.VALVE_CLOSED))
+    assert first[0][1:] == (Verb.SET, (400, Valve.CLOSED))
     frame = rig.sent[-1]
     assert rig.step(CONFIG.reply_timeout_s * 0.99) == []
     assert rig.step(CONFIG.reply_timeout_s * 0.02) == first
@@ -127,7 +128,7 @@ def test_no_reply_retransmits_the_same_frame_after_the_reply_timeout():
 def test_a_crc_error_from_the_board_retransmits_at_once():
     rig = Rig()
     rig.ready()
-    rig.session.set_wish(duty=250, valve=codec.VALVE_CLOSED)
+    rig.session.set_wish(duty=250, valve=Valve.CLOSED)
     first = rig.step()
     assert rig.step(0.0, '? ERR CRC') == first  # no wait for the reply timeout
     assert rig.session.counts['board_crc_errors'] == 1
@@ -195,13 +196,13 @@ def test_the_uptime_wrap_is_no_reset():
 def test_a_link_only_fault_is_cleared_and_the_board_rearmed():
     rig = Rig()
     rig.ready()
-    rig.session.set_wish(duty=600, valve=codec.VALVE_CLOSED)
+    rig.session.set_wish(duty=600, valve=Valve.CLOSED)
     rig.step()
     rig.reply()
     assert rig.step(0.001, 'E FAULT 01 LINK') == [(rig.last_answered + 1, Verb.CLEAR, ())]
     assert FaultLatched(BoardFault.LINK, 'LINK') in rig.events
     assert rig.reply() == [(rig.last_answered + 1, Verb.ARM, (500,))]
-    assert rig.reply() == [(rig.last_answered + 1, Verb.SET, (600, codec.VALVE_CLOSED))]
+    assert rig.reply() == [(rig.last_answered + 1, Verb.SET, (600, Valve.CLOSED))]
     assert rig.session.counts['link_faults_cleared'] == 1
 
 
@@ -274,23 +275,23 @@ def test_the_heartbeat_pings_once_per_period_while_nothing_changes():
 def test_set_is_sent_only_when_the_wish_changes():
     rig = Rig()
     rig.ready()
-    rig.session.set_wish(duty=500, valve=codec.VALVE_CLOSED)
-    assert rig.step()[0][1:] == (Verb.SET, (500, codec.VALVE_CLOSED))
+    rig.session.set_wish(duty=500, valve=Valve.CLOSED)
+    assert rig.step()[0][1:] == (Verb.SET, (500, Valve.CLOSED))
     rig.reply()
-    rig.session.set_wish(duty=500, valve=codec.VALVE_CLOSED)
-    assert rig.telemetry(state=State.ARMED, duty=500, valve=codec.VALVE_CLOSED) == []
-    rig.session.set_wish(duty=0, valve=codec.VALVE_CLOSED)
-    assert rig.step()[0][1:] == (Verb.SET, (0, codec.VALVE_CLOSED))
+    rig.session.set_wish(duty=500, valve=Valve.CLOSED)
+    assert rig.telemetry(state=State.ARMED, duty=500, valve=Valve.CLOSED) == []
+    rig.session.set_wish(duty=0, valve=Valve.CLOSED)
+    assert rig.step()[0][1:] == (Verb.SET, (0, Valve.CLOSED))
 
 
 def test_a_board_that_disagrees_with_the_model_is_driven_back():
     rig = Rig()
     rig.ready()
-    rig.session.set_wish(duty=500, valve=codec.VALVE_CLOSED)
+    rig.session.set_wish(duty=500, valve=Valve.CLOSED)
     rig.step()
     rig.reply()
     # current telemetry says the outputs are elsewhere: the wish is sent again
-    assert rig.telemetry(state=State.ARMED, duty=0)[0][1:] == (Verb.SET, (500, codec.VALVE_CLOSED))
+    assert rig.telemetry(state=State.ARMED, duty=0)[0][1:] == (Verb.SET, (500, Valve.CLOSED))
 
 
 def test_disarm_wish_disarms_and_a_link_fault_log_says_how_long_the_host_was_silent():
@@ -309,7 +310,7 @@ def test_disarm_wish_disarms_and_a_link_fault_log_says_how_long_the_host_was_sil
 def test_replies_to_other_seqs_and_garbage_are_counted_not_obeyed():
     rig = Rig()
     rig.ready()
-    rig.session.set_wish(duty=300, valve=codec.VALVE_CLOSED)
+    rig.session.set_wish(duty=300, valve=Valve.CLOSED)
     seq = rig.step()[0][0]
     rig.step(0.001, f'{seq - 1} OK')
     data = b'noise$1 PI' + codec.encode_frame('T 1 2 3')[:-1] + b'\n'

@@ -5,9 +5,9 @@ import dataclasses
 import pytest
 
 import worm_sim
-from worm_sim.gait import GaitConfig, GaitSequencer, Phase, ValveAction
+from worm_sim.gait import GaitConfig, GaitSequencer, Phase
+from worm_sim.vocabulary import actuation
 
-COMMAND = {ValveAction.INFLATE: (1.0, 0), ValveAction.HOLD: (0.0, 0), ValveAction.DEFLATE: (0.0, 1)}
 
 
 def crawl(twin, cycles, dt=0.01, config=None):
@@ -16,7 +16,7 @@ def crawl(twin, cycles, dt=0.01, config=None):
     step = seq.start(s.time_s, s.front_position_m)
     phases, records, states = [], [], []
     while not step.done:
-        s = twin.step(dt, *COMMAND[step.action])
+        s = twin.step(dt, *actuation(step.action, 1.0))
         step = seq.update(s.time_s, s.pressure_pa, s.elongation_m, s.front_position_m)
         phases.append(step.phase)
         states.append((step.phase, s))

@@ -3,7 +3,8 @@
 import pytest
 
 from worm_sim import SceneError
-from worm_sim.gait import GaitConfig, GaitSequencer, Phase, ValveAction
+from worm_sim.gait import GaitConfig, GaitSequencer, Phase
+from worm_sim.vocabulary import Action
 
 
 def test_config_validation_names_the_key():
@@ -18,16 +19,16 @@ def test_config_validation_names_the_key():
 def test_phase_sequence_and_record():
     seq = GaitSequencer(GaitConfig(settle_time_s=0.05), cycles=1)
     step = seq.start(0.0, 0.0)
-    assert step.phase == Phase.INFLATING and step.action == ValveAction.INFLATE
+    assert step.phase == Phase.INFLATING and step.action == Action.INFLATE
     t = 0.0
     for p in (1000.0, 3000.0):
         t += 0.1
         step = seq.update(t, p, 0.005, 0.005)
-    assert step.phase == Phase.ELONGATED and step.action == ValveAction.HOLD
+    assert step.phase == Phase.ELONGATED and step.action == Action.HOLD
     for _ in range(3):      # elongation constant: settles after settle_time
         t += 0.05
         step = seq.update(t, 3000.0, 0.009, 0.009)
-    assert step.phase == Phase.DEFLATING and step.action == ValveAction.DEFLATE
+    assert step.phase == Phase.DEFLATING and step.action == Action.DEFLATE
     t += 0.1
     step = seq.update(t, 10.0, 0.001, 0.009)
     assert step.phase == Phase.CONTRACTED
@@ -38,7 +39,7 @@ def test_phase_sequence_and_record():
     rec = step.cycle_record
     assert rec.displacement_m == pytest.approx(0.009) and rec.peak_pressure_pa == 3000.0
     assert rec.elongation_m == pytest.approx(0.009) and rec.duration_s == pytest.approx(t)
-    assert step.action == ValveAction.DEFLATE       # safe state when done
+    assert step.action == Action.DEFLATE       # safe state when done
 
 
 def test_timeout_names_the_phase():
@@ -60,3 +61,11 @@ def test_growing_elongation_is_not_settled():
         e += 0.001          # 20 mm/s, above the 2 mm/s settle rate
         step = seq.update(t, 3000.0, e, e)
         assert step.phase == Phase.ELONGATED
+
+
+def test_gait_config_is_the_gait_params_with_their_defaults():
+    from dataclasses import fields
+
+    from worm_sim.gait import PARAMS
+    assert {f.name: f.default for f in fields(GaitConfig)} == {
+        name: param.default for name, param in PARAMS.by_name.items()}

@@ -5,9 +5,9 @@ import math
 import pytest
 
 import worm_sim
-from worm_sim.effects.pneumatics import VALVE_CLOSED, VALVE_VENT
 from worm_sim.effects.roles import InstantSupply
 from worm_sim.plant import build_plant
+from worm_sim.vocabulary import Valve
 
 PA = 101325.0
 
@@ -20,7 +20,7 @@ def pneumatics(**overrides):
 def hold(pneu, p, h, t_end, volume, duty=0.0):
     """Pressure [Pa] after ``t_end`` [s] of steps ``h`` with the valve closed."""
     for _ in range(round(t_end / h)):
-        p = pneu.step(p, h, duty, VALVE_CLOSED, volume)
+        p = pneu.step(p, h, duty, Valve.CLOSED, volume)
     return p
 
 
@@ -36,7 +36,7 @@ def test_predictor_stiffness_is_the_sealed_chamber_dp_de():
 
     delta = 1e-6
     fd = -(sealed(delta) - sealed(-delta)) / (2 * delta)
-    beta = pneu.predict(p0, 1e-3, 0.0, VALVE_CLOSED, v0, area, 0.0).stiffness_pa_per_m
+    beta = pneu.predict(p0, 1e-3, 0.0, Valve.CLOSED, v0, area, 0.0).stiffness_pa_per_m
     assert beta == pytest.approx(fd, rel=1e-7)
 
 
@@ -47,7 +47,7 @@ def test_predictor_follows_a_moving_sealed_chamber_at_second_order():
     area, v0, p0, u = pneu.area, pneu.v0, 3000.0, 0.05
     errors = []
     for h in (4e-3, 2e-3, 1e-3):
-        pred = pneu.predict(p0, h, 0.0, VALVE_CLOSED, v0, area, u)
+        pred = pneu.predict(p0, h, 0.0, Valve.CLOSED, v0, area, u)
         p1 = pred.pressure_pa - pred.stiffness_pa_per_m * u * h
         errors.append(abs(p1 - ((p0 + PA) * v0 / (v0 + area * u * h) - PA)))
     assert errors[-1] < 1e-3 * abs(p0 - ((p0 + PA) * v0 / (v0 + area * u * 1e-3) - PA))
@@ -55,8 +55,8 @@ def test_predictor_follows_a_moving_sealed_chamber_at_second_order():
         assert math.log2(coarse / fine) == pytest.approx(2.0, abs=0.1)
 
 
-@pytest.mark.parametrize("duty, valve", [(1.0, VALVE_CLOSED), (0.0, VALVE_CLOSED), (0.0, VALVE_VENT),
-                                         (0.6, VALVE_VENT)])
+@pytest.mark.parametrize("duty, valve", [(1.0, Valve.CLOSED), (0.0, Valve.CLOSED), (0.0, Valve.VENT),
+                                         (0.6, Valve.VENT)])
 def test_predictor_of_a_still_chamber_is_the_pneumatic_step(duty, valve):
     pneu = pneumatics()
     for p in (0.0, 800.0, 3000.0):
@@ -66,10 +66,10 @@ def test_predictor_of_a_still_chamber_is_the_pneumatic_step(duty, valve):
 
 def test_a_prescribed_supply_predicts_no_air_spring():
     ideal = pneumatics(model="ideal", ideal_pressure_pa=3100, ideal_time_constant_s=0.05)
-    pred = ideal.predict(1000.0, 0.01, 1.0, VALVE_CLOSED, 60e-6, ideal.area, 0.2)
+    pred = ideal.predict(1000.0, 0.01, 1.0, Valve.CLOSED, 60e-6, ideal.area, 0.2)
     assert pred.stiffness_pa_per_m == 0.0
     assert pred.pressure_pa == pytest.approx(3100 + (1000 - 3100) * math.exp(-0.01 / 0.05), rel=1e-12)
-    supply = InstantSupply(3000.0).predict(0.0, 0.01, 1.0, VALVE_CLOSED, 0.0, 0.0, 0.2)
+    supply = InstantSupply(3000.0).predict(0.0, 0.01, 1.0, Valve.CLOSED, 0.0, 0.0, 0.2)
     assert supply == (3000.0, 0.0)
 
 
@@ -79,10 +79,10 @@ def test_the_check_valve_lets_no_air_back_through_the_pump():
     pneu = pneumatics()
     stall, q0 = pneu.stall, pneu.q0
     for p in (0.0, 3000.0, 100e3, stall, 1.2 * stall):
-        assert pneu.flows(p, 0.0, VALVE_CLOSED).pump_m3_s == 0.0      # stopped pump
+        assert pneu.flows(p, 0.0, Valve.CLOSED).pump_m3_s == 0.0      # stopped pump
     for p in (stall, 1.2 * stall):
-        assert pneu.flows(p, 1.0, VALVE_CLOSED).pump_m3_s == 0.0      # running, beyond its stall
-    assert pneu.flows(3000.0, 1.0, VALVE_CLOSED).pump_m3_s == pytest.approx(q0 * (1 - 3000 / stall))
+        assert pneu.flows(p, 1.0, Valve.CLOSED).pump_m3_s == 0.0      # running, beyond its stall
+    assert pneu.flows(3000.0, 1.0, Valve.CLOSED).pump_m3_s == pytest.approx(q0 * (1 - 3000 / stall))
 
 
 @pytest.mark.parametrize("h", [1e-3, 1e-2, 0.1, 1.0])
@@ -117,15 +117,15 @@ def test_the_twin_holds_its_pressure_with_the_pump_off(tier):
     # static friction), so the chamber is rigid and loses air only through the leak,
     # p = p0 exp(-pa g t / V(e)). A stopped pump passing air back would lose 6.6 % instead.
     twin = worm_sim.Twin("flat", tier)
-    state = twin.step(0.01, 1.0, VALVE_CLOSED)
+    state = twin.step(0.01, 1.0, Valve.CLOSED)
     while state.pressure_pa < 3000.0:
-        state = twin.step(0.01, 1.0, VALVE_CLOSED)
-    start = twin.step(0.2, 0.0, VALVE_CLOSED)
+        state = twin.step(0.01, 1.0, Valve.CLOSED)
+    start = twin.step(0.2, 0.0, Valve.CLOSED)
     assert not (start.front_slipping or start.rear_slipping)
     pneu = twin.plant.pneumatics
     volume = pneu.volume(start.elongation_m)[0]
     for _ in range(30):
-        state = twin.step(0.01, 0.0, VALVE_CLOSED)
+        state = twin.step(0.01, 0.0, Valve.CLOSED)
     assert state.stable
     assert state.elongation_m == pytest.approx(start.elongation_m, abs=1e-9)
     expected = start.pressure_pa * math.exp(-PA * pneu.leak * 0.3 / volume)

@@ -15,10 +15,6 @@ MAX_LINE = 80  # '$' through the last CRC digit
 SEQ_MAX = 65535
 
 DUTY_FULL = 1000  # permille
-VALVE_CLOSED, VALVE_VENT = 0, 1
-#: The board refuses CLEAR after OVERPRESSURE while the pressure is at or above this fraction
-#: of its limit (``CLEAR_REARM_PERMILLE`` in firmware/src/control.h).
-REARM_FRACTION = 0.9
 UPTIME_MODULUS_MS = 1 << 32  # the board's uptime is a 32-bit count of ms
 #: Inclusive ranges of the board's ARM and LIM arguments and its highest RATE
 #: (firmware/src/control.h, app.h; a test compares).

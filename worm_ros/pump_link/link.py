@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import serial
 
+from worm_sim.vocabulary import Valve
 from worm_ros.pump_link import codec
 from worm_ros.pump_link.codec import BoardFault, State
 from worm_ros.pump_link.session import (Level, LinkSession, LogRecord, Phase, SessionConfig,
@@ -105,7 +106,7 @@ class PumpLink:
         self._wish(lambda s: s.set_wish(armed=True))
 
     def set_output(self, duty: float, valve: int) -> None:
-        """Pump duty in [0, 1], valve VALVE_CLOSED/VALVE_VENT."""
+        """Pump duty in [0, 1], valve ``worm_sim.vocabulary.Valve``."""
         permille = max(0, min(codec.DUTY_FULL, round(duty * codec.DUTY_FULL)))
         with self._lock:
             s = self._session
@@ -123,7 +124,7 @@ class PumpLink:
 
     def safe_stop(self, timeout_s: float = 0.3) -> bool:
         """Pump off, vent and disarm; waits up to timeout_s for the board to confirm."""
-        self._wish(lambda s: s.set_wish(armed=False, duty=0, valve=codec.VALVE_VENT))
+        self._wish(lambda s: s.set_wish(armed=False, duty=0, valve=Valve.VENT))
         s = self._session
         return self.wait_for(lambda: s.phase is not Phase.READY or s.board_known and
                              s.board.state != State.ARMED, timeout_s)

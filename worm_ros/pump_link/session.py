@@ -21,6 +21,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from worm_ros.bits import flag_names
+from worm_sim.vocabulary import Valve
 from worm_ros.pump_link import codec
 from worm_ros.pump_link.codec import BoardFault, FrameEvent, State, Verb
 
@@ -129,7 +130,7 @@ class BoardModel:
     state: State = State.DISARMED
     faults: BoardFault = BoardFault(0)
     duty: int = 0
-    valve: int = codec.VALVE_VENT
+    valve: int = Valve.VENT
 
 
 COUNTERS = ('frames_rx', 'frames_tx', 'crc_errors', 'syntax_errors', 'garbage_bytes', 'resyncs',
@@ -178,7 +179,7 @@ class LinkSession:
         self.config = config
         # the owner's wishes
         self.want_armed = False
-        self.want_duty, self.want_valve = 0, codec.VALVE_VENT
+        self.want_duty, self.want_valve = 0, Valve.VENT
         self.estop_pending = False
         self.clear_pending = False
         # what is known of the board
@@ -211,7 +212,7 @@ class LinkSession:
 
     def set_wish(self, armed: bool | None = None, duty: int | None = None,
                  valve: int | None = None) -> None:
-        """Armed or not; pump duty in permille; valve VALVE_CLOSED/VALVE_VENT."""
+        """Armed or not; pump duty in permille; valve ``worm_sim.vocabulary.Valve``."""
         if armed is not None:
             self.want_armed = armed
         if duty is not None:
@@ -370,20 +371,20 @@ class LinkSession:
                            (Verb.RATE, (self.config.telemetry_hz,))]
             self.counts['handshakes'] += 1  # the board's state is learnt from telemetry
         elif cmd.verb is Verb.ARM:
-            board.state, board.duty, board.valve = State.ARMED, 0, codec.VALVE_VENT
+            board.state, board.duty, board.valve = State.ARMED, 0, Valve.VENT
         elif cmd.verb is Verb.SET:
             board.duty, board.valve = cmd.args
         elif cmd.verb is Verb.DISARM:
             if board.state is State.ARMED:
                 board.state = State.DISARMED
-            board.duty, board.valve = 0, codec.VALVE_VENT
+            board.duty, board.valve = 0, Valve.VENT
         elif cmd.verb is Verb.ESTOP:
             board.state, board.faults = State.FAULT, board.faults | BoardFault.ESTOP
-            board.duty, board.valve = 0, codec.VALVE_VENT
+            board.duty, board.valve = 0, Valve.VENT
             self.estop_pending = False
         elif cmd.verb is Verb.CLEAR:
             board.state, board.faults = State.DISARMED, BoardFault(0)
-            board.duty, board.valve = 0, codec.VALVE_VENT
+            board.duty, board.valve = 0, Valve.VENT
             self.clear_pending = False
             self.board_known = True
 

@@ -34,6 +34,7 @@ import math
 from typing import NamedTuple
 
 from ..params import Param, ParamGroup, SceneError
+from ..vocabulary import Valve
 
 PARAMS = ParamGroup("pneumatics", (
     Param("model", "-", "dynamic", "ideal (regulated supply with a lag) or dynamic (pump/orifice ODE)",
@@ -52,8 +53,6 @@ PARAMS = ParamGroup("pneumatics", (
     Param("air_density_kg_m3", "kg/m^3", 1.204, "ambient air density (20 C)", lo=0.0, lo_open=True),
 ), doc="chamber pressure from pump duty and valve")
 
-VALVE_CLOSED = 0
-VALVE_VENT = 1
 
 
 class AirFlows(NamedTuple):
@@ -113,7 +112,7 @@ class Pneumatics:
         """
         if self.ideal:
             return self._ideal_step(p, h, duty, valve)
-        return self._dynamic_step(p, h, self.q0 * duty, valve == VALVE_VENT,
+        return self._dynamic_step(p, h, self.q0 * duty, valve == Valve.VENT,
                                   volume + (p + self.pa) * dvolume_dp, volume_rate)
 
     def predict(self, p: float, h: float, duty: float, valve: int, volume: float,
@@ -139,7 +138,7 @@ class Pneumatics:
         """The dynamic step of :meth:`step` (no pressure-dependent volume) over ``h`` [s], and
         the same step taken as two halves, the second from the volume reached at mid-step:
         (one step, two half steps) [Pa]. Their gap estimates the step's integration error."""
-        pump, vent = self.q0 * duty, valve == VALVE_VENT
+        pump, vent = self.q0 * duty, valve == Valve.VENT
         half = 0.5 * h
         p_mid = self._dynamic_step(p, half, pump, vent, volume, volume_rate)
         volume_mid = max(volume + half * volume_rate, 0.1 * self.v0)
@@ -163,7 +162,7 @@ class Pneumatics:
         falls linearly to its stall; the check valve stops any flow back through it, so it is
         never negative (a stopped pump, or one beyond its stall, passes no air)."""
         pump = self.q0 * duty * (1.0 - p / self.stall) if p < self.stall else 0.0
-        vent = self.orifice * math.copysign(math.sqrt(abs(p)), p) if valve == VALVE_VENT else 0.0
+        vent = self.orifice * math.copysign(math.sqrt(abs(p)), p) if valve == Valve.VENT else 0.0
         return AirFlows(pump, vent, self.leak * p)
 
     def rate(self, p: float, duty: float, valve: int, volume: float, volume_rate: float) -> float:
@@ -177,7 +176,7 @@ class Pneumatics:
         """The chamber's time constant ``V / (pa |dQ/dp|)`` [s] at ``p`` [Pa] (free-air flow
         ``Q``); the orifice's slope is taken at ``max(|p|, p_floor)``, as it is infinite at 0."""
         slope = self.q0 * duty / self.stall + self.leak
-        if valve == VALVE_VENT:
+        if valve == Valve.VENT:
             slope += 0.5 * self.orifice / math.sqrt(max(abs(p), p_floor))
         return volume / (self.pa * slope) if slope > 0.0 else math.inf
 
@@ -189,7 +188,7 @@ class Pneumatics:
         return s * s if c0 >= 0.0 else -s * s
 
     def _ideal_step(self, p: float, h: float, duty: float, valve: int) -> float:
-        if valve == VALVE_VENT:
+        if valve == Valve.VENT:
             target = 0.0
         elif duty > 0.0:
             target = self.ideal_pressure

@@ -23,7 +23,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
-from .pneumatics import VALVE_VENT, AirSpring
+from .pneumatics import AirSpring
+from ..vocabulary import Valve
 
 #: an "infinite" friction capacity [N] for ideal anchors; finite so arithmetic stays finite
 IDEAL_HOLD_N = 1e9
@@ -148,7 +149,7 @@ class InstantSupply:
     def step(self, p: float, h: float, duty: float, valve: int, volume: float,
              dvolume_dp: float = 0.0, volume_rate: float = 0.0) -> float:
         """Pressure [Pa] after the step (the chamber's arguments are ignored)."""
-        if valve == VALVE_VENT:
+        if valve == Valve.VENT:
             return 0.0
         return self.pressure_limit_pa if duty > 0.0 else p
 

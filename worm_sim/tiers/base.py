@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 
-from ..effects.pneumatics import VALVE_VENT
+from ..vocabulary import Valve
 from ..effects.roles import IdealGround
 
 #: |velocity| [m/s] of an end beyond which a run is declared unstable (positions are unbounded:
@@ -57,7 +57,7 @@ class Tier:
     def note_command(self, duty: float, valve: int) -> None:
         """The phase sets the direction of the actuation force on the CS: venting pulls,
         pumping (valve closed) pushes, holding leaves the CS where it is."""
-        if valve == VALVE_VENT:
+        if valve == Valve.VENT:
             self._cs_direction = -1
         elif duty > 0.0:
             self._cs_direction = 1
