@@ -1,0 +1,150 @@
+"""The compiled batch kernel against the readable Python L2 (the reference), on randomised designs.
+
+Every per-cycle figure of ``runner.run(scene, "L2", ...)`` must be matched to 1e-9 relative by
+the kernel, on every scene it supports; the run's status (stable, its reason, a gait fault)
+and its validity warnings must be the same. The first run on a machine compiles the kernel
+(about 15 s on this 2-core machine); numba caches it on disk, later runs load it in ~1 s.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from worm_sim.batch import design_batch, run_batch
+from worm_sim.batch.designs import cycle_reports, gait_fault, unstable_reason, validity_warnings
+from worm_sim.params import SceneError
+from worm_sim.runner import run
+from worm_sim.scene import build_scene, load_scene
+
+RTOL = 1e-9
+CYCLES = 3
+DESIGNS = 8
+#: the kernel's scope: every shipped scene but the 3D one, and the barest scenes (no
+#: pneumatics: an ideal instantaneous supply; no friction: ideal anchors; no cellular)
+BARE = {"name": "bare", "effects": {"bellows": {}}}
+BARE_PNEUMATIC = {"name": "bare_pneumatic", "effects": {"bellows": {}, "pneumatics": {},
+                                                        "friction": {"model": "coulomb"}}}
+SCENES = ["flat", "ideal", "incline", "low_grip", BARE, BARE_PNEUMATIC]
+
+
+def _scene(spec):
+    return load_scene(spec) if isinstance(spec, str) else build_scene(spec)
+
+
+def _random_designs(rng: np.random.Generator, n: int) -> dict:
+    """Designs spread over the keys a designer varies (SI, within the parameters' ranges)."""
+    target = rng.uniform(2000.0, 7000.0, n)
+    return {
+        "incline.angle_deg": list(rng.uniform(-10.0, 15.0, n)),
+        "payload.front_kg": list(rng.uniform(0.0, 0.06, n)),
+        "robot.rear_mass_kg": list(rng.uniform(0.015, 0.06, n)),
+        "bellows.count": [int(c) for c in rng.integers(4, 13, n)],
+        "bellows.damping_n_s_per_m": list(rng.uniform(0.5, 4.0, n)),
+        "gait.target_pressure_pa": list(target),
+        "pneumatics.ideal_pressure_pa": list(target * rng.uniform(1.02, 1.2, n)),
+        "pneumatics.chamber_volume_m3": list(rng.uniform(15e-6, 150e-6, n)),
+        "pneumatics.orifice_diameter_m": list(rng.uniform(0.5e-3, 2e-3, n)),
+        "friction.mu_kinetic_casing": list(rng.uniform(0.05, 0.15, n)),
+    }
+
+
+def _assert_same(ref: dict, batch, result, i: int, worst: list) -> None:
+    status, records = result.status[i], result.records[i]
+    got = cycle_reports(records, status)
+    assert len(got) == len(ref["cycles"]), f"design {i}: cycles done"
+    for a, b in zip(ref["cycles"], got):
+        for key, value in a.items():
+            err = abs(b[key] - value) / max(abs(value), 1e-300)
+            if value == 0.0:
+                err = abs(b[key])              # exact zeros (no back-slip) stay exact
+            worst.append(err)
+            assert err <= RTOL, f"design {i} cycle {a['cycle']} {key}: {b[key]!r} vs {value!r}"
+    assert bool(status[1]) == ref["stable"]
+    assert unstable_reason(batch.rows[i], status) == ref["unstable_reason"]
+    assert gait_fault(batch.rows[i], status) == ref["fault"]
+    assert sorted(validity_warnings(batch, i, status)) == sorted(ref["warnings"])
+
+
+@pytest.mark.parametrize("spec", SCENES, ids=lambda s: s if isinstance(s, str) else s["name"])
+def test_kernel_matches_the_python_l2_on_random_designs(spec):
+    scene = _scene(spec)
+    rng = np.random.default_rng(12)
+    varied = _random_designs(rng, DESIGNS)
+    batch = design_batch(scene, varied)
+    result = run_batch(batch, CYCLES)
+    worst = []
+    for i in range(DESIGNS):
+        _assert_same(run(batch.scene_of(i), "L2", CYCLES), batch, result, i, worst)
+    assert max(worst) <= RTOL
+
+
+def test_kernel_matches_at_other_control_periods_and_steps():
+    scene = load_scene("flat")
+    batch = design_batch(scene, {"gait.settle_time_s": [0.05, 0.2], "pneumatics.model": ["dynamic", "ideal"],
+                                 "pneumatics.ideal_pressure_pa": [3100.0, 3500.0]})
+    for control_dt, max_step in ((0.02, 5e-4), (0.005, 5e-3)):
+        result = run_batch(batch, 2, control_dt, max_step)
+        worst = []
+        for i in range(len(batch)):
+            ref = run(batch.scene_of(i), "L2", 2, control_dt, max_step)
+            _assert_same(ref, batch, result, i, worst)
+
+
+def test_unstable_and_faulted_designs_report_as_the_reference():
+    # a pump too weak for the target times INFLATING out; a tiny damped chamber with a wide
+    # orifice exercises the accuracy guard's rejections
+    scene = load_scene("flat")
+    batch = design_batch(scene, {"pneumatics.pump_free_flow_m3_s": [1e-8, 1.0e-3 / 60.0],
+                                 "gait.inflate_timeout_s": [0.5, 10.0],
+                                 "pneumatics.chamber_volume_m3": [60e-6, 1e-7]})
+    result = run_batch(batch, 2)
+    assert gait_fault(batch.rows[0], result.status[0]).startswith("timeout in phase INFLATING")
+    worst = []
+    for i in range(len(batch)):
+        _assert_same(run(batch.scene_of(i), "L2", 2), batch, result, i, worst)
+
+
+def test_one_design_is_the_scene_itself():
+    scene = load_scene("incline")
+    result = run_batch(design_batch(scene), 2)
+    ref = run(scene, "L2", 2)
+    assert [c["displacement_mm"] for c in cycle_reports(result.records[0], result.status[0])] == \
+        pytest.approx([c["displacement_mm"] for c in ref["cycles"]], rel=RTOL)
+
+
+def test_unsupported_scenes_and_keys_are_refused_by_name():
+    with pytest.raises(SceneError, match=r"effects\.contact3d: not supported by the batch kernel"):
+        design_batch(load_scene("flat3d"))
+    with pytest.raises(SceneError, match=r"contact3d\.timestep_s: the contact3d effect is not supported"):
+        design_batch(load_scene("flat"), {"contact3d.timestep_s": [1e-3]})
+    with pytest.raises(SceneError, match=r"robot\.reduced_model: not supported"):
+        design_batch(load_scene("flat"), {"robot.reduced_model": ["x.json"]})
+
+
+def test_bad_values_raise_the_scenes_own_errors():
+    scene = load_scene("flat")
+    for key, value in (("incline.angle_deg", 75.0), ("bellows.count", 2.5),
+                       ("friction.nonsense", 1.0), ("nosection.key", 1.0)):
+        with pytest.raises(SceneError) as from_scene:
+            load_scene("flat", {key: value})
+        with pytest.raises(SceneError) as from_batch:
+            design_batch(scene, {key: [0.0, value]} if key.startswith("incline") else {key: [value]})
+        assert str(from_scene.value) in str(from_batch.value)
+    # a cross-check between keys: the design that breaks it is named, with the scene's message
+    with pytest.raises(SceneError) as from_scene:
+        load_scene("flat", {"gait.vent_pressure_pa": 4000})
+    with pytest.raises(SceneError, match=r"design 1 \(gait\.vent_pressure_pa=4000"
+                       ) as from_batch:
+        design_batch(scene, {"gait.vent_pressure_pa": [50, 4000]})
+    assert str(from_scene.value) in str(from_batch.value)
+    with pytest.raises(SceneError, match="one value per design"):
+        design_batch(scene, {"incline.angle_deg": [1.0, 2.0], "payload.front_kg": [0.01]})
+
+
+def test_settings_are_checked():
+    batch = design_batch(load_scene("flat"))
+    for kwargs, name in (({"cycles": 0}, "cycles"), ({"cycles": 1, "control_dt_s": 0.0}, "control_dt_s"),
+                         ({"cycles": 1, "max_step_s": math.nan}, "max_step_s")):
+        with pytest.raises(ValueError, match=name):
+            run_batch(batch, **kwargs)

@@ -1,0 +1,260 @@
+"""Designs as rows of parameters for the batch kernel, validated once for the whole batch.
+
+A batch is a base :class:`~worm_sim.scene.Scene` and, per varied key (``section.key``, the
+keys of ``--set``), one raw value per design. Each distinct value is checked by the
+parameter's own :class:`~worm_sim.params.Param` (the error names the key and the value, as a
+scene's does). The checks that relate keys to one another (the gait's pressures against the
+pump, the friction coefficients, the ideal supply) are the scene's own: every distinct
+combination of the varied gait, pneumatics and friction values is built once as a scene and a
+plant, so a bad design raises exactly the scene's error. No scene is built per design.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+
+from .. import gait, robot
+from ..effects import REGISTRY, effect_params
+from ..params import SceneError
+from ..scene import Scene, build_plant, build_scene
+from ..validity import parameter_warnings, state_ranges
+from .kernel import COLUMNS, FAIL_REASONS, FRICTION_CODES, PNEUMATICS_CODES, RECORD, STATUS
+
+#: effects the kernel models (the others are refused, by name)
+SUPPORTED_EFFECTS = ("bellows", "cellular", "pneumatics", "friction", "payload", "incline")
+#: sections whose keys take part in the scene's cross-checks
+CROSS_CHECKED = ("gait", "pneumatics", "friction")
+_CODES = {"pneumatics.model": PNEUMATICS_CODES, "friction.model": FRICTION_CODES}
+_SECTIONS = {"robot": robot.PARAMS, "gait": gait.PARAMS}
+_STATUS = {name: i for i, name in enumerate(STATUS)}
+_PHASES = ("IDLE", "INFLATING", "ELONGATED", "DEFLATING", "CONTRACTED")
+
+
+class DesignBatch:
+    """``n`` designs: ``rows`` (n x :data:`~worm_sim.batch.kernel.COLUMNS`), the base scene
+    and the varied keys with their checked values (``varied[key][i]`` for design ``i``)."""
+
+    def __init__(self, scene: Scene, rows: np.ndarray, varied: dict[str, list]) -> None:
+        self.scene, self.rows, self.varied = scene, rows, varied
+
+    def __len__(self) -> int:
+        return self.rows.shape[0]
+
+    def overrides(self, i: int) -> dict:
+        """The ``--set`` overrides of design ``i``."""
+        return {key: values[i] for key, values in self.varied.items()}
+
+    def scene_of(self, i: int) -> Scene:
+        """Design ``i`` as a full scene (for the reference run; the kernel never needs it)."""
+        return build_scene(_scene_data(self.scene), self.overrides(i), self.scene.base_dir,
+                           self.scene.name)
+
+    def effects_of(self, i: int) -> dict:
+        """Resolved effect sections of design ``i`` (no plant built)."""
+        row = dict(zip(COLUMNS, self.rows[i]))
+        effects = {}
+        for name in self.scene.effects | {k.partition(".")[0]: None for k in self.varied
+                                          if k.partition(".")[0] in REGISTRY}:
+            params = dict(self.scene.effects.get(name) or effect_params(name).resolve({}))
+            for key in params:
+                full = f"{name}.{key}"
+                if full in self.varied:
+                    params[key] = self.varied[full][i]
+                elif full in row and full not in _CODES:
+                    params[key] = _typed(params[key], row[full])
+            effects[name] = params
+        return effects
+
+
+def _typed(like, value: float):
+    return int(value) if isinstance(like, int) and not isinstance(like, bool) else float(value)
+
+
+def _scene_data(scene: Scene) -> dict:
+    data = scene.to_dict()
+    data["description"] = scene.description
+    return data
+
+
+def check_supported(scene: Scene) -> None:
+    """Refuse a scene the kernel does not model, naming what is unsupported."""
+    for name in scene.effects:
+        if name not in SUPPORTED_EFFECTS:
+            raise SceneError(f"effects.{name}: not supported by the batch kernel (it models "
+                             f"{', '.join(SUPPORTED_EFFECTS)}; run this scene with "
+                             "'python -m worm_sim run')")
+    if scene.robot["reduced_model"]:
+        raise SceneError("robot.reduced_model: not supported by the batch kernel (it models the "
+                         "linear bellows and cellular maps only)")
+
+
+def _group(key: str, section: str):
+    if section in _SECTIONS:
+        return _SECTIONS[section]
+    if section in REGISTRY:
+        return effect_params(section)
+    raise SceneError(f"{key}: unknown section {section!r} (known: robot, gait, "
+                     f"{', '.join(REGISTRY)})")
+
+
+def design_batch(scene: Scene, varied: dict[str, list] | None = None) -> DesignBatch:
+    """The batch of ``scene`` with ``varied`` = {``section.key``: [raw value per design]}
+    (every list the same length; no key: one design, the scene itself)."""
+    varied = dict(varied or {})
+    lengths = {len(v) for v in varied.values()}
+    if len(lengths) > 1:
+        raise SceneError(f"designs: every varied key needs one value per design, got lengths "
+                         f"{sorted(lengths)}")
+    n = lengths.pop() if lengths else 1
+    if n < 1:
+        raise SceneError("designs: at least one design is needed")
+    checked: dict[str, list] = {}
+    for key, raws in varied.items():
+        section, _, name = str(key).partition(".")
+        if not name:
+            raise SceneError(f"{key}: expected section.key")
+        group = _group(key, section)
+        if name not in group.by_name:
+            group.resolve({name: None})                      # raises the scene's error
+        if section in REGISTRY and section not in SUPPORTED_EFFECTS:
+            raise SceneError(f"{key}: the {section} effect is not supported by the batch kernel")
+        if key == "robot.reduced_model":
+            raise SceneError(f"{key}: not supported by the batch kernel (a reduced model per "
+                             "design needs the FE reduction)")
+        param = group.by_name[name]
+        cache: dict = {}
+        values = []
+        for raw in raws:
+            marker = (type(raw), raw)
+            if marker not in cache:
+                cache[marker] = param.coerce(key, raw)
+            values.append(cache[marker])
+        checked[key] = values
+    check_supported(scene)
+    _cross_check(scene, checked, n)
+    return DesignBatch(scene, _rows(scene, checked, n), checked)
+
+
+def _cross_check(scene: Scene, checked: dict, n: int) -> None:
+    keys = [k for k in checked if k.partition(".")[0] in CROSS_CHECKED]
+    data = _scene_data(scene)
+    seen = set()
+    for i in range(n):
+        combo = tuple(checked[k][i] for k in keys)
+        if combo in seen:
+            continue
+        seen.add(combo)
+        overrides = dict(zip(keys, combo))
+        try:
+            build_plant(build_scene(data, overrides, scene.base_dir, scene.name))
+        except (SceneError, ValueError) as exc:
+            raise SceneError(f"design {i} ({_describe(overrides)}): {exc}") from None
+
+
+def _describe(overrides: dict) -> str:
+    return ", ".join(f"{k}={v!r}" for k, v in overrides.items()) or "the base scene"
+
+
+def _rows(scene: Scene, checked: dict, n: int) -> np.ndarray:
+    base = np.empty(len(COLUMNS))
+    present = set(scene.effects) | {k.partition(".")[0] for k in checked}
+    for j, column in enumerate(COLUMNS):
+        section, _, name = column.partition(".")
+        if name == "present":
+            base[j] = 1.0 if section in present else 0.0
+            continue
+        values = (getattr(scene, section) if section in _SECTIONS
+                  else scene.effects.get(section) or effect_params(section).resolve({}))
+        value = values[name]
+        if column in _CODES:
+            value = _CODES[column][value if section in present else "none"]
+        elif section in ("payload", "incline") and section not in present:
+            value = 0.0                                      # no added mass, level ground
+        base[j] = value
+    rows = np.tile(base, (n, 1))
+    index = {c: j for j, c in enumerate(COLUMNS)}
+    for key, values in checked.items():
+        if key in index:
+            codes = _CODES.get(key)
+            rows[:, index[key]] = [codes[v] for v in values] if codes else values
+    return rows
+
+
+def cycle_reports(records: np.ndarray, status: np.ndarray) -> list[dict]:
+    """The kernel's cycles of one design in the units of ``run``'s reports (mm, kPa, s)."""
+    out = []
+    for c in range(int(status[_STATUS["cycles_done"]])):
+        r = dict(zip(RECORD, records[c]))
+        out.append({"cycle": c + 1, "displacement_mm": r["displacement_m"] * 1e3,
+                    "elongation_mm": r["elongation_m"] * 1e3,
+                    "backslip_extension_mm": r["backslip_extension_m"] * 1e3,
+                    "backslip_contraction_mm": r["backslip_contraction_m"] * 1e3,
+                    "lost_elongation_mm": r["lost_elongation_m"] * 1e3,
+                    "peak_pressure_kpa": r["peak_pressure_pa"] * 1e-3,
+                    "duration_s": r["duration_s"]})
+    return out
+
+
+def unstable_reason(row: np.ndarray, status: np.ndarray) -> str:
+    """The reference tier's reason text for a design the kernel marked unstable ('' if stable)."""
+    code = int(status[_STATUS["fail_code"]])
+    if not code:
+        return ""
+    value = status[_STATUS["fail_value"]]
+    col = dict(zip(COLUMNS, row))
+    from ..tiers.base import BODY_LENGTH_FACTOR, VELOCITY_BOUND_M_S
+    from ..tiers.dynamic import MIN_STEP_S, PRESSURE_RTOL
+    model = col["pneumatics.model"]
+    limit = (col["gait.target_pressure_pa"] if model == 0.0
+             else col["pneumatics.ideal_pressure_pa"] if model == 1.0 else col["pneumatics.pump_stall_pa"])
+    text = {
+        "accuracy guard": f"accuracy guard: the pressure error stays above {PRESSURE_RTOL:g} of "
+                          f"its scale at the smallest step {MIN_STEP_S:g} s",
+        "not finite": "state is not finite (NaN or inf)",
+        "below vacuum": f"pressure {value:.0f} Pa below vacuum",
+        "beyond the pump's reach": f"pressure {value:.0f} Pa beyond the pump's reach ({limit:.0f} Pa)",
+        "velocity": f"velocity beyond {VELOCITY_BOUND_M_S} m/s",
+        "collapsed": "body length collapsed to zero",
+        "too long": f"body length {value:.3f} m beyond {BODY_LENGTH_FACTOR:g} rest lengths",
+    }[FAIL_REASONS[code]]
+    return f"L2 t={status[_STATUS['fail_time_s']]:.4f} s: {text}"
+
+
+def gait_fault(row: np.ndarray, status: np.ndarray) -> str:
+    """The gait's fault text for a design whose phase timed out ('' if none)."""
+    phase = int(status[_STATUS["fault_phase"]])
+    if not phase:
+        return ""
+    name = _PHASES[phase]
+    timeout = row[COLUMNS.index(f"gait.{('inflate', 'elongated', 'deflate', 'contracted')[phase - 1]}_timeout_s")]
+    return (f"timeout in phase {name} after {timeout:g} s (pressure "
+            f"{status[_STATUS['fault_pressure_pa']]:.0f} Pa, elongation "
+            f"{status[_STATUS['fault_elongation_m']] * 1e3:.2f} mm)")
+
+
+def validity_warnings(batch: DesignBatch, i: int, status: np.ndarray) -> list[str]:
+    """The validity warnings of design ``i`` (:mod:`worm_sim.validity`): its parameters, and
+    the state ranges its run left, with the extreme value reached."""
+    row = batch.rows[i]
+    col = dict(zip(COLUMNS, row))
+    effects = batch.effects_of(i)
+    robot_ = dict(batch.scene.robot, **{k.partition(".")[2]: v for k, v in batch.overrides(i).items()
+                                       if k.startswith("robot.")})
+    gait_ = dict(batch.scene.gait, **{k.partition(".")[2]: v for k, v in batch.overrides(i).items()
+                                     if k.startswith("gait.")})
+    plant = SimpleNamespace(scene=SimpleNamespace(robot=robot_, gait=gait_, effects=effects),
+                            bellows=SimpleNamespace(curve=None, count=int(col["bellows.count"])))
+    out = parameter_warnings(plant)
+    observed = {("pressure_pa", "hi"): status[_STATUS["max_pressure_pa"]],
+                ("pressure_pa", "lo"): status[_STATUS["min_pressure_pa"]],
+                ("elongation_m", "hi"): status[_STATUS["max_elongation_m"]]}
+    for rng in state_ranges(plant):
+        hi, lo = observed[(rng.key, "hi")], observed.get((rng.key, "lo"), math.inf)
+        if rng.hi is not None and hi > rng.hi:
+            out.append(rng.warning(hi, "reached"))
+        if rng.lo is not None and lo < rng.lo:
+            out.append(rng.warning(lo, "reached"))
+    return out

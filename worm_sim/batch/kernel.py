@@ -1,0 +1,490 @@
+"""The L2 twin and its gait, compiled with numba: one row of parameters per design.
+
+A line-by-line port of the readable reference, which stays authoritative:
+:class:`worm_sim.tiers.dynamic.DynamicTier` (and the shared physics of
+:class:`worm_sim.tiers.base.Tier`), the effects it calls (bellows, cellular, pneumatics,
+friction, payload, incline), :meth:`worm_sim.twin.Twin.step` with its validity observation,
+:class:`worm_sim.gait.GaitSequencer` and :func:`worm_sim.runner._closed_loop`. The order of
+every floating-point operation is the reference's, so the two agree to round-off
+(``tests/sim/test_batch.py`` holds them to 1e-9 relative on every per-cycle figure).
+
+Scope (checked in :mod:`worm_sim.batch.designs`, which builds the rows): the linear bellows
+(no reduced-model curves), the linear cellular maps or no cellular effect, dynamic, ideal or
+no pneumatics, Coulomb or ideal friction; no contact3d. Columns are named by the scene keys in
+:data:`COLUMNS`; model choices are codes (:data:`PNEUMATICS_CODES`, :data:`FRICTION_CODES`).
+
+Outputs per design: one row of :data:`RECORD` per completed cycle, SI units, and one row of
+:data:`STATUS`. JIT compilation is cached on disk (``cache=True``): it is paid once per
+machine, then loading takes a fraction of a second.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ..effects.friction import IDEAL_HOLD_N
+from ..tiers.base import BODY_LENGTH_FACTOR, PRESSURE_TOLERANCE, STANDARD_ATMOSPHERE_PA, VELOCITY_BOUND_M_S
+from ..tiers.dynamic import GROW, MIN_STEP_S, POSITION_RTOL, PRESSURE_RTOL, SHRINK
+
+#: input columns, by scene key; ``cellular.present`` is 1.0 when the scene has the effect
+COLUMNS = (
+    "robot.rest_length_m", "robot.front_mass_kg", "robot.rear_mass_kg", "robot.gravity_m_s2",
+    "gait.target_pressure_pa", "gait.vent_pressure_pa", "gait.settle_rate_m_s",
+    "gait.settle_time_s", "gait.inflate_duty", "gait.inflate_timeout_s",
+    "gait.elongated_timeout_s", "gait.deflate_timeout_s", "gait.contracted_timeout_s",
+    "bellows.count", "bellows.compliance_m_per_pa", "bellows.effective_area_m2",
+    "bellows.damping_n_s_per_m", "bellows.bellow_stroke_limit_m",
+    "cellular.present", "cellular.gap_m", "cellular.input_max_m", "cellular.cs2_output_at_max_m",
+    "cellular.cs1_lift_low_at_max_m", "cellular.cs1_lift_high_at_max_m",
+    "pneumatics.model", "pneumatics.ideal_pressure_pa", "pneumatics.ideal_time_constant_s",
+    "pneumatics.pump_free_flow_m3_s", "pneumatics.pump_stall_pa", "pneumatics.chamber_volume_m3",
+    "pneumatics.orifice_diameter_m", "pneumatics.orifice_cd", "pneumatics.leak_m3_per_s_pa",
+    "pneumatics.atmosphere_pa", "pneumatics.air_density_kg_m3",
+    "friction.model", "friction.mu_static_pad", "friction.mu_kinetic_pad",
+    "friction.mu_static_casing", "friction.mu_kinetic_casing",
+    "payload.front_kg", "payload.rear_kg", "incline.angle_deg",
+)
+#: codes of ``pneumatics.model`` (0: the scene has no pneumatics) and ``friction.model``
+#: (0: no friction effect, ideal anchoring as in the reference)
+PNEUMATICS_CODES = {"none": 0.0, "ideal": 1.0, "dynamic": 2.0}
+FRICTION_CODES = {"none": 0.0, "ideal": 1.0, "coulomb": 2.0}
+#: per-cycle outputs [m, m, m, m, m, Pa, s]
+RECORD = ("displacement_m", "elongation_m", "backslip_extension_m", "backslip_contraction_m",
+          "lost_elongation_m", "peak_pressure_pa", "duration_s")
+#: per-design outputs. ``fail_code``: the reason the run went unstable (:data:`FAIL_REASONS`),
+#: at ``fail_time_s`` with the offending value; ``fault_phase``: the gait phase that timed
+#: out (1..4, 0 none) with the pressure and elongation then; observed extremes for validity.
+STATUS = ("cycles_done", "stable", "fail_code", "fail_time_s", "fail_value", "fault_phase",
+          "fault_pressure_pa", "fault_elongation_m", "sim_time_s", "final_elongation_m",
+          "max_pressure_pa", "min_pressure_pa", "max_elongation_m", "rejected_steps")
+FAIL_REASONS = ("", "accuracy guard", "not finite", "below vacuum", "beyond the pump's reach",
+                "velocity", "collapsed", "too long")
+
+_C = {name: i for i, name in enumerate(COLUMNS)}
+_S = {name: i for i, name in enumerate(STATUS)}
+(C_REST, C_MF, C_MR, C_G, C_TARGET, C_VENT, C_SETTLE_RATE, C_SETTLE_TIME, C_DUTY, C_TO_INF,
+ C_TO_ELO, C_TO_DEF, C_TO_CON, C_COUNT, C_COMPL, C_AREA, C_DAMP) = range(17)
+(C_CELL, C_GAP, C_INMAX, C_CS2, C_CS1) = (_C["cellular.present"], _C["cellular.gap_m"],
+                                         _C["cellular.input_max_m"],
+                                         _C["cellular.cs2_output_at_max_m"],
+                                         _C["cellular.cs1_lift_low_at_max_m"])
+C_PNEU = _C["pneumatics.model"]
+(C_IDEAL_P, C_IDEAL_TAU, C_Q0, C_STALL, C_V0, C_ORIF_D, C_CD, C_LEAK, C_PA,
+ C_RHO) = range(C_PNEU + 1, C_PNEU + 11)
+C_FRIC = _C["friction.model"]
+(C_MU_SP, C_MU_KP, C_MU_SC, C_MU_KC, C_PAY_F, C_PAY_R, C_ANGLE) = range(C_FRIC + 1, C_FRIC + 8)
+
+# state vector of one design
+(T, P, XF, XR, VF, VR, FORCE, FA, RA, FS, RS, HNEXT, CSDIR, STABLE, FAIL, FAIL_T, FAIL_V,
+ REJECTED) = range(18)
+N_STATE = 18
+# derived parameters of one design (what the reference's constructors compute)
+(D_REST, D_MF, D_MR, D_NF, D_NR, D_ALF, D_ALR, D_K, D_C, D_CC, D_PSCALE, D_LSCALE, D_PNEU,
+ D_IDEAL_P, D_TAU, D_Q0, D_STALL, D_V0, D_AREA, D_PA, D_ORIF, D_LEAK, D_PUMP_LIMIT, D_ATM,
+ D_IDEAL_FR, D_SPAD, D_KPAD, D_SCAS, D_KCAS, D_CELL, D_INMAX, D_CS2G, D_CS1G, D_GAP) = range(34)
+N_DERIVED = 34
+
+VENT = 1
+IDLE, INFLATING, ELONGATED, DEFLATING, CONTRACTED = 0, 1, 2, 3, 4
+DEG_TO_RAD = math.pi / 180.0      # as CPython's math.radians
+
+
+@njit(cache=True)
+def _max(a, b):
+    """Python's two-argument max (the first of equals, NaN kept if first)."""
+    return b if b > a else a
+
+
+@njit(cache=True)
+def _min(a, b):
+    return b if b < a else a
+
+
+@njit(cache=True)
+def _sign(x):
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+@njit(cache=True)
+def derive(row):
+    """Derived parameters of one design from its :data:`COLUMNS` row (the plant's numbers)."""
+    d = np.zeros(N_DERIVED)
+    angle = row[C_ANGLE] * DEG_TO_RAD
+    g = row[C_G]
+    m_f = row[C_MF] + row[C_PAY_F]
+    m_r = row[C_MR] + row[C_PAY_R]
+    cos_a, sin_a = math.cos(angle), math.sin(angle)
+    d[D_REST] = row[C_REST]
+    d[D_MF], d[D_MR] = m_f, m_r
+    d[D_NF], d[D_NR] = m_f * g * cos_a, m_r * g * cos_a
+    d[D_ALF], d[D_ALR] = -m_f * g * sin_a, -m_r * g * sin_a
+    d[D_CC] = row[C_COUNT] * row[C_COMPL]
+    d[D_K] = row[C_AREA] / d[D_CC]
+    d[D_C] = row[C_DAMP]
+    d[D_PSCALE] = row[C_TARGET]
+    d[D_LSCALE] = d[D_CC] * row[C_TARGET]
+    d[D_PNEU] = row[C_PNEU]
+    d[D_IDEAL_P], d[D_TAU], d[D_Q0] = row[C_IDEAL_P], row[C_IDEAL_TAU], row[C_Q0]
+    d[D_STALL], d[D_V0], d[D_AREA], d[D_PA] = row[C_STALL], row[C_V0], row[C_AREA], row[C_PA]
+    area = math.pi * 0.25 * row[C_ORIF_D] ** 2
+    d[D_ORIF] = row[C_CD] * area * math.sqrt(2.0 / row[C_RHO])
+    d[D_LEAK] = row[C_LEAK]
+    if row[C_PNEU] == 0.0:
+        d[D_PUMP_LIMIT], d[D_ATM] = row[C_TARGET], STANDARD_ATMOSPHERE_PA
+    else:
+        d[D_PUMP_LIMIT] = row[C_IDEAL_P] if row[C_PNEU] == 1.0 else row[C_STALL]
+        d[D_ATM] = row[C_PA]
+    d[D_IDEAL_FR] = 1.0 if row[C_FRIC] != 2.0 else 0.0
+    d[D_SPAD], d[D_KPAD] = row[C_MU_SP], row[C_MU_KP]
+    d[D_SCAS], d[D_KCAS] = row[C_MU_SC], row[C_MU_KC]
+    d[D_CELL] = row[C_CELL]
+    d[D_INMAX] = row[C_INMAX]
+    d[D_CS2G] = row[C_CS2] / row[C_INMAX]
+    d[D_CS1G] = row[C_CS1] / row[C_INMAX]
+    d[D_GAP] = row[C_GAP]
+    return d
+
+
+# -- pneumatics (worm_sim.effects.pneumatics) --------------------------------------------------
+@njit(cache=True)
+def _solve(compliance, b, a, c0):
+    quad = compliance + b
+    s = 2.0 * abs(c0) / (a + math.sqrt(a * a + 4.0 * quad * abs(c0))) if c0 else 0.0
+    return s * s if c0 >= 0.0 else -s * s
+
+
+@njit(cache=True)
+def _dynamic_step(d, p, h, pump, vent, compliance, volume_rate):
+    pa = d[D_PA]
+    a = h * pa * d[D_ORIF] if vent else 0.0
+    c0 = compliance * p + h * (pa * pump - (p + pa) * volume_rate)
+    p1 = _solve(compliance, h * pa * (pump / d[D_STALL] + d[D_LEAK]), a, c0)
+    if p1 > d[D_STALL] and pump > 0.0:
+        p1 = _solve(compliance, h * pa * d[D_LEAK], a, c0 - h * pa * pump)
+    return _max(p1, -pa)
+
+
+@njit(cache=True)
+def _ideal_step(d, p, h, duty, valve):
+    if valve == VENT:
+        target = 0.0
+    elif duty > 0.0:
+        target = d[D_IDEAL_P]
+    else:
+        return p
+    if d[D_TAU] == 0.0:
+        return target
+    return target + (p - target) * math.exp(-h / d[D_TAU])
+
+
+@njit(cache=True)
+def _pneu_step(d, p, h, duty, valve, volume, volume_rate):
+    """``Pneumatics.step`` with no pressure-dependent volume (``dvolume_dp`` = 0)."""
+    if d[D_PNEU] == 1.0:
+        return _ideal_step(d, p, h, duty, valve)
+    return _dynamic_step(d, p, h, d[D_Q0] * duty, valve == VENT, volume + (p + d[D_PA]) * 0.0,
+                         volume_rate)
+
+
+@njit(cache=True)
+def _rate(d, p, duty, valve, volume, volume_rate):
+    pa = d[D_PA]
+    pump = d[D_Q0] * duty * (1.0 - p / d[D_STALL]) if p < d[D_STALL] else 0.0
+    vent = d[D_ORIF] * math.copysign(math.sqrt(abs(p)), p) if valve == VENT else 0.0
+    return (pa * (pump - vent - d[D_LEAK] * p) - (p + pa) * volume_rate) / volume
+
+
+@njit(cache=True)
+def _time_constant(d, p, duty, valve, volume, p_floor):
+    slope = d[D_Q0] * duty / d[D_STALL] + d[D_LEAK]
+    if valve == VENT:
+        slope += 0.5 * d[D_ORIF] / math.sqrt(_max(abs(p), p_floor))
+    return volume / (d[D_PA] * slope) if slope > 0.0 else math.inf
+
+
+# -- L2 (worm_sim.tiers.dynamic, worm_sim.tiers.base) ------------------------------------------
+@njit(cache=True)
+def _fail(s, code, value):
+    if s[STABLE] == 1.0:
+        s[STABLE], s[FAIL], s[FAIL_T], s[FAIL_V] = 0.0, code, s[T], value
+    return False
+
+
+@njit(cache=True)
+def _check(s, d):
+    p, xf, xr = s[P], s[XF], s[XR]
+    for v in (p, xf, xr, s[VF], s[VR], s[FORCE]):
+        if not math.isfinite(v):
+            return _fail(s, 2.0, 0.0)
+    if p < -d[D_ATM]:
+        return _fail(s, 3.0, p)
+    if p > d[D_PUMP_LIMIT] * (1.0 + PRESSURE_TOLERANCE):
+        return _fail(s, 4.0, p)
+    if _max(abs(s[VF]), abs(s[VR])) > VELOCITY_BOUND_M_S:
+        return _fail(s, 5.0, 0.0)
+    length = xf - xr
+    if length <= 0.0:
+        return _fail(s, 6.0, length)
+    if length > BODY_LENGTH_FACTOR * d[D_REST]:
+        return _fail(s, 7.0, length)
+    return True
+
+
+@njit(cache=True)
+def _pressure_step_cap(s, d, duty, valve, volume, dv_de):
+    tau = _time_constant(d, s[P], duty, valve, volume, 1e-2 * d[D_PSCALE])
+    if tau >= s[HNEXT]:
+        return tau
+    rate = _rate(d, s[P], duty, valve, volume, dv_de * (s[VF] - s[VR]))
+    if tau * abs(rate) <= PRESSURE_RTOL * _max(abs(s[P]), d[D_PSCALE]):
+        return math.inf
+    return tau
+
+
+@njit(cache=True)
+def _trial(s, d, h, duty, valve, front, rear, sf, kf, sr, kr, guarded, volume, dv_de, out):
+    """``DynamicTier._trial``: fills ``out`` = (vf1, vr1, p1, force), returns the error."""
+    k, c = d[D_K], d[D_C]
+    e = s[XF] - s[XR] - d[D_REST]
+    u0 = s[VF] - s[VR]
+    p0 = s[P]
+    if guarded:
+        beta = (p0 + d[D_PA]) * dv_de / volume
+        p_pred = _pneu_step(d, p0, h, duty, valve, volume, dv_de * u0) + beta * h * u0
+    else:
+        beta = 0.0
+        if d[D_PNEU] == 0.0:
+            if valve == VENT:
+                p_pred = 0.0
+            else:
+                p_pred = d[D_PSCALE] if duty > 0.0 else s[P]
+        else:
+            p_pred = _pneu_step(d, s[P], h, duty, valve, 0.0, 0.0)
+    cap_f = sf if s[FS] == 1.0 or front != s[FA] else kf
+    cap_r = sr if s[RS] == 1.0 or rear != s[RA] else kr
+    f_star = k * (d[D_CC] * p_pred - e)
+    stiff = h * k * (1.0 + d[D_CC] * beta) + c
+    af, ar = d[D_MF] / h, d[D_MR] / h
+    bf = af * s[VF] + f_star + d[D_ALF]
+    br = ar * s[VR] - f_star + d[D_ALR]
+    vf1 = vr1 = 0.0
+    if abs(bf) <= cap_f and abs(br) <= cap_r:
+        pass
+    else:
+        vf_slide = (bf - kf * _sign(bf)) / (af + stiff)
+        vr_slide = (br - kr * _sign(br)) / (ar + stiff)
+        if abs(bf) > cap_f and abs(br + stiff * vf_slide) <= cap_r:
+            vf1 = vf_slide
+        elif abs(br) > cap_r and abs(bf + stiff * vr_slide) <= cap_f:
+            vr1 = vr_slide
+        else:
+            rhs_f = bf - kf * _sign(bf + stiff * vr_slide)
+            rhs_r = br - kr * _sign(br + stiff * vf_slide)
+            det = af * ar + stiff * (af + ar)
+            vf1 = ((ar + stiff) * rhs_f + stiff * rhs_r) / det
+            vr1 = (stiff * rhs_f + (af + stiff) * rhs_r) / det
+    u1 = vf1 - vr1
+    p_linear = p_pred - beta * h * u1
+    out[0], out[1], out[3] = vf1, vr1, f_star - stiff * u1
+    if not guarded:
+        out[2] = p_linear
+        return 0.0
+    rate = dv_de * u1
+    pump, vent = d[D_Q0] * duty, valve == VENT
+    half = 0.5 * h
+    p_mid = _dynamic_step(d, p0, half, pump, vent, volume, rate)
+    volume_mid = _max(volume + half * rate, 0.1 * d[D_V0])
+    p1 = _dynamic_step(d, p0, h, pump, vent, volume, rate)
+    p_two = _dynamic_step(d, p_mid, half, pump, vent, volume_mid, rate)
+    out[2] = p1
+    if not (math.isfinite(p_linear) and p_linear >= -d[D_PA]):
+        return math.inf
+    gap = _max(abs(p_linear - p1), abs(p_two - p1))
+    slip = 0.5 * h * _max(abs(vf1 - s[VF]), abs(vr1 - s[VR]))
+    return _max(gap / (PRESSURE_RTOL * _max(abs(p1), d[D_PSCALE])),
+                slip / (POSITION_RTOL * d[D_LSCALE]))
+
+
+@njit(cache=True)
+def _advance(s, d, h, duty, valve, out):
+    """``DynamicTier.advance``: ``h`` [s] in accepted sub-steps, then the health check."""
+    if valve == VENT:                                   # note_command
+        s[CSDIR] = -1.0
+    elif duty > 0.0:
+        s[CSDIR] = 1.0
+    direction = s[CSDIR]
+    if d[D_CELL] == 1.0:                                # anchors
+        u = d[D_INMAX] * direction
+        front = 1.0 if d[D_CS1G] * u <= 0.0 else 0.0
+        rear = 1.0 if d[D_CS2G] * u >= d[D_GAP] else 0.0
+    else:
+        front = 1.0 if direction <= 0.0 else 0.0
+        rear = 1.0 if direction > 0.0 else 0.0
+    if d[D_IDEAL_FR] == 1.0:                            # limits
+        sf = kf = IDEAL_HOLD_N if front == 1.0 else 0.0
+        sr = kr = IDEAL_HOLD_N if rear == 1.0 else 0.0
+    else:
+        sf = (d[D_SPAD] if front == 1.0 else d[D_SCAS]) * d[D_NF]
+        kf = (d[D_KPAD] if front == 1.0 else d[D_KCAS]) * d[D_NF]
+        sr = (d[D_SPAD] if rear == 1.0 else d[D_SCAS]) * d[D_NR]
+        kr = (d[D_KPAD] if rear == 1.0 else d[D_KCAS]) * d[D_NR]
+    guarded = d[D_PNEU] == 2.0
+    t_end = s[T] + h
+    while s[T] < t_end:
+        proposal = s[HNEXT]
+        remaining = t_end - s[T]
+        if proposal < remaining:
+            dt = remaining / math.ceil(remaining / proposal - 1e-9)
+        else:
+            dt = remaining
+        volume = dv_de = 0.0
+        if guarded:
+            v = d[D_V0] + d[D_AREA] * (s[XF] - s[XR] - d[D_REST])
+            floor = 0.1 * d[D_V0]
+            if v > floor:
+                volume, dv_de = v, d[D_AREA]
+            else:
+                volume, dv_de = floor, 0.0
+            dt = _min(dt, _pressure_step_cap(s, d, duty, valve, volume, dv_de))
+        last = remaining - dt < 1e-9 * h
+        if last:
+            dt = remaining
+        err = _trial(s, d, dt, duty, valve, front, rear, sf, kf, sr, kr, guarded, volume, dv_de,
+                     out)
+        if err <= 1.0:
+            vf1, vr1 = out[0], out[1]
+            s[VF], s[VR] = vf1, vr1
+            s[XF] += dt * vf1
+            s[XR] += dt * vr1
+            s[P], s[FORCE] = out[2], out[3]
+            s[FA], s[RA] = front, rear
+            s[FS] = 1.0 if vf1 == 0.0 else 0.0
+            s[RS] = 1.0 if vr1 == 0.0 else 0.0
+            s[T] += dt
+            if last:
+                s[T] = t_end
+            factor = GROW if err == 0.0 else _min(GROW, 0.9 / math.sqrt(err))
+            s[HNEXT] = _max(_max(dt * factor, proposal if factor >= 1.0 else 0.0), MIN_STEP_S)
+            continue
+        s[REJECTED] += 1.0
+        if dt <= MIN_STEP_S:
+            _fail(s, 1.0, 0.0)
+            return
+        if not math.isfinite(err):
+            factor = SHRINK
+        else:
+            factor = _max(SHRINK, _min(0.5, 0.9 / math.sqrt(err)))
+        s[HNEXT] = _max(dt * factor, MIN_STEP_S)
+    _check(s, d)
+
+
+# -- the gait and the run (worm_sim.gait, worm_sim.twin, worm_sim.runner) -----------------------
+@njit(cache=True)
+def run_design(row, cycles, control_dt_s, max_step_s, records, status):
+    """Run one design (``row`` of :data:`COLUMNS`) for ``cycles`` gait cycles at the control
+    period ``control_dt_s`` [s] and internal step bound ``max_step_s`` [s]; fills ``records``
+    (cycles x :data:`RECORD`) and ``status`` (:data:`STATUS`)."""
+    d = derive(row)
+    s = np.zeros(N_STATE)
+    out = np.zeros(4)
+    s[XF] = d[D_REST]
+    s[FA], s[FS], s[RS], s[STABLE] = 1.0, 1.0, 1.0, 1.0
+    s[HNEXT] = math.inf
+    timeouts = (0.0, row[C_TO_INF], row[C_TO_ELO], row[C_TO_DEF], row[C_TO_CON])
+    target, vent_p, duty_in = row[C_TARGET], row[C_VENT], row[C_DUTY]
+    settle_rate, settle_time = row[C_SETTLE_RATE], row[C_SETTLE_TIME]
+    max_p, min_p, max_e = -math.inf, math.inf, -math.inf
+    # GaitSequencer.start
+    completed = 0
+    fault = 0
+    origin = s[XF]
+    last_front, last_rear = s[XF], s[XR]
+    cycle_t0, cycle_front0 = s[T], s[XF]
+    peak_p, peak_e = 0.0, -math.inf
+    b_ext = b_con = 0.0
+    phase, phase_t0 = INFLATING, s[T]
+    has_last, last_t, last_e, has_calm, calm_since = False, 0.0, 0.0, False, 0.0
+    n_sub = max(1, math.ceil(control_dt_s / max_step_s - 1e-9))
+    h = control_dt_s / n_sub
+    fault_p = fault_e = 0.0
+    done = False
+    while not done:
+        if phase == INFLATING:
+            duty, valve = 1.0 * duty_in, 0
+        elif phase == ELONGATED:
+            duty, valve = 0.0 * duty_in, 0
+        else:
+            duty, valve = 0.0 * duty_in, VENT
+        for _ in range(n_sub):                          # Twin.step
+            _advance(s, d, h, duty, valve, out)
+            if s[STABLE] == 0.0:
+                break
+        p = s[P]
+        e = (s[XF] - s[XR]) - d[D_REST]
+        max_p, min_p, max_e = _max(max_p, p), _min(min_p, p), _max(max_e, e)
+        if s[STABLE] == 0.0:
+            break
+        t, front, rear = s[T], s[XF], s[XR]
+        # GaitSequencer.update
+        if phase == INFLATING or phase == ELONGATED:
+            b_ext += _max(0.0, last_rear - rear)
+        else:
+            b_con += _max(0.0, last_front - front)
+        last_front, last_rear = front, rear
+        peak_p = _max(peak_p, p)
+        peak_e = _max(peak_e, e)
+        if t - phase_t0 > timeouts[phase]:
+            fault, fault_p, fault_e = phase, p, e
+            break
+        settled = False
+        if phase == ELONGATED or phase == CONTRACTED:   # GaitSequencer._settled
+            prev, prev_t, prev_e = has_last, last_t, last_e
+            has_last, last_t, last_e = True, t, e
+            if prev and t > prev_t:
+                if abs(e - prev_e) / (t - prev_t) >= settle_rate:
+                    has_calm = False
+                else:
+                    if not has_calm:
+                        has_calm, calm_since = True, prev_t
+                    settled = t - calm_since >= settle_time
+        new_phase = phase
+        if phase == INFLATING:
+            if p >= target:
+                new_phase = ELONGATED
+        elif phase == ELONGATED:
+            if settled:
+                new_phase = DEFLATING
+        elif phase == DEFLATING:
+            if p <= vent_p:
+                new_phase = CONTRACTED
+        elif settled:
+            rec = records[completed]
+            rec[0], rec[1], rec[2], rec[3] = front - cycle_front0, peak_e, b_ext, b_con
+            rec[4], rec[5], rec[6] = d[D_CC] * peak_p - peak_e, peak_p, t - cycle_t0
+            completed += 1
+            if completed >= cycles:
+                done = True
+            else:
+                cycle_t0, cycle_front0 = t, front
+                peak_p, peak_e = 0.0, -math.inf
+                b_ext = b_con = 0.0
+                new_phase = INFLATING
+        if new_phase != phase:                          # GaitSequencer._enter
+            phase, phase_t0 = new_phase, t
+            has_last, has_calm = False, False
+    status[0], status[1], status[2] = completed, s[STABLE], s[FAIL]
+    status[3], status[4], status[5] = s[FAIL_T], s[FAIL_V], fault
+    status[6], status[7], status[8] = fault_p, fault_e, s[T]
+    status[9] = (s[XF] - s[XR]) - d[D_REST]
+    status[10], status[11], status[12], status[13] = max_p, min_p, max_e, s[REJECTED]
+
+
+@njit(cache=True, parallel=True)
+def run_designs(rows, cycles, control_dt_s, max_step_s, records, status):
+    """:func:`run_design` for every row of ``rows`` (n x :data:`COLUMNS`), in parallel threads;
+    ``records`` is n x cycles x :data:`RECORD`, ``status`` n x :data:`STATUS`."""
+    for i in prange(rows.shape[0]):
+        run_design(rows[i], cycles, control_dt_s, max_step_s, records[i], status[i])
