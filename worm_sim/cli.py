@@ -1,7 +1,8 @@
-"""Command line: ``python -m worm_sim {model,poisson,run,bench,params,fea} ... [--json]``.
+"""Command line: ``python -m worm_sim {model,poisson,run,sweep,bench,params,fea} ... [--json]``.
 
 Every command prints a human-readable summary, or one JSON object with ``--json``. Exit
-status: 0 done; 1 a run went unstable or its gait faulted; 2 bad input (a scene, a ``--set``
+status: 0 done; 1 a run went unstable or its gait faulted (``sweep``: a design went unstable;
+designs whose gait faults are results, counted in its summary); 2 bad input (a scene, a ``--set``
 value or an argument), with a message naming the key and the value. Results outside an
 effect's validity range carry ``warnings`` (and ``warning:`` lines in the text).
 """
@@ -67,9 +68,24 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--closed-loop", action="store_true",
                    help="step L0/L1 in time through the gait too (default: per-cycle quasi-static)")
     p.add_argument("--json", action="store_true")
+    p = sub.add_parser("sweep", help="many L2 designs through the compiled batch kernel")
+    p.add_argument("--grid", required=True, help="grid file (config/sweeps/NAME.yaml, see worm_sim.sweep)")
+    p.add_argument("--out", required=True, help="folder for designs.csv, cycles.csv, summary.json")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a parameter of the grid's base scene (repeatable)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on this Dask scheduler, e.g. tcp://host:8786 (default: all local cores)")
+    p.add_argument("--threads", type=_arg(int, "threads", lo=1), default=None,
+                   help="local cores to use (default: all)")
+    p.add_argument("--chunk", type=_arg(int, "designs", lo=1), default=64,
+                   help="designs per chunk (the unit of progress and of a Dask task)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (it is off when stderr is not a TTY)")
+    p.add_argument("--json", action="store_true")
     p = sub.add_parser("bench", help="accuracy against cost of every tier and step size")
     p.add_argument("--out", default="results", help="folder for bench.csv and bench.png")
     p.add_argument("--quick", action="store_true", help="fewer step sizes and cycles (for tests)")
+    p.add_argument("--batch", action="store_true",
+                   help="instead: the per-design Python loop against the compiled batch kernel")
     p.add_argument("--json", action="store_true")
     p = sub.add_parser("params", help="every scene parameter with unit, default and range")
     p.add_argument("--json", action="store_true")
@@ -94,6 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     text += "".join(f"\nwarning: {w}" for w in result.get("warnings", ()))
     print(json.dumps(result, indent=2) if args.json else text)
     if args.command == "run" and (not result["stable"] or result["fault"]):
+        return 1
+    if args.command == "sweep" and result["unstable"]:
         return 1
     return 0
 
@@ -160,7 +178,22 @@ def _run(args) -> tuple[dict, str]:
     return res, "\n".join(lines)
 
 
+def _sweep(args) -> tuple[dict, str]:
+    from .sweep import format_summary, load_grid, run_sweep, write_results
+
+    sweep = load_grid(args.grid, parse_overrides(args.overrides))
+    out_dir = output_dir("--out", args.out)
+    result, timing = run_sweep(sweep, args.scheduler, args.threads, args.chunk, args.quiet)
+    summary = write_results(sweep, result, timing, out_dir)
+    return summary, format_summary(summary)
+
+
 def _bench(args) -> tuple[dict, str]:
+    if args.batch:
+        from .batch.bench import format_batch_bench, run_batch_bench
+
+        res = run_batch_bench(quick=args.quick)
+        return res, format_batch_bench(res)
     from .bench import format_table, run_bench
 
     res = run_bench(out_dir=output_dir("--out", args.out), quick=args.quick)
@@ -184,4 +217,5 @@ def _params(args) -> tuple[dict, str]:
     return {"params": rows, "validated_ranges": ranges}, text
 
 
-_COMMANDS = {"model": _model, "poisson": _poisson, "run": _run, "bench": _bench, "params": _params}
+_COMMANDS = {"model": _model, "poisson": _poisson, "run": _run, "sweep": _sweep, "bench": _bench,
+             "params": _params}

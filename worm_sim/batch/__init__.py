@@ -18,7 +18,7 @@ import numpy as np
 
 from ..tiers.dynamic import DynamicTier
 from .designs import DesignBatch, design_batch
-from .kernel import RECORD, STATUS, run_designs
+from .kernel import RECORD, STATUS, run_designs, run_designs_serial
 
 __all__ = ["BatchResult", "DesignBatch", "design_batch", "run_batch", "run_rows", "warm_up"]
 
@@ -45,23 +45,28 @@ def _check_settings(cycles, control_dt_s, max_step_s) -> None:
 def run_rows(rows: np.ndarray, cycles: int, control_dt_s: float = 0.01,
              max_step_s: float = DynamicTier.default_step_s,
              threads: int | None = None) -> BatchResult:
-    """Run the kernel on parameter ``rows`` (from a :class:`DesignBatch`, or a slice of one)."""
+    """Run the kernel on parameter ``rows`` (from a :class:`DesignBatch`, or a slice of one) on
+    ``threads`` cores (default all; 1: the serial kernel, in the calling thread, which is what
+    a Dask worker thread uses: numba's default thread pool takes one parallel caller at a time)."""
     import numba
 
     _check_settings(cycles, control_dt_s, max_step_s)
     rows = np.ascontiguousarray(rows, dtype=np.float64)
     records = np.zeros((rows.shape[0], int(cycles), len(RECORD)))
     status = np.zeros((rows.shape[0], len(STATUS)))
-    previous = numba.get_num_threads()
-    if threads is not None:
-        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
-    try:
-        start = time.perf_counter()
-        run_designs(rows, int(cycles), float(control_dt_s), float(max_step_s), records, status)
-        wall = time.perf_counter() - start
-    finally:
-        numba.set_num_threads(previous)
-    return BatchResult(records, status, wall)
+    args = (rows, int(cycles), float(control_dt_s), float(max_step_s), records, status)
+    start = time.perf_counter()
+    if threads == 1:
+        run_designs_serial(*args)
+    else:
+        previous = numba.get_num_threads()
+        if threads is not None:
+            numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+        try:
+            run_designs(*args)
+        finally:
+            numba.set_num_threads(previous)
+    return BatchResult(records, status, time.perf_counter() - start)
 
 
 def run_batch(batch: DesignBatch, cycles: int, control_dt_s: float = 0.01,
@@ -78,5 +83,7 @@ def warm_up() -> float:
     from ..scene import load_scene
 
     start = time.perf_counter()
-    run_batch(design_batch(load_scene("flat")), 1, 0.05, 0.05)
+    batch = design_batch(load_scene("flat"))
+    run_batch(batch, 1, 0.05, 0.05)
+    run_batch(batch, 1, 0.05, 0.05, threads=1)
     return time.perf_counter() - start

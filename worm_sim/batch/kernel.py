@@ -91,24 +91,29 @@ VENT = 1
 IDLE, INFLATING, ELONGATED, DEFLATING, CONTRACTED = 0, 1, 2, 3, 4
 DEG_TO_RAD = math.pi / 180.0      # as CPython's math.radians
 
+#: compiled once per machine, cached on disk; no GIL held (Dask worker threads run in
+#: parallel); divisions follow IEEE (no Python zero-division
+#: check: no divisor of the model can be zero for a validated scene, and the check costs time)
+_jit = njit(cache=True, nogil=True, error_model="numpy")
 
-@njit(cache=True)
+
+@_jit
 def _max(a, b):
     """Python's two-argument max (the first of equals, NaN kept if first)."""
     return b if b > a else a
 
 
-@njit(cache=True)
+@_jit
 def _min(a, b):
     return b if b < a else a
 
 
-@njit(cache=True)
+@_jit
 def _sign(x):
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
-@njit(cache=True)
+@_jit
 def derive(row):
     """Derived parameters of one design from its :data:`COLUMNS` row (the plant's numbers)."""
     d = np.zeros(N_DERIVED)
@@ -149,14 +154,14 @@ def derive(row):
 
 
 # -- pneumatics (worm_sim.effects.pneumatics) --------------------------------------------------
-@njit(cache=True)
+@_jit
 def _solve(compliance, b, a, c0):
     quad = compliance + b
     s = 2.0 * abs(c0) / (a + math.sqrt(a * a + 4.0 * quad * abs(c0))) if c0 else 0.0
     return s * s if c0 >= 0.0 else -s * s
 
 
-@njit(cache=True)
+@_jit
 def _dynamic_step(d, p, h, pump, vent, compliance, volume_rate):
     pa = d[D_PA]
     a = h * pa * d[D_ORIF] if vent else 0.0
@@ -167,7 +172,7 @@ def _dynamic_step(d, p, h, pump, vent, compliance, volume_rate):
     return _max(p1, -pa)
 
 
-@njit(cache=True)
+@_jit
 def _ideal_step(d, p, h, duty, valve):
     if valve == VENT:
         target = 0.0
@@ -180,7 +185,7 @@ def _ideal_step(d, p, h, duty, valve):
     return target + (p - target) * math.exp(-h / d[D_TAU])
 
 
-@njit(cache=True)
+@_jit
 def _pneu_step(d, p, h, duty, valve, volume, volume_rate):
     """``Pneumatics.step`` with no pressure-dependent volume (``dvolume_dp`` = 0)."""
     if d[D_PNEU] == 1.0:
@@ -189,7 +194,7 @@ def _pneu_step(d, p, h, duty, valve, volume, volume_rate):
                          volume_rate)
 
 
-@njit(cache=True)
+@_jit
 def _rate(d, p, duty, valve, volume, volume_rate):
     pa = d[D_PA]
     pump = d[D_Q0] * duty * (1.0 - p / d[D_STALL]) if p < d[D_STALL] else 0.0
@@ -197,7 +202,7 @@ def _rate(d, p, duty, valve, volume, volume_rate):
     return (pa * (pump - vent - d[D_LEAK] * p) - (p + pa) * volume_rate) / volume
 
 
-@njit(cache=True)
+@_jit
 def _time_constant(d, p, duty, valve, volume, p_floor):
     slope = d[D_Q0] * duty / d[D_STALL] + d[D_LEAK]
     if valve == VENT:
@@ -206,14 +211,14 @@ def _time_constant(d, p, duty, valve, volume, p_floor):
 
 
 # -- L2 (worm_sim.tiers.dynamic, worm_sim.tiers.base) ------------------------------------------
-@njit(cache=True)
+@_jit
 def _fail(s, code, value):
     if s[STABLE] == 1.0:
         s[STABLE], s[FAIL], s[FAIL_T], s[FAIL_V] = 0.0, code, s[T], value
     return False
 
 
-@njit(cache=True)
+@_jit
 def _check(s, d):
     p, xf, xr = s[P], s[XF], s[XR]
     for v in (p, xf, xr, s[VF], s[VR], s[FORCE]):
@@ -233,7 +238,7 @@ def _check(s, d):
     return True
 
 
-@njit(cache=True)
+@_jit
 def _pressure_step_cap(s, d, duty, valve, volume, dv_de):
     tau = _time_constant(d, s[P], duty, valve, volume, 1e-2 * d[D_PSCALE])
     if tau >= s[HNEXT]:
@@ -244,7 +249,7 @@ def _pressure_step_cap(s, d, duty, valve, volume, dv_de):
     return tau
 
 
-@njit(cache=True)
+@_jit
 def _trial(s, d, h, duty, valve, front, rear, sf, kf, sr, kr, guarded, volume, dv_de, out):
     """``DynamicTier._trial``: fills ``out`` = (vf1, vr1, p1, force), returns the error."""
     k, c = d[D_K], d[D_C]
@@ -308,7 +313,7 @@ def _trial(s, d, h, duty, valve, front, rear, sf, kf, sr, kr, guarded, volume, d
                 slip / (POSITION_RTOL * d[D_LSCALE]))
 
 
-@njit(cache=True)
+@_jit
 def _advance(s, d, h, duty, valve, out):
     """``DynamicTier.advance``: ``h`` [s] in accepted sub-steps, then the health check."""
     if valve == VENT:                                   # note_command
@@ -382,7 +387,7 @@ def _advance(s, d, h, duty, valve, out):
 
 
 # -- the gait and the run (worm_sim.gait, worm_sim.twin, worm_sim.runner) -----------------------
-@njit(cache=True)
+@_jit
 def run_design(row, cycles, control_dt_s, max_step_s, records, status):
     """Run one design (``row`` of :data:`COLUMNS`) for ``cycles`` gait cycles at the control
     period ``control_dt_s`` [s] and internal step bound ``max_step_s`` [s]; fills ``records``
@@ -482,9 +487,16 @@ def run_design(row, cycles, control_dt_s, max_step_s, records, status):
     status[10], status[11], status[12], status[13] = max_p, min_p, max_e, s[REJECTED]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def run_designs(rows, cycles, control_dt_s, max_step_s, records, status):
     """:func:`run_design` for every row of ``rows`` (n x :data:`COLUMNS`), in parallel threads;
     ``records`` is n x cycles x :data:`RECORD`, ``status`` n x :data:`STATUS`."""
     for i in prange(rows.shape[0]):
+        run_design(rows[i], cycles, control_dt_s, max_step_s, records[i], status[i])
+
+
+@_jit
+def run_designs_serial(rows, cycles, control_dt_s, max_step_s, records, status):
+    """:func:`run_designs` in the calling thread only (one core; safe in any worker thread)."""
+    for i in range(rows.shape[0]):
         run_design(rows[i], cycles, control_dt_s, max_step_s, records[i], status[i])

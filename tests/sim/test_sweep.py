@@ -1,0 +1,122 @@
+"""``python -m worm_sim sweep``: grid files, the tables, the Dask path (a LocalCluster in-process)."""
+
+import csv
+import json
+import sys
+
+import numpy as np
+import pytest
+
+from worm_sim import cli
+from worm_sim.batch import design_batch, run_batch
+from worm_sim.params import SceneError
+from worm_sim.scene import load_scene
+from worm_sim.sweep import load_grid, run_sweep
+
+GRID = """\
+scene: flat
+cycles: 2
+parameters:
+  incline.angle_deg: {start: 0, stop: 10, num: 3}
+  payload.front_kg: [0.01, 0.04]
+"""
+
+
+def _grid(tmp_path, text, name="grid.yaml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_sweep_cli_writes_one_row_per_design_and_matches_the_kernel(tmp_path, capsys):
+    grid = _grid(tmp_path, GRID)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", "--grid", str(grid), "--out", str(out), "--json"]) == 0
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)                    # stdout is the JSON and nothing else
+    assert captured.err == ""                             # no bar when stderr is not a TTY
+    assert summary["designs"] == 6 and summary["parameters"] == ["incline.angle_deg", "payload.front_kg"]
+    with open(out / "designs.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(float(r["incline.angle_deg"]), float(r["payload.front_kg"])) for r in rows] == [
+        (a, m) for a in (0.0, 5.0, 10.0) for m in (0.01, 0.04)]
+    # the same designs run directly through the kernel give the same table
+    batch = design_batch(load_scene("flat"), {
+        "incline.angle_deg": [a for a in (0, 5, 10) for _ in range(2)],
+        "payload.front_kg": [0.01, 0.04] * 3})
+    direct = run_batch(batch, 2)
+    for row, status, records in zip(rows, direct.status, direct.records):
+        assert int(row["cycles"]) == int(status[0]) == 2
+        assert float(row["mean_displacement_mm"]) == pytest.approx(records[:2, 0].mean() * 1e3, rel=1e-12)
+        assert row["stable"] == "True"
+    with open(out / "cycles.csv", newline="") as fh:
+        assert len(list(csv.DictReader(fh))) == 12
+    assert json.loads((out / "summary.json").read_text())["designs"] == 6
+    # the slope costs displacement: steeper is shorter, at either payload
+    disp = {(float(r["incline.angle_deg"]), float(r["payload.front_kg"])): float(r["mean_displacement_mm"])
+            for r in rows}
+    assert disp[(0.0, 0.01)] > disp[(5.0, 0.01)] > disp[(10.0, 0.01)]
+
+
+def test_random_sample_is_seeded_and_within_its_ranges(tmp_path):
+    text = """\
+scene: flat
+cycles: 1
+sample: {designs: 50, seed: 3}
+parameters:
+  gait.target_pressure_pa: {start: 2500, stop: 5000}
+  bellows.count: [6, 8, 10]
+"""
+    a = load_grid(_grid(tmp_path, text))
+    b = load_grid(_grid(tmp_path, text, "again.yaml"))
+    assert a.batch.varied == b.batch.varied and len(a.batch) == 50
+    pressures = np.array(a.batch.varied["gait.target_pressure_pa"])
+    assert pressures.min() >= 2500 and pressures.max() <= 5000 and np.ptp(pressures) > 1000
+    assert set(a.batch.varied["bellows.count"]) == {6, 8, 10}
+    other = load_grid(_grid(tmp_path, text.replace("seed: 3", "seed: 4"), "other.yaml"))
+    assert other.batch.varied != a.batch.varied
+
+
+@pytest.mark.parametrize("text, message", [
+    ("scene: flat\nparamters: {incline.angle_deg: [1]}\n", r"paramters: unknown grid key"),
+    ("scene: flat\nparameters: {incline.slope: [1]}\n", r"incline\.slope: unknown parameter"),
+    ("scene: flat\nparameters: {nosuch.key: [1]}\n", r"nosuch\.key: unknown section"),
+    ("scene: flat\nparameters: {incline.angle_deg: {start: 5, stop: 0, num: 3}}\n",
+     r"parameters\.incline\.angle_deg: stop 0 is below start 5"),
+    ("scene: flat\nparameters: {incline.angle_deg: {start: 0, stop: 5, num: 2.5}}\n",
+     r"parameters\.incline\.angle_deg\.num: expected a whole number"),
+    ("scene: flat\nparameters: {incline.angle_deg: {start: 0, stop: 5}}\n",
+     r"parameters\.incline\.angle_deg\.num: missing"),
+    ("scene: flat\nparameters: {incline.angle_deg: []}\n", r"parameters\.incline\.angle_deg: the list of values is empty"),
+    ("scene: flat\nparameters: {incline.angle_deg: [0, 75]}\n", r"incline\.angle_deg: must be <= 60"),
+    ("scene: flat\nsample: {designs: 5}\nparameters: {incline.angle_deg: {start: 0, stop: 5, num: 3}}\n",
+     r"parameters\.incline\.angle_deg\.num: unknown range key"),
+    ("scene: flat\ncycles: 0\nparameters: {incline.angle_deg: [1]}\n", r"cycles: expected a whole number"),
+    ("scene: flat3d\nparameters: {incline.angle_deg: [1]}\n", r"effects\.contact3d: not supported"),
+    ("scene: nosuchscene\nparameters: {incline.angle_deg: [1]}\n", r"no scene named 'nosuchscene'"),
+])
+def test_bad_grid_files_give_named_errors(tmp_path, capsys, text, message):
+    grid = _grid(tmp_path, text)
+    with pytest.raises(SceneError, match=message):
+        load_grid(grid)
+    assert cli.main(["sweep", "--grid", str(grid), "--out", str(tmp_path / "o")]) == 2
+    assert "error:" in capsys.readouterr().err
+
+
+def test_dask_local_cluster_gives_the_local_tables(tmp_path):
+    from dask.distributed import LocalCluster
+
+    sweep = load_grid(_grid(tmp_path, GRID))
+    local, _ = run_sweep(sweep, quiet=True, chunk=2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        remote, timing = run_sweep(sweep, scheduler=cluster.scheduler_address, quiet=True, chunk=2)
+    assert timing["backend"].startswith("dask ")
+    assert np.array_equal(local.records, remote.records)
+    assert np.array_equal(local.status, remote.status)
+
+
+def test_without_dask_the_scheduler_option_says_what_to_install(tmp_path, monkeypatch):
+    sweep = load_grid(_grid(tmp_path, GRID))
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)
+    with pytest.raises(SceneError, match=r"--scheduler: needs dask\.distributed.*pip install"):
+        run_sweep(sweep, scheduler="tcp://127.0.0.1:8786", quiet=True)

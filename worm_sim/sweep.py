@@ -1,0 +1,296 @@
+"""Design sweeps: many L2 designs through the batch kernel, locally or on a Dask cluster.
+
+A grid file (``config/sweeps/<name>.yaml``)::
+
+    scene: flat                      # the base scene (name or path)
+    set: {payload.front_kg: 0.03}    # optional fixed overrides of the base scene
+    cycles: 10                       # gait cycles per design
+    control_dt_s: 0.01               # optional, as ``run --control-dt``
+    max_step_s: 0.002                # optional, as ``run --max-step``
+    parameters:                      # any section.key of a scene (the keys of --set)
+      incline.angle_deg: [0, 5, 10]                      # a list of values
+      gait.target_pressure_pa: {start: 2000, stop: 6000, num: 5}   # a linear range, ends included
+    sample: {designs: 10000, seed: 1}  # optional: random designs instead of the full grid
+
+Without ``sample`` the designs are the Cartesian product of the parameters' values. With it,
+each design draws every parameter independently: uniformly in ``[start, stop]`` for a range
+(``num`` is then not given), uniformly among the values of a list; ``seed`` makes it
+repeatable. Designs are validated once, for the whole batch, with the scene's own errors.
+
+Results (``--out DIR``): ``designs.csv``, one row per design (its varied parameters, cycles
+done, mean displacement per cycle, speed, peak pressure, stable, the reason or the gait fault,
+validity warnings); ``cycles.csv``, every cycle of every design; ``summary.json``, the settings,
+counts and timing (also printed with ``--json``). Local runs use every core through the
+kernel's own threads (numba ``prange``); ``--scheduler ADDRESS`` sends chunks of designs to a
+running Dask cluster instead (``dask scheduler``, ``dask worker ADDRESS``), each chunk retried
+if its worker dies; the tables are identical either way.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+import numbers
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .batch import BatchResult, design_batch, run_rows
+from .batch.designs import DesignBatch, cycle_reports, gait_fault, unstable_reason, validity_warnings
+from .params import SceneError
+from .scene import load_scene
+from .tiers.dynamic import DynamicTier
+
+GRID_KEYS = ("scene", "set", "cycles", "control_dt_s", "max_step_s", "parameters", "sample")
+#: designs per chunk: the unit of progress, of a Dask task and of a retry
+DEFAULT_CHUNK = 64
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep: the designs and how to run them."""
+
+    batch: DesignBatch
+    cycles: int
+    control_dt_s: float
+    max_step_s: float
+    source: str
+
+    @property
+    def keys(self) -> list[str]:
+        return list(self.batch.varied)
+
+
+def _grid_error(where: str, message: str) -> SceneError:
+    return SceneError(f"{where}: {message}")
+
+
+def _number(where: str, value, kind=float, positive=False):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        raise _grid_error(where, f"expected a finite number, got {value!r}")
+    if kind is int and (not float(value).is_integer() or value < 1):
+        raise _grid_error(where, f"expected a whole number >= 1, got {value!r}")
+    if positive and value <= 0:
+        raise _grid_error(where, f"must be > 0, got {value!r}")
+    return kind(value)
+
+
+def _values(where: str, spec, sample: bool):
+    """A parameter's values: a list, or (start, stop) for a sampled range, or a linspace."""
+    if isinstance(spec, list):
+        if not spec:
+            raise _grid_error(where, "the list of values is empty")
+        return spec
+    if not isinstance(spec, dict):
+        raise _grid_error(where, f"expected a list of values or {{start, stop, num}}, got {spec!r}")
+    allowed = ("start", "stop") if sample else ("start", "stop", "num")
+    unknown = sorted(set(spec) - set(allowed))
+    if unknown:
+        raise _grid_error(f"{where}.{unknown[0]}", f"unknown range key (known: {', '.join(allowed)}"
+                          + ("; a sampled range is drawn uniformly, it has no num)" if sample else ")"))
+    missing = [k for k in allowed if k not in spec]
+    if missing:
+        raise _grid_error(f"{where}.{missing[0]}", "missing")
+    start, stop = _number(f"{where}.start", spec["start"]), _number(f"{where}.stop", spec["stop"])
+    if stop < start:
+        raise _grid_error(where, f"stop {stop:g} is below start {start:g}")
+    if sample:
+        return (start, stop)
+    num = _number(f"{where}.num", spec["num"], int)
+    if num == 1 and stop != start:
+        raise _grid_error(f"{where}.num", "1 value cannot span a range; give start = stop or num >= 2")
+    return [float(v) for v in np.linspace(start, stop, num)]
+
+
+def load_grid(path: str | Path, overrides: dict | None = None) -> Sweep:
+    """Read and validate a grid file; ``overrides`` (``--set``) change its base scene."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise SceneError(f"--grid: cannot read {str(path)!r}: {exc.strerror or exc}") from None
+    except yaml.YAMLError as exc:
+        raise SceneError(f"--grid {path}: not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise SceneError(f"--grid {path}: expected a mapping at the top level, got {data!r}")
+    unknown = sorted(str(k) for k in data if k not in GRID_KEYS)
+    if unknown:
+        raise _grid_error(unknown[0], f"unknown grid key (known: {', '.join(GRID_KEYS)})")
+    if not isinstance(data.get("scene"), str):
+        raise _grid_error("scene", f"expected a scene name or path, got {data.get('scene')!r}")
+    fixed = data.get("set") or {}
+    if not isinstance(fixed, dict):
+        raise _grid_error("set", f"expected a mapping of section.key: value, got {fixed!r}")
+    scene_path = Path(data["scene"])
+    if scene_path.suffix in (".yaml", ".yml") and not scene_path.is_absolute():
+        scene_path = path.parent / scene_path
+    scene = load_scene(str(scene_path) if scene_path.suffix else data["scene"],
+                       {**{str(k): v for k, v in fixed.items()}, **(overrides or {})})
+    cycles = _number("cycles", data.get("cycles", 10), int)
+    control_dt = _number("control_dt_s", data.get("control_dt_s", 0.01), positive=True)
+    max_step = _number("max_step_s", data.get("max_step_s", DynamicTier.default_step_s), positive=True)
+    params = data.get("parameters")
+    if not isinstance(params, dict) or not params:
+        raise _grid_error("parameters", f"expected a mapping of section.key: values, got {params!r}")
+    sample = data.get("sample")
+    if sample is not None:
+        if not isinstance(sample, dict) or set(sample) - {"designs", "seed"} or "designs" not in sample:
+            raise _grid_error("sample", f"expected {{designs: N, seed: S}}, got {sample!r}")
+        n = _number("sample.designs", sample["designs"], int)
+        seed = sample.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+            raise _grid_error("sample.seed", f"expected a whole number >= 0, got {seed!r}")
+        rng = np.random.default_rng(seed)
+    specs = {str(k): _values(f"parameters.{k}", v, sample is not None) for k, v in params.items()}
+    if sample is None:
+        product = list(itertools.product(*specs.values()))
+        varied = {k: [combo[j] for combo in product] for j, k in enumerate(specs)}
+    else:
+        varied = {}
+        for key, spec in specs.items():
+            if isinstance(spec, tuple):
+                varied[key] = [float(v) for v in rng.uniform(spec[0], spec[1], n)]
+            else:
+                varied[key] = [spec[j] for j in rng.integers(0, len(spec), n)]
+    try:
+        batch = design_batch(scene, varied)
+    except SceneError as exc:
+        raise SceneError(f"parameters: {exc}") from None
+    return Sweep(batch, cycles, control_dt, max_step, str(path))
+
+
+def _chunk_job(rows: np.ndarray, cycles: int, control_dt_s: float, max_step_s: float):
+    """One chunk on a Dask worker: the serial kernel in the worker's thread."""
+    result = run_rows(rows, cycles, control_dt_s, max_step_s, threads=1)
+    return result.records, result.status
+
+
+def _progress(total: int, quiet: bool):
+    """A tqdm bar on stderr (designs, rate, time left); off with ``quiet`` or off a TTY."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="design", file=sys.stderr, disable=True if quiet else None,
+                dynamic_ncols=True, desc="sweep")
+
+
+def run_sweep(sweep: Sweep, scheduler: str | None = None, threads: int | None = None,
+              chunk: int = DEFAULT_CHUNK, quiet: bool = False) -> tuple[BatchResult, dict]:
+    """Run every design; returns the kernel's arrays and timing (``wall_time_s``, ``backend``)."""
+    rows = sweep.batch.rows
+    n = rows.shape[0]
+    bounds = [(i, min(i + chunk, n)) for i in range(0, n, chunk)]
+    records = np.zeros((n, sweep.cycles, 7))
+    status = np.zeros((n, 14))
+    settings = (sweep.cycles, sweep.control_dt_s, sweep.max_step_s)
+    start = time.perf_counter()
+    with _progress(n, quiet) as bar:
+        if scheduler is None:
+            for lo, hi in bounds:
+                part = run_rows(rows[lo:hi], *settings, threads=threads)
+                records[lo:hi], status[lo:hi] = part.records, part.status
+                bar.update(hi - lo)
+            backend = "local"
+        else:
+            _run_dask(scheduler, rows, bounds, settings, records, status, bar)
+            backend = f"dask {scheduler}"
+    wall = time.perf_counter() - start
+    return BatchResult(records, status, wall), {"wall_time_s": wall, "backend": backend}
+
+
+def _run_dask(scheduler, rows, bounds, settings, records, status, bar) -> None:
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError as exc:
+        raise SceneError(f"--scheduler: needs dask.distributed, which is not installed ({exc}); "
+                         "install it with: python -m pip install 'dask[distributed]'") from None
+    try:
+        client = Client(scheduler, timeout=10, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise SceneError(f"--scheduler {scheduler!r}: cannot reach a Dask scheduler ({exc})") from None
+    try:
+        futures = {client.submit(_chunk_job, rows[lo:hi], *settings, retries=3, pure=False): (lo, hi)
+                   for lo, hi in bounds}
+        for future in as_completed(futures, loop=client.loop):
+            lo, hi = futures[future]
+            records[lo:hi], status[lo:hi] = future.result()
+            bar.update(hi - lo)
+    finally:
+        client.close()
+
+
+def design_rows(sweep: Sweep, result: BatchResult) -> tuple[list[dict], list[dict]]:
+    """(one row per design, one row per cycle of every design) for the tables."""
+    batch, designs, cycles = sweep.batch, [], []
+    for i in range(len(batch)):
+        status = result.status[i]
+        reports = cycle_reports(result.records[i], status)
+        total = sum(r["displacement_mm"] for r in reports)
+        sim_time = status[8]
+        row = {"design": i, **batch.overrides(i), "cycles": len(reports),
+               "mean_displacement_mm": total / len(reports) if reports else 0.0,
+               "displacement_mm": total,
+               "speed_mm_s": total / sim_time if sim_time > 0 else 0.0,
+               "peak_pressure_kpa": max(status[10], 0.0) * 1e-3,
+               "stable": bool(status[1]),
+               "unstable_reason": unstable_reason(batch.rows[i], status),
+               "fault": gait_fault(batch.rows[i], status),
+               "warnings": "; ".join(validity_warnings(batch, i, status))}
+        designs.append(row)
+        cycles += [{"design": i, **r} for r in reports]
+    return designs, cycles
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        if not rows:
+            return
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def write_results(sweep: Sweep, result: BatchResult, timing: dict, out_dir: Path) -> dict:
+    """Write designs.csv, cycles.csv and summary.json into ``out_dir``; returns the summary."""
+    designs, cycles = design_rows(sweep, result)
+    _write_csv(out_dir / "designs.csv", designs)
+    _write_csv(out_dir / "cycles.csv", cycles)
+    n = len(designs)
+    sim = float(np.sum(result.status[:, 8]))
+    moving = [d for d in designs if d["cycles"]]
+    best = max(moving, key=lambda d: d["mean_displacement_mm"]) if moving else None
+    summary = {
+        "grid": sweep.source, "scene": sweep.batch.scene.name, "designs": n,
+        "parameters": sweep.keys, "cycles": sweep.cycles, "control_dt_s": sweep.control_dt_s,
+        "max_step_s": sweep.max_step_s, "backend": timing["backend"],
+        "wall_time_s": timing["wall_time_s"], "simulated_design_s": sim,
+        "design_s_per_wall_s": sim / timing["wall_time_s"] if timing["wall_time_s"] > 0 else math.inf,
+        "unstable": sum(not d["stable"] for d in designs),
+        "faulted": sum(bool(d["fault"]) for d in designs),
+        "with_warnings": sum(bool(d["warnings"]) for d in designs),
+        "best": best,
+        "files": {name: str(out_dir / name) for name in ("designs.csv", "cycles.csv", "summary.json")},
+    }
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    return summary
+
+
+def format_summary(summary: dict) -> str:
+    lines = [f"sweep {summary['grid']}: {summary['designs']} designs of scene {summary['scene']} "
+             f"over {', '.join(summary['parameters'])}, {summary['cycles']} cycles each",
+             f"{summary['backend']}: {summary['wall_time_s']:.2f} s wall, "
+             f"{summary['design_s_per_wall_s']:.0f} simulated design-seconds per wall second",
+             f"unstable {summary['unstable']}, gait faults {summary['faulted']}, "
+             f"outside validity {summary['with_warnings']}"]
+    best = summary["best"]
+    if best:
+        params = ", ".join(f"{k}={best[k]!r}" for k in summary["parameters"])
+        lines.append(f"best: design {best['design']} ({params}): "
+                     f"{best['mean_displacement_mm']:.3f} mm per cycle")
+    lines.append("tables: " + ", ".join(summary["files"].values()))
+    return "\n".join(lines)
