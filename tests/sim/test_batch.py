@@ -15,7 +15,7 @@ from worm_sim.batch import design_batch, run_batch
 from worm_sim.batch.designs import cycle_reports, gait_fault, unstable_reason, validity_warnings
 from worm_sim.params import SceneError
 from worm_sim.runner import run
-from worm_sim.scene import build_scene, load_scene
+from worm_sim.scene import build_plant, build_scene, load_scene
 
 RTOL = 1e-9
 CYCLES = 3
@@ -131,13 +131,19 @@ def test_bad_values_raise_the_scenes_own_errors():
         with pytest.raises(SceneError) as from_batch:
             design_batch(scene, {key: [0.0, value]} if key.startswith("incline") else {key: [value]})
         assert str(from_scene.value) in str(from_batch.value)
-    # a cross-check between keys: the design that breaks it is named, with the scene's message
-    with pytest.raises(SceneError) as from_scene:
-        load_scene("flat", {"gait.vent_pressure_pa": 4000})
-    with pytest.raises(SceneError, match=r"design 1 \(gait\.vent_pressure_pa=4000"
-                       ) as from_batch:
-        design_batch(scene, {"gait.vent_pressure_pa": [50, 4000]})
-    assert str(from_scene.value) in str(from_batch.value)
+    # the checks between keys: the design that breaks one is named, with the scene's message
+    for name, key, good, bad in (("flat", "gait.vent_pressure_pa", 50, 4000),
+                                 ("flat", "gait.target_pressure_pa", 3000, 160e3),
+                                 ("flat", "pneumatics.ideal_pressure_pa", 3000, 200e3),
+                                 ("flat", "friction.mu_kinetic_casing", 0.1, 0.2),
+                                 ("flat", "friction.mu_kinetic_pad", 0.5, 0.95),
+                                 ("ideal", "gait.target_pressure_pa", 3000, 3200),
+                                 ("ideal", "pneumatics.ideal_pressure_pa", 3100, 3000)):
+        with pytest.raises(SceneError) as from_scene:
+            build_plant(load_scene(name, {key: bad}))        # some are the effects' own checks
+        with pytest.raises(SceneError, match=rf"design 2 \({key}={bad!r}") as from_batch:
+            design_batch(load_scene(name), {key: [good, good, bad, bad]})
+        assert str(from_scene.value) in str(from_batch.value)
     with pytest.raises(SceneError, match="one value per design"):
         design_batch(scene, {"incline.angle_deg": [1.0, 2.0], "payload.front_kg": [0.01]})
 

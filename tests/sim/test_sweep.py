@@ -120,3 +120,16 @@ def test_without_dask_the_scheduler_option_says_what_to_install(tmp_path, monkey
     monkeypatch.setitem(sys.modules, "dask.distributed", None)
     with pytest.raises(SceneError, match=r"--scheduler: needs dask\.distributed.*pip install"):
         run_sweep(sweep, scheduler="tcp://127.0.0.1:8786", quiet=True)
+
+
+def test_batch_bench_reports_both_paths_and_their_ratio(capsys):
+    # not a timed test: the numbers are reported, only their consistency is checked
+    assert cli.main(["bench", "--batch", "--quick", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["compile_or_cache_load_s"] > 0 and res["cores"] >= 1
+    assert [r["designs"] for r in res["rows"]] == [1, 20]
+    for row in res["rows"]:
+        for name in ("kernel_1", "kernel_all"):
+            k = row[name]
+            assert k["ratio"] == pytest.approx(k["design_s_per_s"] / row["python"]["design_s_per_s"])
+            assert k["design_cycles_per_s"] == pytest.approx(row["designs"] * row["cycles"] / k["wall_s"])

@@ -25,8 +25,6 @@ from .kernel import COLUMNS, FAIL_REASONS, FRICTION_CODES, PNEUMATICS_CODES, REC
 
 #: effects the kernel models (the others are refused, by name)
 SUPPORTED_EFFECTS = ("bellows", "cellular", "pneumatics", "friction", "payload", "incline")
-#: sections whose keys take part in the scene's cross-checks
-CROSS_CHECKED = ("gait", "pneumatics", "friction")
 _CODES = {"pneumatics.model": PNEUMATICS_CODES, "friction.model": FRICTION_CODES}
 _SECTIONS = {"robot": robot.PARAMS, "gait": gait.PARAMS}
 _STATUS = {name: i for i, name in enumerate(STATUS)}
@@ -39,6 +37,20 @@ class DesignBatch:
 
     def __init__(self, scene: Scene, rows: np.ndarray, varied: dict[str, list]) -> None:
         self.scene, self.rows, self.varied = scene, rows, varied
+        index = {c: j for j, c in enumerate(COLUMNS)}
+        present = dict.fromkeys(list(scene.effects) + [k.partition(".")[0] for k in varied
+                                                       if k.partition(".")[0] in REGISTRY])
+        # per effect: its base parameters, the numbers read from the rows (column, is a count)
+        # and the varied values that are not numbers (model names)
+        self._layout = []
+        for name in present:
+            base = dict(scene.effects.get(name) or effect_params(name).resolve({}))
+            numeric = [(key, index[f"{name}.{key}"], isinstance(value, int) and not isinstance(value, bool))
+                       for key, value in base.items() if f"{name}.{key}" in index
+                       and f"{name}.{key}" not in _CODES]
+            text = [(key, varied[f"{name}.{key}"]) for key in base
+                    if f"{name}.{key}" in varied and (f"{name}.{key}" not in index or f"{name}.{key}" in _CODES)]
+            self._layout.append((name, base, numeric, text))
 
     def __len__(self) -> int:
         return self.rows.shape[0]
@@ -53,24 +65,17 @@ class DesignBatch:
                            self.scene.name)
 
     def effects_of(self, i: int) -> dict:
-        """Resolved effect sections of design ``i`` (no plant built)."""
-        row = dict(zip(COLUMNS, self.rows[i]))
+        """Resolved effect sections of design ``i`` (no scene or plant built)."""
+        row = self.rows[i]
         effects = {}
-        for name in self.scene.effects | {k.partition(".")[0]: None for k in self.varied
-                                          if k.partition(".")[0] in REGISTRY}:
-            params = dict(self.scene.effects.get(name) or effect_params(name).resolve({}))
-            for key in params:
-                full = f"{name}.{key}"
-                if full in self.varied:
-                    params[key] = self.varied[full][i]
-                elif full in row and full not in _CODES:
-                    params[key] = _typed(params[key], row[full])
+        for name, base, numeric, text in self._layout:
+            params = dict(base)
+            for key, j, count in numeric:
+                params[key] = int(row[j]) if count else float(row[j])
+            for key, values in text:
+                params[key] = values[i]
             effects[name] = params
         return effects
-
-
-def _typed(like, value: float):
-    return int(value) if isinstance(like, int) and not isinstance(like, bool) else float(value)
 
 
 def _scene_data(scene: Scene) -> dict:
@@ -134,24 +139,39 @@ def design_batch(scene: Scene, varied: dict[str, list] | None = None) -> DesignB
             values.append(cache[marker])
         checked[key] = values
     check_supported(scene)
-    _cross_check(scene, checked, n)
-    return DesignBatch(scene, _rows(scene, checked, n), checked)
+    rows = _rows(scene, checked, n)
+    _cross_check(scene, rows, checked)
+    return DesignBatch(scene, rows, checked)
 
 
-def _cross_check(scene: Scene, checked: dict, n: int) -> None:
-    keys = [k for k in checked if k.partition(".")[0] in CROSS_CHECKED]
+def _cross_check(scene: Scene, rows: np.ndarray, checked: dict) -> None:
+    """The scene's checks between keys, on every design at once (no scene built per design):
+    the first design that fails one is built as a scene, which raises the scene's own error.
+    Design 0 is always built too, so a check the scene gains later is still applied to it."""
+    def col(key):
+        return rows[:, COLUMNS.index(key)]
+    target, vent = col("gait.target_pressure_pa"), col("gait.vent_pressure_pa")
+    model, stall = col("pneumatics.model"), col("pneumatics.pump_stall_pa")
+    supply, lag = col("pneumatics.ideal_pressure_pa"), col("pneumatics.ideal_time_constant_s")
+    pneumatic = model != PNEUMATICS_CODES["none"]
+    ideal = model == PNEUMATICS_CODES["ideal"]
+    friction = col("friction.model") != FRICTION_CODES["none"]
+    bad = vent >= target
+    bad |= pneumatic & ((target > stall) | (supply > stall))
+    bad |= ideal & ((target > supply) | ((target == supply) & (lag > 0)))
+    for surface in ("pad", "casing"):
+        bad |= friction & (col(f"friction.mu_kinetic_{surface}") > col(f"friction.mu_static_{surface}"))
     data = _scene_data(scene)
-    seen = set()
-    for i in range(n):
-        combo = tuple(checked[k][i] for k in keys)
-        if combo in seen:
-            continue
-        seen.add(combo)
-        overrides = dict(zip(keys, combo))
+    failing = np.flatnonzero(bad)
+    for i in [0] + [int(j) for j in failing[:1]]:
+        overrides = {key: values[i] for key, values in checked.items()}
         try:
             build_plant(build_scene(data, overrides, scene.base_dir, scene.name))
         except (SceneError, ValueError) as exc:
             raise SceneError(f"design {i} ({_describe(overrides)}): {exc}") from None
+    if failing.size:                                     # the scene accepted what we refuse
+        raise SceneError(f"design {failing[0]}: breaks a relation between its keys "
+                         "(worm_sim.batch.designs._cross_check disagrees with the scene)")
 
 
 def _describe(overrides: dict) -> str:
