@@ -20,7 +20,8 @@ repeatable. Designs are validated once, for the whole batch, with the scene's ow
 Results (``--out DIR``): ``designs.csv``, one row per design (its varied parameters, cycles
 done, mean displacement per cycle, speed, peak pressure, stable, the reason or the gait fault,
 validity warnings); ``cycles.csv``, every cycle of every design; ``summary.json``, the settings,
-counts and timing (also printed with ``--json``). Local runs use every core through the
+counts and timing (also printed with ``--json``); ``displacement.png``, the displacement per
+cycle against each varied parameter, and ``map.png``, against the first two. Local runs use every core through the
 kernel's own threads (numba ``prange``); ``--scheduler ADDRESS`` sends chunks of designs to a
 running Dask cluster instead (``dask scheduler``, ``dask worker ADDRESS``), each chunk retried
 if its worker dies; the tables are identical either way.
@@ -276,8 +277,51 @@ def write_results(sweep: Sweep, result: BatchResult, timing: dict, out_dir: Path
         "best": best,
         "files": {name: str(out_dir / name) for name in ("designs.csv", "cycles.csv", "summary.json")},
     }
+    summary["files"].update(write_plots(designs, sweep.keys, out_dir))
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return summary
+
+
+def write_plots(designs: list[dict], keys: list[str], out_dir: Path) -> dict:
+    """``displacement.png``: mean displacement per cycle against each varied numeric key
+    (every design a point, unstable or faulted ones in grey); ``map.png``: the first two
+    numeric keys against each other, coloured by that displacement. Returns {name: path}."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    numeric = [k for k in keys if all(isinstance(d[k], (int, float)) for d in designs)]
+    if not numeric:
+        return {}
+    disp = np.array([d["mean_displacement_mm"] for d in designs])
+    ok = np.array([d["stable"] and not d["fault"] for d in designs])
+    files = {}
+    fig, axes = plt.subplots(1, len(numeric), figsize=(3.6 * len(numeric), 3.2), squeeze=False)
+    for ax, key in zip(axes[0], numeric):
+        x = np.array([d[key] for d in designs], dtype=float)
+        ax.scatter(x[ok], disp[ok], s=6, alpha=0.6)
+        ax.scatter(x[~ok], disp[~ok], s=6, color="0.6", label="unstable or faulted")
+        ax.set_xlabel(key)
+        ax.set_ylabel("mean displacement per cycle [mm]")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    files["displacement.png"] = str(out_dir / "displacement.png")
+    fig.savefig(files["displacement.png"], dpi=110)
+    plt.close(fig)
+    if len(numeric) >= 2:
+        kx, ky = numeric[:2]
+        fig, ax = plt.subplots(figsize=(5.2, 4.2))
+        x = np.array([d[kx] for d in designs], dtype=float)
+        y = np.array([d[ky] for d in designs], dtype=float)
+        art = ax.scatter(x, y, c=disp, s=18 if len(designs) < 2000 else 4, cmap="viridis")
+        fig.colorbar(art, label="mean displacement per cycle [mm]")
+        ax.set_xlabel(kx)
+        ax.set_ylabel(ky)
+        fig.tight_layout()
+        files["map.png"] = str(out_dir / "map.png")
+        fig.savefig(files["map.png"], dpi=110)
+        plt.close(fig)
+    return files
 
 
 def format_summary(summary: dict) -> str:

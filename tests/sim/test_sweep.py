@@ -1,6 +1,7 @@
 """``python -m worm_sim sweep``: grid files, the tables, the Dask path (a LocalCluster in-process)."""
 
 import csv
+import io
 import json
 import sys
 
@@ -133,3 +134,29 @@ def test_batch_bench_reports_both_paths_and_their_ratio(capsys):
             k = row[name]
             assert k["ratio"] == pytest.approx(k["design_s_per_s"] / row["python"]["design_s_per_s"])
             assert k["design_cycles_per_s"] == pytest.approx(row["designs"] * row["cycles"] / k["wall_s"])
+
+
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_shows_designs_rate_and_time_left_on_a_terminal_only(tmp_path, monkeypatch):
+    sweep = load_grid(_grid(tmp_path, GRID))
+    terminal = _Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    run_sweep(sweep, chunk=2)
+    shown = terminal.getvalue()
+    assert "6/6" in shown and "design/s" in shown and "<" in shown      # done, rate, time left
+    quiet = _Terminal()
+    monkeypatch.setattr(sys, "stderr", quiet)
+    run_sweep(sweep, chunk=2, quiet=True)
+    assert quiet.getvalue() == ""
+
+
+def test_plots_are_written_for_the_varied_parameters(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli.main(["sweep", "--grid", str(_grid(tmp_path, GRID)), "--out", str(out), "--json"]) == 0
+    files = json.loads(capsys.readouterr().out)["files"]
+    for name in ("displacement.png", "map.png"):
+        assert (out / name).read_bytes().startswith(b"\x89PNG") and files[name] == str(out / name)
