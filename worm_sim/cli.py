@@ -79,6 +79,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="local cores to use (default: all)")
     p.add_argument("--chunk", type=_arg(int, "designs", lo=1), default=64,
                    help="designs per chunk (the unit of progress and of a Dask task)")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the chunks an interrupted run of the same sweep wrote to OUT/chunks")
     p.add_argument("--quiet", action="store_true", help="no progress bar (it is off when stderr is not a TTY)")
     p.add_argument("--json", action="store_true")
     p = sub.add_parser("bench", help="accuracy against cost of every tier and step size")
@@ -183,7 +185,8 @@ def _sweep(args) -> tuple[dict, str]:
 
     sweep = load_grid(args.grid, parse_overrides(args.overrides))
     out_dir = output_dir("--out", args.out)
-    result, timing = run_sweep(sweep, args.scheduler, args.threads, args.chunk, args.quiet)
+    result, timing = run_sweep(sweep, args.scheduler, args.threads, args.chunk, args.quiet,
+                               out_dir / "chunks", args.resume)
     summary = write_results(sweep, result, timing, out_dir)
     return summary, format_summary(summary)
 

@@ -24,12 +24,15 @@ counts and timing (also printed with ``--json``); ``displacement.png``, the disp
 cycle against each varied parameter, and ``map.png``, against the first two. Local runs use every core through the
 kernel's own threads (numba ``prange``); ``--scheduler ADDRESS`` sends chunks of designs to a
 running Dask cluster instead (``dask scheduler``, ``dask worker ADDRESS``), each chunk retried
-if its worker dies; the tables are identical either way.
+if its worker dies; the tables are identical either way. Finished chunks are written to
+``DIR/chunks`` as they arrive: ``--resume`` after an interrupted sweep (a killed process, a
+lost cluster) runs only the chunks still missing.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import itertools
 import json
 import math
@@ -44,6 +47,7 @@ import yaml
 
 from .batch import BatchResult, design_batch, run_rows
 from .batch.designs import DesignBatch, cycle_reports, gait_fault, unstable_reason, validity_warnings
+from .batch.kernel import RECORD, STATUS
 from .params import SceneError
 from .scene import load_scene
 from .tiers.dynamic import DynamicTier
@@ -180,31 +184,88 @@ def _progress(total: int, quiet: bool):
                 dynamic_ncols=True, desc="sweep")
 
 
+def _fingerprint(rows: np.ndarray, settings: tuple, chunk: int) -> str:
+    """What identifies a sweep's chunks on disk: its designs, settings and chunking."""
+    digest = hashlib.sha256(np.ascontiguousarray(rows).tobytes())
+    digest.update(repr((settings, chunk)).encode())
+    return digest.hexdigest()[:16]
+
+
+class _ChunkStore:
+    """Finished chunks as ``<fingerprint>-<first>-<end>.npz`` in a folder, written as they
+    arrive (atomically: a killed sweep leaves whole chunks only) and read back on resume."""
+
+    def __init__(self, folder: Path, fingerprint: str, resume: bool) -> None:
+        self.folder, self.fingerprint = folder, fingerprint
+        folder.mkdir(parents=True, exist_ok=True)
+        if not resume:
+            for old in folder.glob("*.npz"):
+                old.unlink()
+
+    def _path(self, lo: int, hi: int) -> Path:
+        return self.folder / f"{self.fingerprint}-{lo}-{hi}.npz"
+
+    def load(self, lo: int, hi: int):
+        path = self._path(lo, hi)
+        if not path.is_file():
+            return None
+        with np.load(path) as data:
+            return data["records"], data["status"]
+
+    def save(self, lo: int, hi: int, records: np.ndarray, status: np.ndarray) -> None:
+        tmp = self.folder / f".{self.fingerprint}-{lo}-{hi}.tmp.npz"
+        np.savez(tmp, records=records, status=status)
+        tmp.replace(self._path(lo, hi))
+
+
 def run_sweep(sweep: Sweep, scheduler: str | None = None, threads: int | None = None,
-              chunk: int = DEFAULT_CHUNK, quiet: bool = False) -> tuple[BatchResult, dict]:
-    """Run every design; returns the kernel's arrays and timing (``wall_time_s``, ``backend``)."""
+              chunk: int = DEFAULT_CHUNK, quiet: bool = False, store: Path | None = None,
+              resume: bool = False) -> tuple[BatchResult, dict]:
+    """Run every design; returns the kernel's arrays and timing (``wall_time_s``, ``backend``,
+    ``resumed_designs``). With ``store`` (a folder) each finished chunk is written there as it
+    arrives; ``resume`` then skips the chunks a previous run of the same sweep finished."""
     rows = sweep.batch.rows
     n = rows.shape[0]
     bounds = [(i, min(i + chunk, n)) for i in range(0, n, chunk)]
-    records = np.zeros((n, sweep.cycles, 7))
-    status = np.zeros((n, 14))
+    records = np.zeros((n, sweep.cycles, len(RECORD)))
+    status = np.zeros((n, len(STATUS)))
     settings = (sweep.cycles, sweep.control_dt_s, sweep.max_step_s)
+    chunks = _ChunkStore(store, _fingerprint(rows, settings, chunk), resume) if store else None
+    resumed = 0
+    if chunks and resume:
+        todo = []
+        for lo, hi in bounds:
+            done = chunks.load(lo, hi)
+            if done is None:
+                todo.append((lo, hi))
+            else:
+                records[lo:hi], status[lo:hi] = done
+                resumed += hi - lo
+        bounds = todo
+
+    def finished(lo, hi, part_records, part_status):
+        records[lo:hi], status[lo:hi] = part_records, part_status
+        if chunks:
+            chunks.save(lo, hi, part_records, part_status)
+        bar.update(hi - lo)
+
     start = time.perf_counter()
     with _progress(n, quiet) as bar:
+        bar.update(resumed)
         if scheduler is None:
             for lo, hi in bounds:
                 part = run_rows(rows[lo:hi], *settings, threads=threads)
-                records[lo:hi], status[lo:hi] = part.records, part.status
-                bar.update(hi - lo)
+                finished(lo, hi, part.records, part.status)
             backend = "local"
         else:
-            _run_dask(scheduler, rows, bounds, settings, records, status, bar)
+            _run_dask(scheduler, rows, bounds, settings, finished)
             backend = f"dask {scheduler}"
     wall = time.perf_counter() - start
-    return BatchResult(records, status, wall), {"wall_time_s": wall, "backend": backend}
+    return BatchResult(records, status, wall), {"wall_time_s": wall, "backend": backend,
+                                                "resumed_designs": resumed}
 
 
-def _run_dask(scheduler, rows, bounds, settings, records, status, bar) -> None:
+def _run_dask(scheduler, rows, bounds, settings, finished) -> None:
     try:
         from dask.distributed import Client, as_completed
     except ImportError as exc:
@@ -218,9 +279,7 @@ def _run_dask(scheduler, rows, bounds, settings, records, status, bar) -> None:
         futures = {client.submit(_chunk_job, rows[lo:hi], *settings, retries=3, pure=False): (lo, hi)
                    for lo, hi in bounds}
         for future in as_completed(futures, loop=client.loop):
-            lo, hi = futures[future]
-            records[lo:hi], status[lo:hi] = future.result()
-            bar.update(hi - lo)
+            finished(*futures[future], *future.result())
     finally:
         client.close()
 
@@ -269,7 +328,8 @@ def write_results(sweep: Sweep, result: BatchResult, timing: dict, out_dir: Path
         "grid": sweep.source, "scene": sweep.batch.scene.name, "designs": n,
         "parameters": sweep.keys, "cycles": sweep.cycles, "control_dt_s": sweep.control_dt_s,
         "max_step_s": sweep.max_step_s, "backend": timing["backend"],
-        "wall_time_s": timing["wall_time_s"], "simulated_design_s": sim,
+        "wall_time_s": timing["wall_time_s"], "resumed_designs": timing["resumed_designs"],
+        "simulated_design_s": sim,
         "design_s_per_wall_s": sim / timing["wall_time_s"] if timing["wall_time_s"] > 0 else math.inf,
         "unstable": sum(not d["stable"] for d in designs),
         "faulted": sum(bool(d["fault"]) for d in designs),

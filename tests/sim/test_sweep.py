@@ -160,3 +160,42 @@ def test_plots_are_written_for_the_varied_parameters(tmp_path, capsys):
     files = json.loads(capsys.readouterr().out)["files"]
     for name in ("displacement.png", "map.png"):
         assert (out / name).read_bytes().startswith(b"\x89PNG") and files[name] == str(out / name)
+
+
+def test_an_interrupted_sweep_resumes_with_identical_results(tmp_path, monkeypatch):
+    import worm_sim.sweep as sweep_module
+
+    sweep = load_grid(_grid(tmp_path, GRID))
+    clean, _ = run_sweep(sweep, quiet=True, chunk=2)
+    store = tmp_path / "chunks"
+    real, calls = sweep_module.run_rows, []
+
+    def dies_on_the_third_chunk(rows, *args, **kwargs):
+        calls.append(len(rows))
+        if len(calls) == 3:
+            raise KeyboardInterrupt("killed mid-sweep")
+        return real(rows, *args, **kwargs)
+    monkeypatch.setattr(sweep_module, "run_rows", dies_on_the_third_chunk)
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(sweep, quiet=True, chunk=2, store=store)
+    assert len(list(store.glob("*.npz"))) == 2                 # the finished chunks were kept
+    calls.clear()
+    monkeypatch.setattr(sweep_module, "run_rows", real)
+    resumed, timing = run_sweep(sweep, quiet=True, chunk=2, store=store, resume=True)
+    assert timing["resumed_designs"] == 4
+    assert np.array_equal(resumed.records, clean.records) and np.array_equal(resumed.status, clean.status)
+    # another sweep (other designs) never reuses those chunks, and a run without --resume
+    # starts afresh
+    other = load_grid(_grid(tmp_path, GRID.replace("num: 3", "num: 4"), "other.yaml"))
+    assert run_sweep(other, quiet=True, chunk=2, store=store, resume=True)[1]["resumed_designs"] == 0
+    assert run_sweep(sweep, quiet=True, chunk=2, store=store)[1]["resumed_designs"] == 0
+
+
+def test_resume_from_the_cli(tmp_path, capsys):
+    grid, out = _grid(tmp_path, GRID), tmp_path / "out"
+    assert cli.main(["sweep", "--grid", str(grid), "--out", str(out), "--chunk", "4", "--json"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert cli.main(["sweep", "--grid", str(grid), "--out", str(out), "--chunk", "4", "--resume", "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["resumed_designs"] == 6 and first["resumed_designs"] == 0
+    assert first["best"] == again["best"]
