@@ -4,6 +4,7 @@ import csv
 import io
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -199,3 +200,73 @@ def test_resume_from_the_cli(tmp_path, capsys):
     again = json.loads(capsys.readouterr().out)
     assert again["resumed_designs"] == 6 and first["resumed_designs"] == 0
     assert first["best"] == again["best"]
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    """A Dask cluster started as users start one: ``dask scheduler`` and two ``dask worker``
+    processes (no nanny: a killed worker stays dead) from this environment; yields
+    (scheduler file, the worker processes) and stops them all."""
+    import os
+    import subprocess
+
+    dask = str(Path(sys.executable).parent / "dask")
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2]))
+    file = str(tmp_path / "scheduler.json")
+    scheduler = subprocess.Popen([dask, "scheduler", "--scheduler-file", file, "--port", "0",
+                                  "--no-dashboard"], env=env, stderr=subprocess.DEVNULL)
+    workers = [subprocess.Popen([dask, "worker", "--scheduler-file", file, "--nthreads", "1",
+                                 "--no-nanny", "--no-dashboard"], env=env, stderr=subprocess.DEVNULL)
+               for _ in range(2)]
+    try:
+        yield file, workers
+    finally:
+        for proc in workers + [scheduler]:
+            proc.terminate()
+        for proc in workers + [scheduler]:
+            try:
+                proc.wait(3)                  # a graceful close; a stuck one is killed
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def test_a_worker_killed_mid_sweep_loses_no_results(tmp_path, monkeypatch, dask_cluster):
+    import os
+    import signal
+    import threading
+
+    from dask.distributed import Client
+
+    import worm_sim.sweep as sweep_module
+
+    scheduler_file, workers = dask_cluster
+    grid = GRID.replace("cycles: 2", "cycles: 10").replace("num: 3", "num: 40")   # 80 designs, ~1 s
+    sweep = load_grid(_grid(tmp_path, grid))
+    local, _ = run_sweep(sweep, quiet=True, chunk=8)
+    first_chunk, save = threading.Event(), sweep_module._ChunkStore.save
+
+    def saved(self, *args):
+        save(self, *args)
+        first_chunk.set()
+    monkeypatch.setattr(sweep_module._ChunkStore, "save", saved)
+    with Client(scheduler_file=scheduler_file, timeout=60) as client:
+        client.wait_for_workers(2, timeout=60)
+        pids = client.run(os.getpid)
+        address = client.scheduler.address
+        outcome = {}
+
+        def sweep_in_background():
+            outcome["result"] = run_sweep(sweep, scheduler=address, quiet=True, chunk=8,
+                                          store=tmp_path / "chunks")
+        runner = threading.Thread(target=sweep_in_background)
+        runner.start()
+        assert first_chunk.wait(120)
+        busy = [w for w, keys in client.processing().items() if keys]
+        assert busy, "no worker was busy after the first chunk: nothing to kill mid-sweep"
+        victim = next(p for p in workers if p.pid == pids[busy[0]])
+        os.kill(victim.pid, signal.SIGKILL)
+        runner.join(300)
+    assert victim.wait(10) == -signal.SIGKILL
+    remote, _ = outcome["result"]
+    assert np.array_equal(local.records, remote.records) and np.array_equal(local.status, remote.status)
