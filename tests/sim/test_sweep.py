@@ -105,16 +105,24 @@ def test_bad_grid_files_give_named_errors(tmp_path, capsys, text, message):
     assert "error:" in capsys.readouterr().err
 
 
-def test_dask_local_cluster_gives_the_local_tables(tmp_path):
+def test_dask_local_cluster_gives_the_local_tables(tmp_path, capsys):
     from dask.distributed import LocalCluster
 
-    sweep = load_grid(_grid(tmp_path, GRID))
+    grid = _grid(tmp_path, GRID)
+    sweep = load_grid(grid)
     local, _ = run_sweep(sweep, quiet=True, chunk=2)
+    assert cli.main(["sweep", "--grid", str(grid), "--out", str(tmp_path / "local"), "--chunk", "2",
+                     "--json"]) == 0
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
         remote, timing = run_sweep(sweep, scheduler=cluster.scheduler_address, quiet=True, chunk=2)
+        assert cli.main(["sweep", "--grid", str(grid), "--out", str(tmp_path / "dask"), "--chunk", "2",
+                         "--scheduler", cluster.scheduler_address, "--json"]) == 0
     assert timing["backend"].startswith("dask ")
     assert np.array_equal(local.records, remote.records)
     assert np.array_equal(local.status, remote.status)
+    for table in ("designs.csv", "cycles.csv"):
+        assert (tmp_path / "local" / table).read_text() == (tmp_path / "dask" / table).read_text()
+    capsys.readouterr()
 
 
 def test_without_dask_the_scheduler_option_says_what_to_install(tmp_path, monkeypatch):
