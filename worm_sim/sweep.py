@@ -55,6 +55,7 @@ from .tiers.dynamic import DynamicTier
 GRID_KEYS = ("scene", "set", "cycles", "control_dt_s", "max_step_s", "parameters", "sample")
 #: designs per chunk: the unit of progress, of a Dask task and of a retry
 DEFAULT_CHUNK = 64
+_STATUS = {name: i for i, name in enumerate(STATUS)}
 
 
 @dataclass(frozen=True)
@@ -291,13 +292,13 @@ def design_rows(sweep: Sweep, result: BatchResult) -> tuple[list[dict], list[dic
         status = result.status[i]
         reports = cycle_reports(result.records[i], status)
         total = sum(r["displacement_mm"] for r in reports)
-        sim_time = status[8]
+        sim_time = status[_STATUS["sim_time_s"]]
         row = {"design": i, **batch.overrides(i), "cycles": len(reports),
                "mean_displacement_mm": total / len(reports) if reports else 0.0,
                "displacement_mm": total,
                "speed_mm_s": total / sim_time if sim_time > 0 else 0.0,
-               "peak_pressure_kpa": max(status[10], 0.0) * 1e-3,
-               "stable": bool(status[1]),
+               "peak_pressure_kpa": max(status[_STATUS["max_pressure_pa"]], 0.0) * 1e-3,
+               "stable": bool(status[_STATUS["stable"]]),
                "unstable_reason": unstable_reason(batch.rows[i], status),
                "fault": gait_fault(batch.rows[i], status),
                "warnings": "; ".join(validity_warnings(batch, i, status))}
@@ -321,7 +322,7 @@ def write_results(sweep: Sweep, result: BatchResult, timing: dict, out_dir: Path
     _write_csv(out_dir / "designs.csv", designs)
     _write_csv(out_dir / "cycles.csv", cycles)
     n = len(designs)
-    sim = float(np.sum(result.status[:, 8]))
+    sim = float(np.sum(result.status[:, _STATUS["sim_time_s"]]))
     moving = [d for d in designs if d["cycles"]]
     best = max(moving, key=lambda d: d["mean_displacement_mm"]) if moving else None
     summary = {

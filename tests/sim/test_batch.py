@@ -13,6 +13,7 @@ import pytest
 
 from worm_sim.batch import design_batch, run_batch
 from worm_sim.batch.designs import cycle_reports, gait_fault, unstable_reason, validity_warnings
+from worm_sim.batch.kernel import STATUS
 from worm_sim.params import SceneError
 from worm_sim.runner import run
 from worm_sim.scene import build_plant, build_scene, load_scene
@@ -60,7 +61,7 @@ def _assert_same(ref: dict, batch, result, i: int, worst: list) -> None:
                 err = abs(b[key])              # exact zeros (no back-slip) stay exact
             worst.append(err)
             assert err <= RTOL, f"design {i} cycle {a['cycle']} {key}: {b[key]!r} vs {value!r}"
-    assert bool(status[1]) == ref["stable"]
+    assert bool(status[STATUS.index("stable")]) == ref["stable"]
     assert unstable_reason(batch.rows[i], status) == ref["unstable_reason"]
     assert gait_fault(batch.rows[i], status) == ref["fault"]
     assert sorted(validity_warnings(batch, i, status)) == sorted(ref["warnings"])

@@ -24,6 +24,7 @@ import numpy as np
 from ..runner import run
 from ..scene import load_scene
 from . import design_batch, run_batch, warm_up
+from .kernel import STATUS
 
 CYCLES = 10
 SIZES = (1, 100, 1000)
@@ -63,8 +64,8 @@ def run_batch_bench(quick: bool = False, sizes: tuple[int, ...] | None = None,
                           "design_cycles_per_s": m * cycles / py_wall}}
         for name, threads in (("kernel_1", 1), ("kernel_all", None)):
             result = run_batch(batch, cycles, threads=threads)
-            sim_k = float(np.sum(result.status[:, 8]))
-            done = float(np.sum(result.status[:, 0]))
+            sim_k = float(np.sum(result.status[:, STATUS.index("sim_time_s")]))
+            done = float(np.sum(result.status[:, STATUS.index("cycles_done")]))
             row[name] = {"wall_s": result.wall_time_s,
                          "design_s_per_s": sim_k / result.wall_time_s,
                          "design_cycles_per_s": done / result.wall_time_s,

@@ -20,6 +20,8 @@ from .. import gait, robot
 from ..effects import REGISTRY, effect_params
 from ..params import SceneError
 from ..scene import Scene, build_plant, build_scene
+from ..tiers.base import BODY_LENGTH_FACTOR, VELOCITY_BOUND_M_S
+from ..tiers.dynamic import MIN_STEP_S, PRESSURE_RTOL
 from ..validity import parameter_warnings, state_ranges
 from .kernel import COLUMNS, FAIL_REASONS, FRICTION_CODES, PNEUMATICS_CODES, RECORD, STATUS
 
@@ -29,6 +31,7 @@ _CODES = {"pneumatics.model": PNEUMATICS_CODES, "friction.model": FRICTION_CODES
 _SECTIONS = {"robot": robot.PARAMS, "gait": gait.PARAMS}
 _STATUS = {name: i for i, name in enumerate(STATUS)}
 _PHASES = ("IDLE", "INFLATING", "ELONGATED", "DEFLATING", "CONTRACTED")
+_TIMEOUTS = ("inflate", "elongated", "deflate", "contracted")     # gait.<name>_timeout_s
 
 
 class DesignBatch:
@@ -225,8 +228,6 @@ def unstable_reason(row: np.ndarray, status: np.ndarray) -> str:
         return ""
     value = status[_STATUS["fail_value"]]
     col = dict(zip(COLUMNS, row))
-    from ..tiers.base import BODY_LENGTH_FACTOR, VELOCITY_BOUND_M_S
-    from ..tiers.dynamic import MIN_STEP_S, PRESSURE_RTOL
     model = col["pneumatics.model"]
     limit = (col["gait.target_pressure_pa"] if model == 0.0
              else col["pneumatics.ideal_pressure_pa"] if model == 1.0 else col["pneumatics.pump_stall_pa"])
@@ -249,7 +250,7 @@ def gait_fault(row: np.ndarray, status: np.ndarray) -> str:
     if not phase:
         return ""
     name = _PHASES[phase]
-    timeout = row[COLUMNS.index(f"gait.{('inflate', 'elongated', 'deflate', 'contracted')[phase - 1]}_timeout_s")]
+    timeout = row[COLUMNS.index(f"gait.{_TIMEOUTS[phase - 1]}_timeout_s")]
     return (f"timeout in phase {name} after {timeout:g} s (pressure "
             f"{status[_STATUS['fault_pressure_pa']]:.0f} Pa, elongation "
             f"{status[_STATUS['fault_elongation_m']] * 1e3:.2f} mm)")

@@ -64,7 +64,6 @@ FAIL_REASONS = ("", "accuracy guard", "not finite", "below vacuum", "beyond the 
                 "velocity", "collapsed", "too long")
 
 _C = {name: i for i, name in enumerate(COLUMNS)}
-_S = {name: i for i, name in enumerate(STATUS)}
 (C_REST, C_MF, C_MR, C_G, C_TARGET, C_VENT, C_SETTLE_RATE, C_SETTLE_TIME, C_DUTY, C_TO_INF,
  C_TO_ELO, C_TO_DEF, C_TO_CON, C_COUNT, C_COMPL, C_AREA, C_DAMP) = range(17)
 (C_CELL, C_GAP, C_INMAX, C_CS2, C_CS1) = (_C["cellular.present"], _C["cellular.gap_m"],
@@ -405,7 +404,6 @@ def run_design(row, cycles, control_dt_s, max_step_s, records, status):
     # GaitSequencer.start
     completed = 0
     fault = 0
-    origin = s[XF]
     last_front, last_rear = s[XF], s[XR]
     cycle_t0, cycle_front0 = s[T], s[XF]
     peak_p, peak_e = 0.0, -math.inf
