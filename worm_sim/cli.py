@@ -68,7 +68,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--closed-loop", action="store_true",
                    help="step L0/L1 in time through the gait too (default: per-cycle quasi-static)")
     p.add_argument("--json", action="store_true")
-    p = sub.add_parser("sweep", help="many L2 designs through the compiled batch kernel")
+    p = sub.add_parser("sweep", help="many designs through the compiled batch kernel (L0, L1, L2)")
     p.add_argument("--grid", required=True, help="grid file (config/sweeps/NAME.yaml, see worm_sim.sweep)")
     p.add_argument("--out", required=True, help="folder for designs.csv, cycles.csv, summary.json")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",

@@ -1,12 +1,14 @@
-"""Design sweeps: many L2 designs through the batch kernel, locally or on a Dask cluster.
+"""Design sweeps: many designs through the batch kernel (L0, L1, L2), locally or on a Dask cluster.
 
 A grid file (``config/sweeps/<name>.yaml``)::
 
     scene: flat                      # the base scene (name or path)
     set: {payload.front_kg: 0.03}    # optional fixed overrides of the base scene
+    tier: L2                         # optional: L0, L1 or L2 (default), as ``run --tier``
     cycles: 10                       # gait cycles per design
     control_dt_s: 0.01               # optional, as ``run --control-dt``
-    max_step_s: 0.002                # optional, as ``run --max-step``
+    max_step_s: 0.002                # optional, as ``run --max-step`` (default: the tier's)
+    increments: 2                    # optional, L1's pressure steps per ramp
     parameters:                      # any section.key of a scene (the keys of --set)
       incline.angle_deg: [0, 5, 10]                      # a list of values
       gait.target_pressure_pa: {start: 2000, stop: 6000, num: 5}   # a linear range, ends included
@@ -47,12 +49,13 @@ import yaml
 
 from .batch import BatchResult, design_batch, run_rows
 from .batch.designs import DesignBatch, cycle_reports, gait_fault, unstable_reason, validity_warnings
-from .batch.kernel import RECORD, STATUS
+from .batch.kernel import RECORD, STATUS, TIERS
 from .params import SceneError
 from .scene import load_scene
-from .tiers.dynamic import DynamicTier
+from .tiers import tier_class
 
-GRID_KEYS = ("scene", "set", "cycles", "control_dt_s", "max_step_s", "parameters", "sample")
+GRID_KEYS = ("scene", "set", "tier", "cycles", "control_dt_s", "max_step_s", "increments",
+             "parameters", "sample")
 #: designs per chunk: the unit of progress, of a Dask task and of a retry
 DEFAULT_CHUNK = 64
 _STATUS = {name: i for i, name in enumerate(STATUS)}
@@ -63,9 +66,11 @@ class Sweep:
     """A validated sweep: the designs and how to run them."""
 
     batch: DesignBatch
+    tier: str
     cycles: int
     control_dt_s: float
     max_step_s: float
+    increments: int
     source: str
 
     @property
@@ -138,9 +143,14 @@ def load_grid(path: str | Path, overrides: dict | None = None) -> Sweep:
         scene_path = path.parent / scene_path
     scene = load_scene(str(scene_path) if scene_path.suffix else data["scene"],
                        {**{str(k): v for k, v in fixed.items()}, **(overrides or {})})
+    tier = data.get("tier", "L2")
+    if tier not in TIERS:
+        raise _grid_error("tier", f"the batch kernel runs {', '.join(TIERS)}, got {tier!r}")
     cycles = _number("cycles", data.get("cycles", 10), int)
     control_dt = _number("control_dt_s", data.get("control_dt_s", 0.01), positive=True)
-    max_step = _number("max_step_s", data.get("max_step_s", DynamicTier.default_step_s), positive=True)
+    max_step = _number("max_step_s", data.get("max_step_s", tier_class(tier).default_step_s),
+                       positive=True)
+    increments = _number("increments", data.get("increments", 2), int)
     params = data.get("parameters")
     if not isinstance(params, dict) or not params:
         raise _grid_error("parameters", f"expected a mapping of section.key: values, got {params!r}")
@@ -168,12 +178,13 @@ def load_grid(path: str | Path, overrides: dict | None = None) -> Sweep:
         batch = design_batch(scene, varied)
     except SceneError as exc:
         raise SceneError(f"parameters: {exc}") from None
-    return Sweep(batch, cycles, control_dt, max_step, str(path))
+    return Sweep(batch, tier, cycles, control_dt, max_step, increments, str(path))
 
 
-def _chunk_job(rows: np.ndarray, cycles: int, control_dt_s: float, max_step_s: float):
+def _chunk_job(rows: np.ndarray, tier: str, cycles: int, control_dt_s: float, max_step_s: float,
+               increments: int):
     """One chunk on a Dask worker: the serial kernel in the worker's thread."""
-    result = run_rows(rows, cycles, control_dt_s, max_step_s, threads=1)
+    result = run_rows(rows, cycles, control_dt_s, max_step_s, 1, tier, increments)
     return result.records, result.status
 
 
@@ -230,7 +241,7 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, threads: int | None = 
     bounds = [(i, min(i + chunk, n)) for i in range(0, n, chunk)]
     records = np.zeros((n, sweep.cycles, len(RECORD)))
     status = np.zeros((n, len(STATUS)))
-    settings = (sweep.cycles, sweep.control_dt_s, sweep.max_step_s)
+    settings = (sweep.tier, sweep.cycles, sweep.control_dt_s, sweep.max_step_s, sweep.increments)
     chunks = _ChunkStore(store, _fingerprint(rows, settings, chunk), resume) if store else None
     resumed = 0
     if chunks and resume:
@@ -255,7 +266,8 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, threads: int | None = 
         bar.update(resumed)
         if scheduler is None:
             for lo, hi in bounds:
-                part = run_rows(rows[lo:hi], *settings, threads=threads)
+                part = run_rows(rows[lo:hi], sweep.cycles, sweep.control_dt_s, sweep.max_step_s,
+                                threads, sweep.tier, sweep.increments)
                 finished(lo, hi, part.records, part.status)
             backend = "local"
         else:
@@ -326,9 +338,9 @@ def write_results(sweep: Sweep, result: BatchResult, timing: dict, out_dir: Path
     moving = [d for d in designs if d["cycles"]]
     best = max(moving, key=lambda d: d["mean_displacement_mm"]) if moving else None
     summary = {
-        "grid": sweep.source, "scene": sweep.batch.scene.name, "designs": n,
+        "grid": sweep.source, "scene": sweep.batch.scene.name, "tier": sweep.tier, "designs": n,
         "parameters": sweep.keys, "cycles": sweep.cycles, "control_dt_s": sweep.control_dt_s,
-        "max_step_s": sweep.max_step_s, "backend": timing["backend"],
+        "max_step_s": sweep.max_step_s, "increments": sweep.increments, "backend": timing["backend"],
         "wall_time_s": timing["wall_time_s"], "resumed_designs": timing["resumed_designs"],
         "simulated_design_s": sim,
         "design_s_per_wall_s": sim / timing["wall_time_s"] if timing["wall_time_s"] > 0 else math.inf,
@@ -387,6 +399,7 @@ def write_plots(designs: list[dict], keys: list[str], out_dir: Path) -> dict:
 
 def format_summary(summary: dict) -> str:
     lines = [f"sweep {summary['grid']}: {summary['designs']} designs of scene {summary['scene']} "
+             f"on {summary['tier']} "
              f"over {', '.join(summary['parameters'])}, {summary['cycles']} cycles each",
              f"{summary['backend']}: {summary['wall_time_s']:.2f} s wall, "
              f"{summary['design_s_per_wall_s']:.0f} simulated design-seconds per wall second",

@@ -1,6 +1,6 @@
-"""The compiled batch kernel against the readable Python L2 (the reference), on randomised designs.
+"""The compiled batch kernel against the readable Python tiers (the reference), on randomised designs.
 
-Every per-cycle figure of ``runner.run(scene, "L2", ...)`` must be matched to 1e-9 relative by
+Every per-cycle figure of ``runner.run(scene, tier, ...)`` (L0, L1, L2) must be matched to 1e-9 relative by
 the kernel, on every scene it supports; the run's status (stable, its reason, a gait fault)
 and its validity warnings must be the same. The first run on a machine compiles the kernel
 (about 15 s on this 2-core machine); numba caches it on disk, later runs load it in ~1 s.
@@ -67,17 +67,29 @@ def _assert_same(ref: dict, batch, result, i: int, worst: list) -> None:
     assert sorted(validity_warnings(batch, i, status)) == sorted(ref["warnings"])
 
 
+@pytest.mark.parametrize("tier", ["L0", "L1", "L2"])
 @pytest.mark.parametrize("spec", SCENES, ids=lambda s: s if isinstance(s, str) else s["name"])
-def test_kernel_matches_the_python_l2_on_random_designs(spec):
+def test_kernel_matches_the_python_tiers_on_random_designs(spec, tier):
     scene = _scene(spec)
     rng = np.random.default_rng(12)
     varied = _random_designs(rng, DESIGNS)
     batch = design_batch(scene, varied)
-    result = run_batch(batch, CYCLES)
+    result = run_batch(batch, CYCLES, tier=tier)
     worst = []
     for i in range(DESIGNS):
-        _assert_same(run(batch.scene_of(i), "L2", CYCLES), batch, result, i, worst)
+        _assert_same(run(batch.scene_of(i), tier, CYCLES), batch, result, i, worst)
     assert max(worst) <= RTOL
+
+
+def test_l1_matches_with_more_pressure_increments_and_steep_slopes():
+    # steep slopes leave L1 without a quasi-static equilibrium: unstable, with the reason
+    batch = design_batch(load_scene("flat"), {"incline.angle_deg": [0.0, 8.0, 20.0, 40.0]})
+    for increments in (1, 5):
+        result = run_batch(batch, 3, tier="L1", increments=increments)
+        worst = []
+        for i in range(len(batch)):
+            _assert_same(run(batch.scene_of(i), "L1", 3, increments=increments), batch, result, i, worst)
+    assert not result.status[3, STATUS.index("stable")]
 
 
 def test_kernel_matches_at_other_control_periods_and_steps():
@@ -152,6 +164,7 @@ def test_bad_values_raise_the_scenes_own_errors():
 def test_settings_are_checked():
     batch = design_batch(load_scene("flat"))
     for kwargs, name in (({"cycles": 0}, "cycles"), ({"cycles": 1, "control_dt_s": 0.0}, "control_dt_s"),
-                         ({"cycles": 1, "max_step_s": math.nan}, "max_step_s")):
+                         ({"cycles": 1, "max_step_s": math.nan}, "max_step_s"),
+                         ({"cycles": 1, "tier": "L3"}, "tier"), ({"cycles": 1, "increments": 0}, "increments")):
         with pytest.raises(ValueError, match=name):
             run_batch(batch, **kwargs)

@@ -94,6 +94,7 @@ parameters:
     ("scene: flat\nsample: {designs: 5}\nparameters: {incline.angle_deg: {start: 0, stop: 5, num: 3}}\n",
      r"parameters\.incline\.angle_deg\.num: unknown range key"),
     ("scene: flat\ncycles: 0\nparameters: {incline.angle_deg: [1]}\n", r"cycles: expected a whole number"),
+    ("scene: flat\ntier: L3\nparameters: {incline.angle_deg: [1]}\n", r"tier: the batch kernel runs L0, L1, L2"),
     ("scene: flat3d\nparameters: {incline.angle_deg: [1]}\n", r"effects\.contact3d: not supported"),
     ("scene: nosuchscene\nparameters: {incline.angle_deg: [1]}\n", r"no scene named 'nosuchscene'"),
 ])
@@ -278,3 +279,14 @@ def test_a_worker_killed_mid_sweep_loses_no_results(tmp_path, monkeypatch, dask_
     assert victim.wait(10) == -signal.SIGKILL
     remote, _ = outcome["result"]
     assert np.array_equal(local.records, remote.records) and np.array_equal(local.status, remote.status)
+
+
+def test_a_grid_names_its_tier(tmp_path, capsys):
+    grid = _grid(tmp_path, GRID.replace("cycles: 2", "tier: L1\ncycles: 2\nincrements: 3"))
+    assert cli.main(["sweep", "--grid", str(grid), "--out", str(tmp_path / "out"), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["tier"] == "L1" and summary["increments"] == 3 and summary["max_step_s"] == 5e-3
+    sweep = load_grid(grid)
+    direct = run_batch(sweep.batch, 2, tier="L1", increments=3)
+    swept, _ = run_sweep(sweep, quiet=True)
+    assert np.array_equal(direct.records, swept.records)

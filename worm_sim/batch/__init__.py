@@ -1,9 +1,10 @@
-"""The L2 twin at scale: many designs through one compiled kernel (numba).
+"""The twin at scale: many designs through one compiled kernel (numba), tiers L0, L1 and L2.
 
 ``run_batch(design_batch(scene, {"incline.angle_deg": [0, 5, 10]}), cycles=10)`` runs the
-gait on every design and returns the per-cycle records and per-design status arrays; the
-readable Python L2 (:mod:`worm_sim.tiers.dynamic`, :mod:`worm_sim.runner`) stays the
-reference the kernel is tested against. Designs run in parallel threads (numba ``prange``)
+gait on every design and returns the per-cycle records and per-design status arrays, as
+``runner.run(scene, tier, cycles)`` would for each; the readable Python tiers
+(:mod:`worm_sim.tiers`, :mod:`worm_sim.runner`) stay the reference the kernel is tested
+against. Designs run in parallel threads (numba ``prange``)
 over ``threads`` cores (default: all).
 """
 
@@ -16,9 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..tiers.dynamic import DynamicTier
+from ..tiers import tier_class
 from .designs import DesignBatch, design_batch
-from .kernel import RECORD, STATUS, run_designs, run_designs_serial
+from .kernel import RECORD, STATUS, TIERS, run_designs, run_designs_serial
 
 __all__ = ["BatchResult", "DesignBatch", "design_batch", "run_batch", "run_rows", "warm_up"]
 
@@ -26,7 +27,7 @@ __all__ = ["BatchResult", "DesignBatch", "design_batch", "run_batch", "run_rows"
 @dataclass(frozen=True)
 class BatchResult:
     """``records``: designs x cycles x :data:`~worm_sim.batch.kernel.RECORD` (SI; rows past
-    ``status[:, 0]`` cycles are unused); ``status``: designs x
+    the design's ``cycles_done`` are unused); ``status``: designs x
     :data:`~worm_sim.batch.kernel.STATUS`; ``wall_time_s`` of the kernel alone."""
 
     records: np.ndarray
@@ -34,27 +35,34 @@ class BatchResult:
     wall_time_s: float
 
 
-def _check_settings(cycles, control_dt_s, max_step_s) -> None:
-    if isinstance(cycles, bool) or not isinstance(cycles, numbers.Integral) or cycles < 1:
-        raise ValueError(f"cycles: must be a whole number >= 1, got {cycles!r}")
+def _check_settings(tier, cycles, control_dt_s, max_step_s, increments) -> None:
+    if tier not in TIERS:
+        raise ValueError(f"tier: the batch kernel runs {', '.join(TIERS)}, got {tier!r}")
+    for name, value in (("cycles", cycles), ("increments", increments)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+            raise ValueError(f"{name}: must be a whole number >= 1, got {value!r}")
     for name, value in (("control_dt_s", control_dt_s), ("max_step_s", max_step_s)):
         if not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
             raise ValueError(f"{name}: must be a finite number of seconds > 0, got {value!r}")
 
 
 def run_rows(rows: np.ndarray, cycles: int, control_dt_s: float = 0.01,
-             max_step_s: float = DynamicTier.default_step_s,
-             threads: int | None = None) -> BatchResult:
+             max_step_s: float | None = None, threads: int | None = None, tier: str = "L2",
+             increments: int = 2) -> BatchResult:
     """Run the kernel on parameter ``rows`` (from a :class:`DesignBatch`, or a slice of one) on
     ``threads`` cores (default all; 1: the serial kernel, in the calling thread, which is what
-    a Dask worker thread uses: numba's default thread pool takes one parallel caller at a time)."""
+    a Dask worker thread uses: numba's default thread pool takes one parallel caller at a time).
+    ``max_step_s`` defaults to the tier's step, ``increments`` is L1's steps per ramp."""
     import numba
 
-    _check_settings(cycles, control_dt_s, max_step_s)
+    if max_step_s is None and tier in TIERS:
+        max_step_s = tier_class(tier).default_step_s
+    _check_settings(tier, cycles, control_dt_s, max_step_s, increments)
     rows = np.ascontiguousarray(rows, dtype=np.float64)
     records = np.zeros((rows.shape[0], int(cycles), len(RECORD)))
     status = np.zeros((rows.shape[0], len(STATUS)))
-    args = (rows, int(cycles), float(control_dt_s), float(max_step_s), records, status)
+    args = (rows, TIERS.index(tier), int(cycles), float(control_dt_s), float(max_step_s),
+            int(increments), records, status)
     start = time.perf_counter()
     if threads == 1:
         run_designs_serial(*args)
@@ -70,11 +78,11 @@ def run_rows(rows: np.ndarray, cycles: int, control_dt_s: float = 0.01,
 
 
 def run_batch(batch: DesignBatch, cycles: int, control_dt_s: float = 0.01,
-              max_step_s: float = DynamicTier.default_step_s,
-              threads: int | None = None) -> BatchResult:
-    """Run every design of ``batch`` for ``cycles`` gait cycles (``control_dt_s``, ``max_step_s``
-    as for :func:`worm_sim.runner.run`)."""
-    return run_rows(batch.rows, cycles, control_dt_s, max_step_s, threads)
+              max_step_s: float | None = None, threads: int | None = None, tier: str = "L2",
+              increments: int = 2) -> BatchResult:
+    """Run every design of ``batch`` for ``cycles`` gait cycles on ``tier`` (``control_dt_s``,
+    ``max_step_s``, ``increments`` as for :func:`worm_sim.runner.run`)."""
+    return run_rows(batch.rows, cycles, control_dt_s, max_step_s, threads, tier, increments)
 
 
 def warm_up() -> float:

@@ -23,7 +23,7 @@ from ..scene import Scene, build_plant, build_scene
 from ..tiers.base import BODY_LENGTH_FACTOR, VELOCITY_BOUND_M_S
 from ..tiers.dynamic import MIN_STEP_S, PRESSURE_RTOL
 from ..validity import parameter_warnings, state_ranges
-from .kernel import COLUMNS, FAIL_REASONS, FRICTION_CODES, PNEUMATICS_CODES, RECORD, STATUS
+from .kernel import COLUMNS, FAIL_REASONS, FRICTION_CODES, PNEUMATICS_CODES, RECORD, STATUS, TIERS
 
 #: effects the kernel models (the others are refused, by name)
 SUPPORTED_EFFECTS = ("bellows", "cellular", "pneumatics", "friction", "payload", "incline")
@@ -240,8 +240,12 @@ def unstable_reason(row: np.ndarray, status: np.ndarray) -> str:
         "velocity": f"velocity beyond {VELOCITY_BOUND_M_S} m/s",
         "collapsed": "body length collapsed to zero",
         "too long": f"body length {value:.3f} m beyond {BODY_LENGTH_FACTOR:g} rest lengths",
+        "no equilibrium": "no quasi-static equilibrium: gravity along the slope exceeds the friction",
+        "no equilibrium sliding": "no quasi-static equilibrium while sliding: the slope exceeds "
+                                  "the kinetic friction",
     }[FAIL_REASONS[code]]
-    return f"L2 t={status[_STATUS['fail_time_s']]:.4f} s: {text}"
+    tier = TIERS[int(status[_STATUS["tier"]])]
+    return f"{tier} t={status[_STATUS['fail_time_s']]:.4f} s: {text}"
 
 
 def gait_fault(row: np.ndarray, status: np.ndarray) -> str:
@@ -268,14 +272,18 @@ def validity_warnings(batch: DesignBatch, i: int, status: np.ndarray) -> list[st
                                      if k.startswith("gait.")})
     plant = SimpleNamespace(scene=SimpleNamespace(robot=robot_, gait=gait_, effects=effects),
                             bellows=SimpleNamespace(curve=None, count=int(col["bellows.count"])))
-    out = parameter_warnings(plant)
-    observed = {("pressure_pa", "hi"): status[_STATUS["max_pressure_pa"]],
-                ("pressure_pa", "lo"): status[_STATUS["min_pressure_pa"]],
-                ("elongation_m", "hi"): status[_STATUS["max_elongation_m"]]}
-    for rng in state_ranges(plant):
-        hi, lo = observed[(rng.key, "hi")], observed.get((rng.key, "lo"), math.inf)
-        if rng.hi is not None and hi > rng.hi:
-            out.append(rng.warning(hi, "reached"))
-        if rng.lo is not None and lo < rng.lo:
-            out.append(rng.warning(lo, "reached"))
-    return out
+    static = parameter_warnings(plant)
+    out = list(static)
+    # one monitor per twin, as the runner: L0/L1 have a clock (the closed-loop cycle) and the
+    # twin of the per-cycle evaluation; their warnings are joined, duplicates dropped
+    for prefix in ("", "cycle_"):
+        observed = {("pressure_pa", "hi"): status[_STATUS[f"{prefix}max_pressure_pa"]],
+                    ("pressure_pa", "lo"): status[_STATUS[f"{prefix}min_pressure_pa"]],
+                    ("elongation_m", "hi"): status[_STATUS[f"{prefix}max_elongation_m"]]}
+        for rng in state_ranges(plant):
+            hi, lo = observed[(rng.key, "hi")], observed.get((rng.key, "lo"), math.inf)
+            if rng.hi is not None and hi > rng.hi:
+                out.append(rng.warning(hi, "reached"))
+            if rng.lo is not None and lo < rng.lo:
+                out.append(rng.warning(lo, "reached"))
+    return list(dict.fromkeys(out))

@@ -1,21 +1,24 @@
-"""The L2 twin and its gait, compiled with numba: one row of parameters per design.
+"""The twin's tiers L0, L1 and L2 and their gait, compiled with numba: one row of parameters per design.
 
 A line-by-line port of the readable reference, which stays authoritative:
-:class:`worm_sim.tiers.dynamic.DynamicTier` (and the shared physics of
-:class:`worm_sim.tiers.base.Tier`), the effects it calls (bellows, cellular, pneumatics,
-friction, payload, incline), :meth:`worm_sim.twin.Twin.step` with its validity observation,
-:class:`worm_sim.gait.GaitSequencer` and :func:`worm_sim.runner._closed_loop`. The order of
-every floating-point operation is the reference's, so the two agree to round-off
-(``tests/sim/test_batch.py`` holds them to 1e-9 relative on every per-cycle figure).
+:class:`worm_sim.tiers.dynamic.DynamicTier` (L2), :mod:`worm_sim.tiers.quasistatic` (L0, L1)
+and the shared physics of :class:`worm_sim.tiers.base.Tier`, the effects they call (bellows,
+cellular, pneumatics, friction, payload, incline), :meth:`worm_sim.twin.Twin.step` with its
+validity observation, :class:`worm_sim.gait.GaitSequencer` and :func:`worm_sim.runner.run`
+(closed loop for L2; for L0/L1 one closed-loop cycle for the period, then per-cycle
+quasi-static evaluation). The order of every floating-point operation is the reference's, so
+the two agree to round-off (``tests/sim/test_batch.py`` holds them to 1e-9 relative on every
+per-cycle figure).
 
 Scope (checked in :mod:`worm_sim.batch.designs`, which builds the rows): the linear bellows
 (no reduced-model curves), the linear cellular maps or no cellular effect, dynamic, ideal or
-no pneumatics, Coulomb or ideal friction; no contact3d. Columns are named by the scene keys in
-:data:`COLUMNS`; model choices are codes (:data:`PNEUMATICS_CODES`, :data:`FRICTION_CODES`).
+no pneumatics, Coulomb or ideal friction; no contact3d (L3). Columns are named by the scene
+keys in :data:`COLUMNS`; model choices are codes (:data:`PNEUMATICS_CODES`,
+:data:`FRICTION_CODES`).
 
 Outputs per design: one row of :data:`RECORD` per completed cycle, SI units, and one row of
 :data:`STATUS`. JIT compilation is cached on disk (``cache=True``): it is paid once per
-machine, then loading takes a fraction of a second.
+machine (15 to 30 s on this 2-core machine), then loading takes about a second.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from numba import njit, prange
 from ..effects.friction import IDEAL_HOLD_N
 from ..tiers.base import BODY_LENGTH_FACTOR, PRESSURE_TOLERANCE, STANDARD_ATMOSPHERE_PA, VELOCITY_BOUND_M_S
 from ..tiers.dynamic import GROW, MIN_STEP_S, POSITION_RTOL, PRESSURE_RTOL, SHRINK
+from ..tiers.quasistatic import TIE_N
 
 #: input columns, by scene key; ``cellular.present`` is 1.0 when the scene has the effect
 COLUMNS = (
@@ -57,11 +61,17 @@ RECORD = ("displacement_m", "elongation_m", "backslip_extension_m", "backslip_co
 #: per-design outputs. ``fail_code``: the reason the run went unstable (:data:`FAIL_REASONS`),
 #: at ``fail_time_s`` with the offending value; ``fault_phase``: the gait phase that timed
 #: out (1..4, 0 none) with the pressure and elongation then; observed extremes for validity.
+#: L0/L1 evaluate their cycles quasi-statically after one closed-loop cycle that sets their
+#: clock (``period_s``), as the runner does: the observed extremes of that cycle are
+#: ``max_pressure_pa``..., those of the per-cycle evaluation ``cycle_max_pressure_pa``...
 STATUS = ("cycles_done", "stable", "fail_code", "fail_time_s", "fail_value", "fault_phase",
           "fault_pressure_pa", "fault_elongation_m", "sim_time_s", "final_elongation_m",
-          "max_pressure_pa", "min_pressure_pa", "max_elongation_m", "rejected_steps")
+          "max_pressure_pa", "min_pressure_pa", "max_elongation_m", "rejected_steps", "tier",
+          "period_s", "cycle_max_pressure_pa", "cycle_min_pressure_pa", "cycle_max_elongation_m")
 FAIL_REASONS = ("", "accuracy guard", "not finite", "below vacuum", "beyond the pump's reach",
-                "velocity", "collapsed", "too long")
+                "velocity", "collapsed", "too long", "no equilibrium", "no equilibrium sliding")
+#: tier codes (``tier`` of :data:`STATUS`)
+TIERS = ("L0", "L1", "L2")
 
 _C = {name: i for i, name in enumerate(COLUMNS)}
 (C_REST, C_MF, C_MR, C_G, C_TARGET, C_VENT, C_SETTLE_RATE, C_SETTLE_TIME, C_DUTY, C_TO_INF,
@@ -77,9 +87,10 @@ C_FRIC = _C["friction.model"]
 (C_MU_SP, C_MU_KP, C_MU_SC, C_MU_KC, C_PAY_F, C_PAY_R, C_ANGLE) = range(C_FRIC + 1, C_FRIC + 8)
 
 # state vector of one design
+# (FS, RS: an end at rest, L2; FSLIP, RSLIP: an end sliding, L0/L1)
 (T, P, XF, XR, VF, VR, FORCE, FA, RA, FS, RS, HNEXT, CSDIR, STABLE, FAIL, FAIL_T, FAIL_V,
- REJECTED) = range(18)
-N_STATE = 18
+ REJECTED, FSLIP, RSLIP) = range(20)
+N_STATE = 20
 # derived parameters of one design (what the reference's constructors compute)
 (D_REST, D_MF, D_MR, D_NF, D_NR, D_ALF, D_ALR, D_K, D_C, D_CC, D_PSCALE, D_LSCALE, D_PNEU,
  D_IDEAL_P, D_TAU, D_Q0, D_STALL, D_V0, D_AREA, D_PA, D_ORIF, D_LEAK, D_PUMP_LIMIT, D_ATM,
@@ -209,6 +220,51 @@ def _time_constant(d, p, duty, valve, volume, p_floor):
     return volume / (d[D_PA] * slope) if slope > 0.0 else math.inf
 
 
+# -- shared by the tiers (worm_sim.tiers.base) -------------------------------------------------
+@_jit
+def _note_command(s, duty, valve):
+    if valve == VENT:
+        s[CSDIR] = -1.0
+    elif duty > 0.0:
+        s[CSDIR] = 1.0
+
+
+@_jit
+def _anchors(s, d):
+    """(front pad engaged, rear pad engaged) as 1.0/0.0, from the CS direction."""
+    direction = s[CSDIR]
+    if d[D_CELL] == 1.0:
+        u = d[D_INMAX] * direction
+        return (1.0 if d[D_CS1G] * u <= 0.0 else 0.0), (1.0 if d[D_CS2G] * u >= d[D_GAP] else 0.0)
+    return (1.0 if direction <= 0.0 else 0.0), (1.0 if direction > 0.0 else 0.0)
+
+
+@_jit
+def _limits(d, front, rear):
+    """(static, kinetic) friction limits [N] of the front then the rear."""
+    if d[D_IDEAL_FR] == 1.0:
+        hold_f = IDEAL_HOLD_N if front == 1.0 else 0.0
+        hold_r = IDEAL_HOLD_N if rear == 1.0 else 0.0
+        return hold_f, hold_f, hold_r, hold_r
+    return ((d[D_SPAD] if front == 1.0 else d[D_SCAS]) * d[D_NF],
+            (d[D_KPAD] if front == 1.0 else d[D_KCAS]) * d[D_NF],
+            (d[D_SPAD] if rear == 1.0 else d[D_SCAS]) * d[D_NR],
+            (d[D_KPAD] if rear == 1.0 else d[D_KCAS]) * d[D_NR])
+
+
+@_jit
+def _supply_step(s, d, h, duty, valve, volume, dvdp, volume_rate):
+    """``Tier.supply_step``: the pneumatics' step, or the ideal supply without pneumatics."""
+    if d[D_PNEU] == 0.0:
+        if valve == VENT:
+            return 0.0
+        return d[D_PSCALE] if duty > 0.0 else s[P]
+    if d[D_PNEU] == 1.0:
+        return _ideal_step(d, s[P], h, duty, valve)
+    return _dynamic_step(d, s[P], h, d[D_Q0] * duty, valve == VENT,
+                         volume + (s[P] + d[D_PA]) * dvdp, volume_rate)
+
+
 # -- L2 (worm_sim.tiers.dynamic, worm_sim.tiers.base) ------------------------------------------
 @_jit
 def _fail(s, code, value):
@@ -260,13 +316,7 @@ def _trial(s, d, h, duty, valve, front, rear, sf, kf, sr, kr, guarded, volume, d
         p_pred = _pneu_step(d, p0, h, duty, valve, volume, dv_de * u0) + beta * h * u0
     else:
         beta = 0.0
-        if d[D_PNEU] == 0.0:
-            if valve == VENT:
-                p_pred = 0.0
-            else:
-                p_pred = d[D_PSCALE] if duty > 0.0 else s[P]
-        else:
-            p_pred = _pneu_step(d, s[P], h, duty, valve, 0.0, 0.0)
+        p_pred = _supply_step(s, d, h, duty, valve, 0.0, 0.0, 0.0)
     cap_f = sf if s[FS] == 1.0 or front != s[FA] else kf
     cap_r = sr if s[RS] == 1.0 or rear != s[RA] else kr
     f_star = k * (d[D_CC] * p_pred - e)
@@ -315,26 +365,9 @@ def _trial(s, d, h, duty, valve, front, rear, sf, kf, sr, kr, guarded, volume, d
 @_jit
 def _advance(s, d, h, duty, valve, out):
     """``DynamicTier.advance``: ``h`` [s] in accepted sub-steps, then the health check."""
-    if valve == VENT:                                   # note_command
-        s[CSDIR] = -1.0
-    elif duty > 0.0:
-        s[CSDIR] = 1.0
-    direction = s[CSDIR]
-    if d[D_CELL] == 1.0:                                # anchors
-        u = d[D_INMAX] * direction
-        front = 1.0 if d[D_CS1G] * u <= 0.0 else 0.0
-        rear = 1.0 if d[D_CS2G] * u >= d[D_GAP] else 0.0
-    else:
-        front = 1.0 if direction <= 0.0 else 0.0
-        rear = 1.0 if direction > 0.0 else 0.0
-    if d[D_IDEAL_FR] == 1.0:                            # limits
-        sf = kf = IDEAL_HOLD_N if front == 1.0 else 0.0
-        sr = kr = IDEAL_HOLD_N if rear == 1.0 else 0.0
-    else:
-        sf = (d[D_SPAD] if front == 1.0 else d[D_SCAS]) * d[D_NF]
-        kf = (d[D_KPAD] if front == 1.0 else d[D_KCAS]) * d[D_NF]
-        sr = (d[D_SPAD] if rear == 1.0 else d[D_SCAS]) * d[D_NR]
-        kr = (d[D_KPAD] if rear == 1.0 else d[D_KCAS]) * d[D_NR]
+    _note_command(s, duty, valve)
+    front, rear = _anchors(s, d)
+    sf, kf, sr, kr = _limits(d, front, rear)
     guarded = d[D_PNEU] == 2.0
     t_end = s[T] + h
     while s[T] < t_end:
@@ -385,25 +418,133 @@ def _advance(s, d, h, duty, valve, out):
     _check(s, d)
 
 
+# -- L0, L1 (worm_sim.tiers.quasistatic) -------------------------------------------------------
+@_jit
+def _settle(s, d):
+    """``QuasiStaticTier.settle``: the ends to force balance at the pressure ``s[P]``."""
+    k = d[D_K]
+    e = s[XF] - s[XR] - d[D_REST]
+    e_free = d[D_CC] * s[P]
+    trial = k * (e_free - e)
+    front, rear = _anchors(s, d)
+    sf, kf, sr, kr = _limits(d, front, rear)
+    gf, gr = d[D_ALF], d[D_ALR]
+    cap_f = kf if s[FSLIP] == 1.0 and front == s[FA] else sf
+    cap_r = kr if s[RSLIP] == 1.0 and rear == s[RA] else sr
+    hi_f, lo_f = cap_f - gf, -cap_f - gf
+    hi_r, lo_r = gr + cap_r, gr - cap_r
+    s[FA], s[RA] = front, rear
+    if _max(lo_f, lo_r) > _min(hi_f, hi_r):
+        _fail(s, 8.0, 0.0)
+        return
+    if trial > _min(hi_f, hi_r):
+        yield_f, yield_r = hi_f <= hi_r + TIE_N, hi_r <= hi_f + TIE_N
+        level = _min(kf - gf if yield_f else hi_f, gr + kr if yield_r else hi_r)
+    elif trial < _max(lo_f, lo_r):
+        yield_f, yield_r = lo_f >= lo_r - TIE_N, lo_r >= lo_f - TIE_N
+        level = _max(-kf - gf if yield_f else lo_f, gr - kr if yield_r else lo_r)
+    else:
+        s[FSLIP] = s[RSLIP] = 0.0
+        s[FORCE] = trial
+        return
+    if level < _max(lo_f, lo_r) - TIE_N or level > _min(hi_f, hi_r) + TIE_N:
+        _fail(s, 9.0, 0.0)
+        return
+    de = (e_free - level / k) - e
+    share = 0.5 if (yield_f and yield_r) else 1.0
+    if yield_f:
+        s[XF] += share * de
+    if yield_r:
+        s[XR] -= share * de
+    s[FSLIP] = 1.0 if yield_f else 0.0
+    s[RSLIP] = 1.0 if yield_r else 0.0
+    s[FORCE] = level
+
+
+@_jit
+def _advance_quasi_static(s, d, h, duty, valve, saved):
+    """``QuasiStaticTier.advance``: the pressure step, then force balance (redone once with
+    the other chamber compliance if the sliding state changed)."""
+    volume = dv_de = 0.0
+    if d[D_PNEU] != 0.0:
+        v = d[D_V0] + d[D_AREA] * (s[XF] - s[XR] - d[D_REST])
+        floor = 0.1 * d[D_V0]
+        if v > floor:
+            volume, dv_de = v, d[D_AREA]
+        else:
+            volume, dv_de = floor, 0.0
+    grow = dv_de * d[D_CC]
+    for j, index in enumerate((P, XF, XR, FORCE, FA, RA, FSLIP, RSLIP, CSDIR)):
+        saved[j] = s[index]
+    _note_command(s, duty, valve)
+    sliding = s[FSLIP] == 1.0 or s[RSLIP] == 1.0
+    s[P] = _supply_step(s, d, h, duty, valve, volume, grow if sliding else 0.0, 0.0)
+    _settle(s, d)
+    if (s[FSLIP] == 1.0 or s[RSLIP] == 1.0) != sliding:
+        for j, index in enumerate((P, XF, XR, FORCE, FA, RA, FSLIP, RSLIP, CSDIR)):
+            s[index] = saved[j]
+        _note_command(s, duty, valve)
+        s[P] = _supply_step(s, d, h, duty, valve, volume, 0.0 if sliding else grow, 0.0)
+        _settle(s, d)
+    s[T] += h
+    s[VF], s[VR] = (s[XF] - saved[1]) / h, (s[XR] - saved[2]) / h
+    _check(s, d)
+
+
+@_jit
+def _cycle(s, d, tier, peak_pa, increments, out):
+    """``KinematicTier.cycle`` (L0, closed form) or ``QuasiStaticTier.cycle`` (L1): one cycle
+    0 -> ``peak_pa`` -> 0; fills ``out`` = (displacement, elongation, back-slips) [m]."""
+    if tier == 0:
+        e = d[D_CC] * peak_pa
+        s[XF] += e
+        s[XR] += e
+        out[0], out[1], out[2], out[3] = e, e, 0.0, 0.0
+        return
+    xf0 = s[XF]
+    peak_e = s[XF] - s[XR] - d[D_REST]
+    back_ext = back_con = 0.0
+    for i in range(1, 2 * increments + 1):
+        frac = i / increments if i <= increments else (2 * increments - i) / increments
+        xf, xr = s[XF], s[XR]
+        if i <= increments:
+            _note_command(s, 1.0, 0)
+        else:
+            _note_command(s, 0.0, VENT)
+        s[P] = peak_pa * frac
+        _settle(s, d)
+        if i <= increments:
+            back_ext += _max(0.0, xr - s[XR])
+            peak_e = _max(peak_e, s[XF] - s[XR] - d[D_REST])
+        else:
+            back_con += _max(0.0, xf - s[XF])
+    s[FSLIP] = s[RSLIP] = 0.0
+    _check(s, d)
+    out[0], out[1], out[2], out[3] = s[XF] - xf0, peak_e, back_ext, back_con
+
+
 # -- the gait and the run (worm_sim.gait, worm_sim.twin, worm_sim.runner) -----------------------
 @_jit
-def run_design(row, cycles, control_dt_s, max_step_s, records, status):
-    """Run one design (``row`` of :data:`COLUMNS`) for ``cycles`` gait cycles at the control
-    period ``control_dt_s`` [s] and internal step bound ``max_step_s`` [s]; fills ``records``
-    (cycles x :data:`RECORD`) and ``status`` (:data:`STATUS`)."""
-    d = derive(row)
+def _new_state(d):
+    """A tier at rest (``Tier.__init__``, ``DynamicTier.__init__``)."""
     s = np.zeros(N_STATE)
-    out = np.zeros(4)
     s[XF] = d[D_REST]
     s[FA], s[FS], s[RS], s[STABLE] = 1.0, 1.0, 1.0, 1.0
     s[HNEXT] = math.inf
+    return s
+
+
+@_jit
+def _closed_loop(row, d, s, tier, cycles, control_dt_s, max_step_s, records, observed):
+    """``runner._closed_loop``: the gait in closed loop on the twin ``s`` of ``tier``; fills
+    ``records`` and ``observed`` (the validity monitor's extremes: max p, min p, max e);
+    returns (cycles completed, phase that timed out or 0, its pressure, its elongation)."""
+    out = np.zeros(4)
+    saved = np.zeros(9)
     timeouts = (0.0, row[C_TO_INF], row[C_TO_ELO], row[C_TO_DEF], row[C_TO_CON])
     target, vent_p, duty_in = row[C_TARGET], row[C_VENT], row[C_DUTY]
     settle_rate, settle_time = row[C_SETTLE_RATE], row[C_SETTLE_TIME]
-    max_p, min_p, max_e = -math.inf, math.inf, -math.inf
-    # GaitSequencer.start
     completed = 0
-    fault = 0
     last_front, last_rear = s[XF], s[XR]
     cycle_t0, cycle_front0 = s[T], s[XF]
     peak_p, peak_e = 0.0, -math.inf
@@ -412,9 +553,7 @@ def run_design(row, cycles, control_dt_s, max_step_s, records, status):
     has_last, last_t, last_e, has_calm, calm_since = False, 0.0, 0.0, False, 0.0
     n_sub = max(1, math.ceil(control_dt_s / max_step_s - 1e-9))
     h = control_dt_s / n_sub
-    fault_p = fault_e = 0.0
-    done = False
-    while not done:
+    while True:
         if phase == INFLATING:
             duty, valve = 1.0 * duty_in, 0
         elif phase == ELONGATED:
@@ -422,14 +561,18 @@ def run_design(row, cycles, control_dt_s, max_step_s, records, status):
         else:
             duty, valve = 0.0 * duty_in, VENT
         for _ in range(n_sub):                          # Twin.step
-            _advance(s, d, h, duty, valve, out)
+            if tier == 2:
+                _advance(s, d, h, duty, valve, out)
+            else:
+                _advance_quasi_static(s, d, h, duty, valve, saved)
             if s[STABLE] == 0.0:
                 break
         p = s[P]
         e = (s[XF] - s[XR]) - d[D_REST]
-        max_p, min_p, max_e = _max(max_p, p), _min(min_p, p), _max(max_e, e)
+        observed[0], observed[1] = _max(observed[0], p), _min(observed[1], p)
+        observed[2] = _max(observed[2], e)
         if s[STABLE] == 0.0:
-            break
+            return completed, 0, 0.0, 0.0
         t, front, rear = s[T], s[XF], s[XR]
         # GaitSequencer.update
         if phase == INFLATING or phase == ELONGATED:
@@ -440,8 +583,7 @@ def run_design(row, cycles, control_dt_s, max_step_s, records, status):
         peak_p = _max(peak_p, p)
         peak_e = _max(peak_e, e)
         if t - phase_t0 > timeouts[phase]:
-            fault, fault_p, fault_e = phase, p, e
-            break
+            return completed, phase, p, e
         settled = False
         if phase == ELONGATED or phase == CONTRACTED:   # GaitSequencer._settled
             prev, prev_t, prev_e = has_last, last_t, last_e
@@ -469,32 +611,78 @@ def run_design(row, cycles, control_dt_s, max_step_s, records, status):
             rec[4], rec[5], rec[6] = d[D_CC] * peak_p - peak_e, peak_p, t - cycle_t0
             completed += 1
             if completed >= cycles:
-                done = True
-            else:
-                cycle_t0, cycle_front0 = t, front
-                peak_p, peak_e = 0.0, -math.inf
-                b_ext = b_con = 0.0
-                new_phase = INFLATING
+                return completed, 0, 0.0, 0.0
+            cycle_t0, cycle_front0 = t, front
+            peak_p, peak_e = 0.0, -math.inf
+            b_ext = b_con = 0.0
+            new_phase = INFLATING
         if new_phase != phase:                          # GaitSequencer._enter
             phase, phase_t0 = new_phase, t
             has_last, has_calm = False, False
-    status[0], status[1], status[2] = completed, s[STABLE], s[FAIL]
-    status[3], status[4], status[5] = s[FAIL_T], s[FAIL_V], fault
-    status[6], status[7], status[8] = fault_p, fault_e, s[T]
-    status[9] = (s[XF] - s[XR]) - d[D_REST]
-    status[10], status[11], status[12], status[13] = max_p, min_p, max_e, s[REJECTED]
-
-
-@njit(cache=True, parallel=True, error_model="numpy")
-def run_designs(rows, cycles, control_dt_s, max_step_s, records, status):
-    """:func:`run_design` for every row of ``rows`` (n x :data:`COLUMNS`), in parallel threads;
-    ``records`` is n x cycles x :data:`RECORD`, ``status`` n x :data:`STATUS`."""
-    for i in prange(rows.shape[0]):
-        run_design(rows[i], cycles, control_dt_s, max_step_s, records[i], status[i])
 
 
 @_jit
-def run_designs_serial(rows, cycles, control_dt_s, max_step_s, records, status):
+def run_design(row, tier, cycles, control_dt_s, max_step_s, increments, records, status):
+    """Run one design (``row`` of :data:`COLUMNS`) on ``tier`` (0 L0, 1 L1, 2 L2) for
+    ``cycles`` gait cycles at the control period ``control_dt_s`` [s] and internal step bound
+    ``max_step_s`` [s], as ``runner.run`` does (L0/L1: quasi-static cycles in ``increments``
+    pressure steps per ramp, after one closed-loop cycle for the period); fills ``records``
+    (cycles x :data:`RECORD`) and ``status`` (:data:`STATUS`)."""
+    d = derive(row)
+    if tier == 0:
+        d[D_IDEAL_FR] = 1.0                             # L0: ideal anchoring
+    observed = np.array([-math.inf, math.inf, -math.inf])
+    cycle_observed = np.array([-math.inf, math.inf, -math.inf])
+    if tier == 2:
+        s = _new_state(d)
+        completed, fault, fault_p, fault_e = _closed_loop(
+            row, d, s, tier, cycles, control_dt_s, max_step_s, records, observed)
+        period, sim_time = 0.0, s[T]
+    else:
+        clock = _new_state(d)
+        first = np.zeros((1, records.shape[1]))
+        done, fault, fault_p, fault_e = _closed_loop(
+            row, d, clock, tier, 1, control_dt_s, max_step_s, first, observed)
+        period = first[0, 6] if done else 0.0
+        s = _new_state(d)
+        completed = 0
+        out = np.zeros(4)
+        if fault == 0:
+            peak = row[C_TARGET]
+            free = d[D_CC] * peak
+            for n in range(cycles):
+                _cycle(s, d, tier, peak, increments, out)
+                cycle_observed[0] = _max(cycle_observed[0], peak)
+                cycle_observed[1] = _min(cycle_observed[1], peak)
+                cycle_observed[2] = _max(cycle_observed[2], out[1])
+                rec = records[n]
+                rec[0], rec[1], rec[2], rec[3] = out[0], out[1], out[2], out[3]
+                rec[4], rec[5], rec[6] = free - out[1], peak, period
+                completed += 1
+                if s[STABLE] == 0.0:
+                    break
+        sim_time = period * completed
+    status[0], status[1], status[2] = completed, s[STABLE], s[FAIL]
+    status[3], status[4], status[5] = s[FAIL_T], s[FAIL_V], fault
+    status[6], status[7], status[8] = fault_p, fault_e, sim_time
+    status[9] = (s[XF] - s[XR]) - d[D_REST]
+    status[10], status[11], status[12], status[13] = observed[0], observed[1], observed[2], s[REJECTED]
+    status[14], status[15] = tier, period
+    status[16], status[17], status[18] = cycle_observed[0], cycle_observed[1], cycle_observed[2]
+
+
+@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
+def run_designs(rows, tier, cycles, control_dt_s, max_step_s, increments, records, status):
+    """:func:`run_design` for every row of ``rows`` (n x :data:`COLUMNS`), in parallel threads;
+    ``records`` is n x cycles x :data:`RECORD`, ``status`` n x :data:`STATUS`."""
+    for i in prange(rows.shape[0]):
+        run_design(rows[i], tier, cycles, control_dt_s, max_step_s, increments, records[i],
+                   status[i])
+
+
+@_jit
+def run_designs_serial(rows, tier, cycles, control_dt_s, max_step_s, increments, records, status):
     """:func:`run_designs` in the calling thread only (one core; safe in any worker thread)."""
     for i in range(rows.shape[0]):
-        run_design(rows[i], cycles, control_dt_s, max_step_s, records[i], status[i])
+        run_design(rows[i], tier, cycles, control_dt_s, max_step_s, increments, records[i],
+                   status[i])
