@@ -104,15 +104,16 @@ def test_kernel_matches_at_other_control_periods_and_steps():
             _assert_same(ref, batch, result, i, worst)
 
 
-def test_unstable_and_faulted_designs_report_as_the_reference():
-    # a pump too weak for the target times INFLATING out; a tiny damped chamber with a wide
-    # orifice exercises the accuracy guard's rejections
+def test_faulted_designs_and_the_accuracy_guard_report_as_the_reference():
+    # a pump too weak for the target times INFLATING out; a tiny chamber makes the accuracy
+    # guard reject steps
     scene = load_scene("flat")
     batch = design_batch(scene, {"pneumatics.pump_free_flow_m3_s": [1e-8, 1.0e-3 / 60.0],
                                  "gait.inflate_timeout_s": [0.5, 10.0],
                                  "pneumatics.chamber_volume_m3": [60e-6, 1e-7]})
     result = run_batch(batch, 2)
     assert gait_fault(batch.rows[0], result.status[0]).startswith("timeout in phase INFLATING")
+    assert result.status[1, STATUS.index("rejected_steps")] > 0
     worst = []
     for i in range(len(batch)):
         _assert_same(run(batch.scene_of(i), "L2", 2), batch, result, i, worst)
