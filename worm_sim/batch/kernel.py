@@ -28,8 +28,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..effects.friction import IDEAL_HOLD_N
-from ..tiers.base import BODY_LENGTH_FACTOR, PRESSURE_TOLERANCE, STANDARD_ATMOSPHERE_PA, VELOCITY_BOUND_M_S
+from ..effects.roles import IDEAL_HOLD_N, STANDARD_ATMOSPHERE_PA
+from ..tiers.base import BODY_LENGTH_FACTOR, PRESSURE_TOLERANCE, VELOCITY_BOUND_M_S
 from ..tiers.dynamic import GROW, MIN_STEP_S, POSITION_RTOL, PRESSURE_RTOL, SHRINK
 from ..tiers.quasistatic import TIE_N
 
@@ -254,7 +254,7 @@ def _limits(d, front, rear):
 
 @_jit
 def _supply_step(s, d, h, duty, valve, volume, dvdp, volume_rate):
-    """``Tier.supply_step``: the pneumatics' step, or the ideal supply without pneumatics."""
+    """The chamber's step (``Pneumatics.step``), or the ideal supply without pneumatics."""
     if d[D_PNEU] == 0.0:
         if valve == VENT:
             return 0.0
