@@ -24,6 +24,27 @@ from worm_ros.params import ParameterError, declare_float, declare_int, declare_
 from worm_ros.pump_link import BoardFault, LinkConfig, PumpLink, State
 from worm_ros.pump_link.link import fault_names
 
+#: The serial backend's numeric parameters: (name, default, description with unit, low, high,
+#: the previous release's name). An int default declares an integer parameter.
+SERIAL_PARAMETERS = (
+    ('serial_baud_bps', 115200, 'baud rate', 9600, 1000000, 'serial_baud'),
+    ('serial_arm_timeout_s', 0.5, 's: the board vents when it hears nothing for this long',
+     0.05, 5.0, 'serial_arm_timeout'),
+    ('serial_heartbeat_s', 0.1, 's: a command or heartbeat at least this often', 0.01, 1.0,
+     'serial_heartbeat'),
+    ('serial_reply_timeout_s', 0.2, 's: retransmit a command not answered within it', 0.01,
+     2.0, 'serial_reply_timeout'),
+    ('serial_reconnect_period_s', 1.0, 's between attempts to reopen a lost port', 0.1, 60.0,
+     'serial_reconnect_period'),
+    ('serial_telemetry_rate_hz', 50, 'Hz of board telemetry', 1, 200, 'serial_telemetry_rate'),
+    ('serial_board_max_pressure_pa', 18000.0,
+     'Pa: the board vents on its own above it (set above max_pressure_pa)', 500.0, 40000.0,
+     'serial_board_max_pressure'),
+    ('serial_pump_on_time_limit_s', 10.0,
+     's: the board stops a pump that ran continuously for longer', 0.1, 60.0,
+     'serial_pump_on_time_limit'),
+)
+
 #: s: the most the link's I/O thread waits for the GIL after each system call.
 GIL_SWITCH_INTERVAL_S = 0.0005
 
@@ -71,28 +92,9 @@ class SerialBackend(PumpBackend):
     @classmethod
     def declare_parameters(cls, node: Node) -> None:
         declare_string(node, 'serial_port', '/dev/ttyACM0', 'serial device of the pump driver')
-        declare_int(node, 'serial_baud_bps', 115200, 'baud rate', 9600, 1000000,
-                    old_name='serial_baud')
-        declare_float(node, 'serial_arm_timeout_s', 0.5,
-                      's: the board vents when it hears nothing for this long', 0.05, 5.0,
-                      old_name='serial_arm_timeout')
-        declare_float(node, 'serial_heartbeat_s', 0.1,
-                      's: a command or heartbeat at least this often', 0.01, 1.0,
-                      old_name='serial_heartbeat')
-        declare_float(node, 'serial_reply_timeout_s', 0.2,
-                      's: retransmit a command not answered within it', 0.01, 2.0,
-                      old_name='serial_reply_timeout')
-        declare_float(node, 'serial_reconnect_period_s', 1.0,
-                      's between attempts to reopen a lost port', 0.1, 60.0,
-                      old_name='serial_reconnect_period')
-        declare_int(node, 'serial_telemetry_rate_hz', 50, 'Hz of board telemetry', 1, 200,
-                    old_name='serial_telemetry_rate')
-        declare_float(node, 'serial_board_max_pressure_pa', 18000.0,
-                      'Pa: the board vents on its own above it (set above max_pressure_pa)',
-                      500.0, 40000.0, old_name='serial_board_max_pressure')
-        declare_float(node, 'serial_pump_on_time_limit_s', 10.0,
-                      's: the board stops a pump that ran continuously for longer', 0.1, 60.0,
-                      old_name='serial_pump_on_time_limit')
+        for name, default, description, low, high, old_name in SERIAL_PARAMETERS:
+            declare = declare_int if isinstance(default, int) else declare_float
+            declare(node, name, default, description, low, high, old_name=old_name)
         cls.link_config(node)  # refuse a bad combination at start, not at configure
 
     @classmethod

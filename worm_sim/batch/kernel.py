@@ -253,6 +253,16 @@ def _limits(d, front, rear):
 
 
 @_jit
+def _chamber_volume(s, d):
+    """``Pneumatics.volume``: (m3, dV/de m2), floored at a tenth of the rest volume."""
+    v = d[D_V0] + d[D_AREA] * (s[XF] - s[XR] - d[D_REST])
+    floor = 0.1 * d[D_V0]
+    if v > floor:
+        return v, d[D_AREA]
+    return floor, 0.0
+
+
+@_jit
 def _supply_step(s, d, h, duty, valve, volume, dvdp, volume_rate):
     """The chamber's step (``Pneumatics.step``), or the ideal supply without pneumatics."""
     if d[D_PNEU] == 0.0:
@@ -379,12 +389,7 @@ def _advance(s, d, h, duty, valve, out):
             dt = remaining
         volume = dv_de = 0.0
         if guarded:
-            v = d[D_V0] + d[D_AREA] * (s[XF] - s[XR] - d[D_REST])
-            floor = 0.1 * d[D_V0]
-            if v > floor:
-                volume, dv_de = v, d[D_AREA]
-            else:
-                volume, dv_de = floor, 0.0
+            volume, dv_de = _chamber_volume(s, d)
             dt = _min(dt, _pressure_step_cap(s, d, duty, valve, volume, dv_de))
         last = remaining - dt < 1e-9 * h
         if last:
@@ -467,12 +472,7 @@ def _advance_quasi_static(s, d, h, duty, valve, saved):
     the other chamber compliance if the sliding state changed)."""
     volume = dv_de = 0.0
     if d[D_PNEU] != 0.0:
-        v = d[D_V0] + d[D_AREA] * (s[XF] - s[XR] - d[D_REST])
-        floor = 0.1 * d[D_V0]
-        if v > floor:
-            volume, dv_de = v, d[D_AREA]
-        else:
-            volume, dv_de = floor, 0.0
+        volume, dv_de = _chamber_volume(s, d)
     grow = dv_de * d[D_CC]
     for j, index in enumerate((P, XF, XR, FORCE, FA, RA, FSLIP, RSLIP, CSDIR)):
         saved[j] = s[index]
