@@ -32,7 +32,6 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import rclpy
@@ -52,6 +51,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from worm_msgs.action import Crawl
 from worm_msgs.msg import CycleReport
 
+from worm_sim.gait import CycleRecord, cycle_in_display_units
 from worm_sim.tiers import TIERS
 from worm_ros import topics
 from worm_ros.backends import BACKEND_NAMES
@@ -80,27 +80,16 @@ TABLE_HEADER = (f'{"cycle":>5}  {"elongation mm":>13}  {"displacement mm":>15}  
                 f'{"peak pressure kPa":>17}  {"duration s":>10}')
 
 
-@dataclass(frozen=True)
-class CycleRow:
-    """One cycle of ``summary.json`` (mm, kPa, s); the table prints the first five fields."""
+def cycle_record(msg: CycleReport) -> CycleRecord:
+    """The gait's cycle record (SI) from its worm_msgs/CycleReport."""
+    return CycleRecord(msg.cycle, msg.elongation, msg.displacement, msg.peak_pressure,
+                       msg.duration, msg.backslip_extension, msg.backslip_contraction)
 
-    cycle: int
-    elongation_mm: float
-    displacement_mm: float
-    peak_pressure_kpa: float
-    duration_s: float
-    backslip_extension_mm: float
-    backslip_contraction_mm: float
 
-    @classmethod
-    def from_report(cls, msg: CycleReport) -> CycleRow:
-        return cls(msg.cycle, msg.elongation * 1e3, msg.displacement * 1e3,
-                   msg.peak_pressure * 1e-3, msg.duration, msg.backslip_extension * 1e3,
-                   msg.backslip_contraction * 1e3)
-
-    def line(self) -> str:
-        return (f'{self.cycle:>5}  {self.elongation_mm:>13.3f}  {self.displacement_mm:>15.3f}  '
-                f'{self.peak_pressure_kpa:>17.3f}  {self.duration_s:>10.3f}')
+def table_line(row: dict) -> str:
+    """A row of the printed table from a cycle in display units (``cycle_in_display_units``)."""
+    return (f'{row["cycle"]:>5}  {row["elongation_mm"]:>13.3f}  {row["displacement_mm"]:>15.3f}  '
+            f'{row["peak_pressure_kpa"]:>17.3f}  {row["duration_s"]:>10.3f}')
 
 
 def emit(text: str, stream=None) -> None:
@@ -354,7 +343,7 @@ class CrawlClient:
 
     def __init__(self, node: Node) -> None:
         self.node = node
-        self.rows: list[CycleRow] = []
+        self.rows: list[dict] = []  # completed cycles in display units, for summary.json
         self._client = ActionClient(node, Crawl, topics.CRAWL)
         node.create_subscription(CycleReport, topics.CYCLE, self._on_cycle, REPORT_QOS)
 
@@ -366,9 +355,9 @@ class CrawlClient:
                    for topic in WORM_TOPICS)
 
     def _on_cycle(self, msg: CycleReport) -> None:
-        row = CycleRow.from_report(msg)
+        row = cycle_in_display_units(cycle_record(msg))
         self.rows.append(row)
-        emit(row.line())
+        emit(table_line(row))
 
     def run(self, spin_until: SpinUntil, cycles: int, pressure_pa: float, meter: ClockMeter,
             controller: ControllerLifecycle):
@@ -534,7 +523,7 @@ def main(argv: list[str] | None = None) -> int:
         'interrupted': request.requested,
         'reason': reason,
         'signals': request.signals,
-        'cycles': [asdict(row) for row in client.rows],
+        'cycles': client.rows,
         'result': None if result is None else {
             'success': result.success, 'cycles_completed': result.cycles_completed,
             'distance_mm': result.distance * 1e3, 'message': result.message},

@@ -76,6 +76,9 @@ class GaitConfig:
 
 @dataclass(frozen=True)
 class CycleRecord:
+    """One completed cycle, in SI units: the one cycle record of the system (the gait
+    manager publishes it as worm_msgs/CycleReport; ``cycle_in_display_units`` shows it)."""
+
     cycle: int                 # 1-based number of the completed cycle
     elongation_m: float        # largest elongation during the cycle
     displacement_m: float      # front displacement over the cycle
@@ -83,6 +86,15 @@ class CycleRecord:
     duration_s: float
     backslip_extension_m: float = 0.0    # rear moving backward while INFLATING/ELONGATED
     backslip_contraction_m: float = 0.0  # front moving backward while DEFLATING/CONTRACTED
+
+
+def cycle_in_display_units(record: CycleRecord) -> dict[str, float]:
+    """``record`` as the CLI's JSON and ``summary.json`` show it: mm, kPa, s."""
+    return {"cycle": record.cycle, "displacement_mm": record.displacement_m * 1e3,
+            "elongation_mm": record.elongation_m * 1e3,
+            "backslip_extension_mm": record.backslip_extension_m * 1e3,
+            "backslip_contraction_mm": record.backslip_contraction_m * 1e3,
+            "peak_pressure_kpa": record.peak_pressure_pa * 1e-3, "duration_s": record.duration_s}
 
 
 @dataclass(frozen=True)

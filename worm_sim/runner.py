@@ -15,26 +15,19 @@ from __future__ import annotations
 import math
 import numbers
 import time
-from typing import NamedTuple
 
-from .gait import GaitConfig, GaitSequencer
+from .gait import CycleRecord, GaitConfig, GaitSequencer, cycle_in_display_units
 from .scene import Scene
 from .twin import Twin
 from .vocabulary import actuation
 
 
 
-class CycleReport(NamedTuple):
-    """One completed cycle, in the CLI's units (mm, kPa, s)."""
-
-    cycle: int
-    displacement_mm: float
-    elongation_mm: float
-    backslip_extension_mm: float
-    backslip_contraction_mm: float
-    lost_elongation_mm: float      # free elongation at the peak pressure minus the elongation reached
-    peak_pressure_kpa: float
-    duration_s: float
+def _report(record: CycleRecord, free_elongation_m: float) -> dict[str, float]:
+    """One cycle of the run's JSON (mm, kPa, s), with ``lost_elongation_mm``: the free
+    elongation at the peak pressure minus the elongation reached."""
+    return {**cycle_in_display_units(record),
+            "lost_elongation_mm": (free_elongation_m - record.elongation_m) * 1e3}
 
 
 def gait_config(scene: Scene) -> GaitConfig:
@@ -75,14 +68,14 @@ def run(scene: Scene, tier: str, cycles: int, control_dt_s: float = 0.01,
         warnings = clock.state.warnings + twin.state.warnings
     wall = time.perf_counter() - start
     state = twin.state
-    total = sum(r.displacement_mm for r in reports)
+    total = sum(r["displacement_mm"] for r in reports)
     return {
         "scene": scene.name, "tier": tier, "mode": "closed_loop" if closed_loop else "quasi_static",
-        "cycles": [r._asdict() for r in reports],
+        "cycles": reports,
         "totals": {"cycles": len(reports), "displacement_mm": total,
                    "mean_displacement_mm": total / len(reports) if reports else 0.0,
-                   "backslip_extension_mm": sum(r.backslip_extension_mm for r in reports),
-                   "backslip_contraction_mm": sum(r.backslip_contraction_mm for r in reports),
+                   "backslip_extension_mm": sum(r["backslip_extension_mm"] for r in reports),
+                   "backslip_contraction_mm": sum(r["backslip_contraction_mm"] for r in reports),
                    "final_elongation_mm": state.elongation_m * 1e3},
         "wall_time_s": wall, "sim_time_s": sim_time,
         "real_time_factor": sim_time / wall if wall > 0 else float("inf"),
@@ -99,12 +92,12 @@ def _check_count(name: str, value: object) -> None:
         raise ValueError(f"{name}: must be a whole number >= 1, got {value!r}")
 
 
-def _closed_loop(twin: Twin, cycles: int, dt: float) -> tuple[list[CycleReport], str]:
+def _closed_loop(twin: Twin, cycles: int, dt: float) -> tuple[list[dict], str]:
     cfg = gait_config(twin.scene)
     seq = GaitSequencer(cfg, cycles)
     s = twin.state
     step = seq.start(s.time_s, s.front_position_m, s.rear_position_m)
-    reports: list[CycleReport] = []
+    reports: list[dict] = []
     while not step.done:
         s = twin.step(dt, *actuation(step.action, cfg.inflate_duty))
         if not s.stable:
@@ -113,30 +106,25 @@ def _closed_loop(twin: Twin, cycles: int, dt: float) -> tuple[list[CycleReport],
                           s.rear_position_m)
         rec = step.cycle_record
         if rec is not None:
-            lost = twin.plant.bellows.free_elongation(rec.peak_pressure_pa) - rec.elongation_m
-            reports.append(CycleReport(rec.cycle, rec.displacement_m * 1e3, rec.elongation_m * 1e3,
-                                       rec.backslip_extension_m * 1e3,
-                                       rec.backslip_contraction_m * 1e3, lost * 1e3,
-                                       rec.peak_pressure_pa * 1e-3, rec.duration_s))
+            reports.append(_report(rec, twin.plant.bellows.free_elongation(rec.peak_pressure_pa)))
     return reports, step.fault
 
 
 def _period(clock: Twin, dt: float) -> tuple[float, str]:
     """Duration [s] of one closed-loop cycle of ``clock`` (the quasi-static tiers' clock)."""
     reports, fault = _closed_loop(clock, 1, dt)
-    return (reports[0].duration_s if reports else 0.0), fault
+    return (reports[0]["duration_s"] if reports else 0.0), fault
 
 
 def _quasi_static(twin: Twin, cycles: int, peak_pa: float, increments: int,
-                  period: float) -> list[CycleReport]:
+                  period: float) -> list[dict]:
     cycle = twin.tier.cycle
     free = twin.plant.bellows.free_elongation(peak_pa)
     reports = []
     for n in range(1, cycles + 1):
         disp, elong, b_ext, b_con = cycle(peak_pa, increments)
         twin.validity.observe(peak_pa, elong)
-        reports.append(CycleReport(n, disp * 1e3, elong * 1e3, b_ext * 1e3, b_con * 1e3,
-                                   (free - elong) * 1e3, peak_pa * 1e-3, period))
+        reports.append(_report(CycleRecord(n, elong, disp, peak_pa, period, b_ext, b_con), free))
         if not twin.tier.stable:
             break
     return reports
