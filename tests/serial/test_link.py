@@ -18,6 +18,7 @@ import time
 
 from tests.serial.board import ROOT, WAIT_S
 from tests.serial.noise import NoisyProxy
+from worm_sim.vocabulary import Valve
 from worm_ros.pump_link import BoardFault, LinkConfig, State, codec
 
 CLOSED, VENT = Valve.CLOSED, Valve.VENT
