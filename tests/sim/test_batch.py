@@ -6,6 +6,7 @@ and its validity warnings must be the same. The first run on a machine compiles 
 (about 15 s on this 2-core machine); numba caches it on disk, later runs load it in ~1 s.
 """
 
+import json
 import math
 
 import numpy as np
@@ -132,8 +133,64 @@ def test_unsupported_scenes_and_keys_are_refused_by_name():
         design_batch(load_scene("flat3d"))
     with pytest.raises(SceneError, match=r"contact3d\.timestep_s: the contact3d effect is not supported"):
         design_batch(load_scene("flat"), {"contact3d.timestep_s": [1e-3]})
-    with pytest.raises(SceneError, match=r"robot\.reduced_model: not supported"):
-        design_batch(load_scene("flat"), {"robot.reduced_model": ["x.json"]})
+    with pytest.raises(SceneError, match=r"robot\.reduced_model: cannot read"):
+        design_batch(load_scene("flat"), {"robot.reduced_model": ["no-such-model.json"]})
+
+
+def _reduced_model(path, rng, count, cs2_at_stop_m, cs1_low_at_stop_m, bellow_curve=None):
+    """A reduced-model JSON (the schema ``fea reduce`` writes) with curved CS tables: the
+    outputs grow as ``a u + b u^2`` to the given values at the 3 mm stop (the last tabulated
+    input a hair below it, as the FE writes it, so the stop is an extrapolation)."""
+    compliance = float(rng.uniform(2.5e-7, 6e-7))
+    pressures = [1500.0 * k for k in range(9)]
+    inputs = [0.0005 * k for k in range(6)] + [0.0029999999999999996]
+
+    def table(at_stop):
+        bend = float(rng.uniform(-0.3, 0.3))
+        return [at_stop * (u / 3e-3) * (1.0 + bend * (u / 3e-3 - 1.0)) for u in inputs]
+    data = {"schema": "worm_sim.reduced_model/1", "source": "test",
+            "bellow": {"count": count, "compliance_m_per_pa": compliance,
+                       "curve": bellow_curve or {"pressure_pa": pressures,
+                                                 "elongation_m": [compliance * p for p in pressures]}},
+            "cellular": {"cs2": {"input_m": inputs, "output_m": table(cs2_at_stop_m)},
+                         "cs1": {"input_m": inputs, "output_low_m": table(cs1_low_at_stop_m),
+                                 "output_high_m": table(1.7 * cs1_low_at_stop_m)}}}
+    path.write_text(json.dumps(data))
+    return str(path)
+
+
+@pytest.mark.parametrize("tier", ["L0", "L1", "L2"])
+def test_kernel_matches_the_python_tiers_with_reduced_models(tmp_path, tier):
+    # each design its own reduced model: counts, compliances and CS tables at random, some
+    # CS2s short of the 2 mm gap (no rear anchor) and some CS1s pressing down (negative lift)
+    rng = np.random.default_rng(7)
+    n = 6
+    models = [_reduced_model(tmp_path / f"m{i}.json", rng, int(rng.integers(4, 13)),
+                             float(rng.uniform(1e-3, 7e-3)), float(rng.uniform(-2e-3, 6e-3)))
+              for i in range(n)]
+    varied = {"robot.reduced_model": models + models[:2],        # a repeated model: read once
+              "gait.target_pressure_pa": list(rng.uniform(2500.0, 11000.0, n + 2)),
+              "incline.angle_deg": list(rng.uniform(-5.0, 10.0, n + 2))}
+    batch = design_batch(load_scene("flat"), varied)
+    assert batch.models[n] is batch.models[0]
+    result = run_batch(batch, CYCLES, tier=tier)
+    worst = []
+    for i in range(n + 2):
+        ref = run(batch.scene_of(i), tier, CYCLES)
+        assert build_plant(batch.scene_of(i)).reduced_model is not None
+        _assert_same(ref, batch, result, i, worst)
+    assert max(worst) <= RTOL
+    # the reduced models reach the kernel: the designs do not all crawl alike
+    displacement = result.records[:, 0, 0]
+    assert np.ptp(displacement) > 1e-3
+
+
+def test_a_nonlinear_bellow_curve_is_refused_by_name(tmp_path):
+    rng = np.random.default_rng(1)
+    curve = {"pressure_pa": [0.0, 6000.0, 12000.0], "elongation_m": [0.0, 2.4e-3, 4.0e-3]}
+    path = _reduced_model(tmp_path / "bent.json", rng, 8, 5e-3, 3.5e-3, bellow_curve=curve)
+    with pytest.raises(SceneError, match=r"robot\.reduced_model .*bent\.json: bellow\.curve is not"):
+        design_batch(load_scene("flat"), {"robot.reduced_model": [path]})
 
 
 def test_bad_values_raise_the_scenes_own_errors():

@@ -12,6 +12,7 @@ plant, so a bad design raises exactly the scene's error. No scene is built per d
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -19,6 +20,7 @@ import numpy as np
 from .. import gait, robot
 from ..effects import REGISTRY, effect_params
 from ..params import SceneError
+from ..reduced_model import ReducedModel, interpolate, load_reduced_model
 from ..scene import Scene, build_plant, build_scene
 from ..tiers.base import BODY_LENGTH_FACTOR, VELOCITY_BOUND_M_S
 from ..tiers.dynamic import MIN_STEP_S, PRESSURE_RTOL
@@ -38,8 +40,11 @@ class DesignBatch:
     """``n`` designs: ``rows`` (n x :data:`~worm_sim.batch.kernel.COLUMNS`), the base scene
     and the varied keys with their checked values (``varied[key][i]`` for design ``i``)."""
 
-    def __init__(self, scene: Scene, rows: np.ndarray, varied: dict[str, list]) -> None:
+    def __init__(self, scene: Scene, rows: np.ndarray, varied: dict[str, list],
+                 models: list[ReducedModel | None] | None = None) -> None:
         self.scene, self.rows, self.varied = scene, rows, varied
+        #: the reduced model of each design (``None``: the scene's own numbers)
+        self.models = models if models is not None else [None] * rows.shape[0]
         index = {c: j for j, c in enumerate(COLUMNS)}
         present = dict.fromkeys(list(scene.effects) + [k.partition(".")[0] for k in varied
                                                        if k.partition(".")[0] in REGISTRY])
@@ -94,9 +99,6 @@ def check_supported(scene: Scene) -> None:
             raise SceneError(f"effects.{name}: not supported by the batch kernel (it models "
                              f"{', '.join(SUPPORTED_EFFECTS)}; run this scene with "
                              "'python -m worm_sim run')")
-    if scene.robot["reduced_model"]:
-        raise SceneError("robot.reduced_model: not supported by the batch kernel (it models the "
-                         "linear bellows and cellular maps only)")
 
 
 def _group(key: str, section: str):
@@ -129,9 +131,6 @@ def design_batch(scene: Scene, varied: dict[str, list] | None = None) -> DesignB
             group.resolve({name: None})                      # raises the scene's error
         if section in REGISTRY and section not in SUPPORTED_EFFECTS:
             raise SceneError(f"{key}: the {section} effect is not supported by the batch kernel")
-        if key == "robot.reduced_model":
-            raise SceneError(f"{key}: not supported by the batch kernel (a reduced model per "
-                             "design needs the FE reduction)")
         param = group.by_name[name]
         cache: dict = {}
         values = []
@@ -143,8 +142,65 @@ def design_batch(scene: Scene, varied: dict[str, list] | None = None) -> DesignB
         checked[key] = values
     check_supported(scene)
     rows = _rows(scene, checked, n)
+    models = _apply_reduced_models(scene, rows, checked, n)
     _cross_check(scene, rows, checked)
-    return DesignBatch(scene, rows, checked)
+    return DesignBatch(scene, rows, checked, models)
+
+
+#: the columns a reduced model sets (it replaces these scene values, as the effects do)
+REDUCED_COLUMNS = ("bellows.count", "bellows.compliance_m_per_pa", "cellular.cs2_output_at_max_m",
+                   "cellular.cs1_lift_low_at_max_m", "cellular.cs1_lift_high_at_max_m")
+_LINEAR_RTOL = 1e-12
+
+
+def _load_model(scene: Scene, name: str) -> ReducedModel:
+    """The reduced model at ``name`` (relative to the scene's folder, as the plant reads it),
+    refused by name if the kernel cannot run it as the reference would."""
+    path = Path(name)
+    model = load_reduced_model(path if path.is_absolute() else scene.base_dir / path)
+    curve = model.bellow_curve
+    if curve is not None:
+        scale = max(abs(y) for y in curve.y)
+        if any(abs(y - model.compliance_m_per_pa * x) > _LINEAR_RTOL * scale
+               for x, y in zip(curve.x, curve.y)):
+            raise SceneError(f"robot.reduced_model {name}: bellow.curve is not compliance_m_per_pa "
+                             "times the pressure; the batch kernel models the linear bellows "
+                             "(run this design with 'python -m worm_sim run')")
+    for label, table in (("cellular.cs2", model.cs2_curve), ("cellular.cs1", model.cs1_low_curve),
+                         ("cellular.cs1", model.cs1_high_curve)):
+        if table is not None and interpolate(table, 0.0) != 0.0:
+            raise SceneError(f"robot.reduced_model {name}: {label} output at zero input is "
+                             f"{interpolate(table, 0.0)!r} m, not 0; the batch kernel maps the "
+                             "CS input linearly through the rest state")
+    return model
+
+
+def _apply_reduced_models(scene: Scene, rows: np.ndarray, checked: dict, n: int) -> list:
+    """Set each design's :data:`REDUCED_COLUMNS` from its reduced model (every distinct file
+    read once); returns the model of each design (``None`` where it has none)."""
+    names = checked.get("robot.reduced_model") or [scene.robot["reduced_model"]] * n
+    loaded: dict[str, ReducedModel | None] = {}
+    models = []
+    index = {c: j for j, c in enumerate(COLUMNS)}
+    input_max = rows[:, index["cellular.input_max_m"]]
+    for i, name in enumerate(names):
+        if name not in loaded:
+            loaded[name] = _load_model(scene, name) if name else None
+        model = loaded[name]
+        models.append(model)
+        if model is None:
+            continue
+        row = rows[i]
+        row[index["bellows.count"]] = model.bellow_count
+        row[index["bellows.compliance_m_per_pa"]] = model.compliance_m_per_pa
+        # the cellular effect reads its tables at the input, the casing stop; the kernel
+        # holds the outputs at the stop (tables start at zero output, checked on load)
+        for column, table in (("cellular.cs2_output_at_max_m", model.cs2_curve),
+                              ("cellular.cs1_lift_low_at_max_m", model.cs1_low_curve),
+                              ("cellular.cs1_lift_high_at_max_m", model.cs1_high_curve)):
+            if table is not None:
+                row[index[column]] = interpolate(table, float(input_max[i]))
+    return models
 
 
 def _cross_check(scene: Scene, rows: np.ndarray, checked: dict) -> None:
@@ -270,8 +326,10 @@ def validity_warnings(batch: DesignBatch, i: int, status: np.ndarray) -> list[st
                                        if k.startswith("robot.")})
     gait_ = dict(batch.scene.gait, **{k.partition(".")[2]: v for k, v in batch.overrides(i).items()
                                      if k.startswith("gait.")})
+    model = batch.models[i]
     plant = SimpleNamespace(scene=SimpleNamespace(robot=robot_, gait=gait_, effects=effects),
-                            bellows=SimpleNamespace(curve=None, count=int(col["bellows.count"])))
+                            bellows=SimpleNamespace(curve=model.bellow_curve if model else None,
+                                                    count=int(col["bellows.count"])))
     static = parameter_warnings(plant)
     out = list(static)
     # one monitor per twin, as the runner: L0/L1 have a clock (the closed-loop cycle) and the

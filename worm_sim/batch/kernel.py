@@ -11,7 +11,9 @@ the two agree to round-off (``tests/sim/test_batch.py`` holds them to 1e-9 relat
 per-cycle figure).
 
 Scope (checked in :mod:`worm_sim.batch.designs`, which builds the rows): the linear bellows
-(no reduced-model curves), the linear cellular maps or no cellular effect, dynamic, ideal or
+(a reduced model's count and compliance; no nonlinear bellow curve), the cellular maps at the
+casing stop (the paper's gains or a reduced model's tables read there) or no cellular
+effect, dynamic, ideal or
 no pneumatics, Coulomb or ideal friction; no contact3d (L3). Columns are named by the scene
 keys in :data:`COLUMNS`; model choices are codes (:data:`PNEUMATICS_CODES`,
 :data:`FRICTION_CODES`).
