@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from .params import Param, SceneError, output_dir
 from .scene import load_scene, parse_overrides
@@ -81,6 +82,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="designs per chunk (the unit of progress and of a Dask task)")
     p.add_argument("--resume", action="store_true",
                    help="keep the chunks an interrupted run of the same sweep wrote to OUT/chunks")
+    p.add_argument("--fea-cache", default=None, metavar="DIR",
+                   help="folder of the reduced models of the grid's design.* inputs, one FE "
+                        "solve per distinct design (default: OUT/reduced_models)")
     p.add_argument("--quiet", action="store_true", help="no progress bar (it is off when stderr is not a TTY)")
     p.add_argument("--json", action="store_true")
     p = sub.add_parser("bench", help="accuracy against cost of every tier and step size")
@@ -183,8 +187,9 @@ def _run(args) -> tuple[dict, str]:
 def _sweep(args) -> tuple[dict, str]:
     from .sweep import format_summary, load_grid, run_sweep, write_results
 
-    sweep = load_grid(args.grid, parse_overrides(args.overrides))
     out_dir = output_dir("--out", args.out)
+    fea_cache = Path(args.fea_cache) if args.fea_cache else out_dir / "reduced_models"
+    sweep = load_grid(args.grid, parse_overrides(args.overrides), fea_cache, args.quiet)
     result, timing = run_sweep(sweep, args.scheduler, args.threads, args.chunk, args.quiet,
                                out_dir / "chunks", args.resume)
     summary = write_results(sweep, result, timing, out_dir)

@@ -13,6 +13,16 @@ A grid file (``config/sweeps/<name>.yaml``)::
       incline.angle_deg: [0, 5, 10]                      # a list of values
       gait.target_pressure_pa: {start: 2000, stop: 6000, num: 5}   # a linear range, ends included
     sample: {designs: 10000, seed: 1}  # optional: random designs instead of the full grid
+    design: ../robot.yaml            # optional: the design file of ``design.*`` keys
+                                     # (default: the project's config/robot.yaml)
+
+Keys ``design.<section>.<key>`` (``design.cellular.cs2_angle_deg``, ``design.bellow.wall_m``,
+``design.bellow.count``...) are inputs of the design file that ``fea reduce`` reads. When a
+grid varies any (or names a ``design``), each distinct design is reduced by the FE once and
+cached by its inputs (:mod:`worm_sim.fea.cache`, ``--fea-cache``, default ``OUT/reduced_models``):
+a repeated design, in this sweep or a later one, is read back, not solved again. Each design
+then runs with its reduced model (``robot.reduced_model``): the model sets the bellows'
+count and compliance and the CS outputs, so a grid cannot also vary those scene keys.
 
 Without ``sample`` the designs are the Cartesian product of the parameters' values. With it,
 each design draws every parameter independently: uniformly in ``[start, stop]`` for a range
@@ -55,7 +65,10 @@ from .scene import load_scene
 from .tiers import tier_class
 
 GRID_KEYS = ("scene", "set", "tier", "cycles", "control_dt_s", "max_step_s", "increments",
-             "parameters", "sample")
+             "parameters", "sample", "design")
+#: prefix of the grid keys that are inputs of the design file (``fea reduce``)
+DESIGN_PREFIX = "design."
+DEFAULT_DESIGN = Path(__file__).resolve().parent.parent / "config" / "robot.yaml"
 #: designs per chunk: the unit of progress, of a Dask task and of a retry
 DEFAULT_CHUNK = 64
 _STATUS = {name: i for i, name in enumerate(STATUS)}
@@ -72,10 +85,15 @@ class Sweep:
     max_step_s: float
     increments: int
     source: str
+    #: the grid's varied keys (scene and ``design.*`` keys) with one value per design
+    inputs: dict
+    #: the FE reductions (``designs``, ``solved``, ``cached``, ``folder``, ``wall_time_s``),
+    #: ``None`` if the grid has no design inputs
+    fea: dict | None = None
 
     @property
     def keys(self) -> list[str]:
-        return list(self.batch.varied)
+        return list(self.inputs)
 
 
 def _grid_error(where: str, message: str) -> SceneError:
@@ -119,8 +137,11 @@ def _values(where: str, spec, sample: bool):
     return [float(v) for v in np.linspace(start, stop, num)]
 
 
-def load_grid(path: str | Path, overrides: dict | None = None) -> Sweep:
-    """Read and validate a grid file; ``overrides`` (``--set``) change its base scene."""
+def load_grid(path: str | Path, overrides: dict | None = None, fea_cache: Path | None = None,
+              quiet: bool = True) -> Sweep:
+    """Read and validate a grid file; ``overrides`` (``--set``) change its base scene. Design
+    inputs are reduced by the FE into ``fea_cache`` (default: the user's cache folder), with a
+    progress bar unless ``quiet``."""
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
@@ -164,6 +185,10 @@ def load_grid(path: str | Path, overrides: dict | None = None) -> Sweep:
             raise _grid_error("sample.seed", f"expected a whole number >= 0, got {seed!r}")
         rng = np.random.default_rng(seed)
     specs = {str(k): _values(f"parameters.{k}", v, sample is not None) for k, v in params.items()}
+    base_design = _base_design(path, data)
+    for key in specs:
+        if key.startswith(DESIGN_PREFIX):
+            _design_slot(base_design, key)
     if sample is None:
         product = list(itertools.product(*specs.values()))
         varied = {k: [combo[j] for combo in product] for j, k in enumerate(specs)}
@@ -174,11 +199,124 @@ def load_grid(path: str | Path, overrides: dict | None = None) -> Sweep:
                 varied[key] = [float(v) for v in rng.uniform(spec[0], spec[1], n)]
             else:
                 varied[key] = [spec[j] for j in rng.integers(0, len(spec), n)]
+    inputs = dict(varied)
+    fea = None
+    if base_design is not None:
+        varied, fea = _reduce_designs(base_design, varied, fea_cache, quiet)
     try:
         batch = design_batch(scene, varied)
     except SceneError as exc:
         raise SceneError(f"parameters: {exc}") from None
-    return Sweep(batch, tier, cycles, control_dt, max_step, increments, str(path))
+    return Sweep(batch, tier, cycles, control_dt, max_step, increments, str(path), inputs, fea)
+
+
+def _base_design(grid_path: Path, data: dict) -> dict | None:
+    """The base design of a grid with design inputs (``None`` without any)."""
+    named = "design" in data
+    if not named and not any(str(k).startswith(DESIGN_PREFIX) for k in data["parameters"]):
+        return None
+    from .fea.reduce import check_design
+
+    source = data.get("design")
+    if named and not isinstance(source, str):
+        raise _grid_error("design", f"expected the path of a design file, got {source!r}")
+    design_path = Path(source) if named else DEFAULT_DESIGN
+    if named and not design_path.is_absolute():
+        design_path = grid_path.parent / design_path
+    try:
+        design = yaml.safe_load(design_path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise _grid_error("design", f"cannot read {str(design_path)!r}: {exc.strerror or exc}") from None
+    except yaml.YAMLError as exc:
+        raise _grid_error("design", f"{design_path} is not valid YAML: {exc}") from None
+    try:
+        return check_design(design, str(design_path))
+    except ValueError as exc:
+        raise _grid_error("design", f"{design_path}: {exc}") from None
+
+
+def _design_slot(design: dict, key: str) -> tuple[dict, str]:
+    """(the mapping holding ``key``'s value, its name) in ``design``; a named error if the
+    design file has no such key."""
+    parts = key[len(DESIGN_PREFIX):].split(".")
+    node, where = design, "design"
+    for part in parts[:-1]:
+        child = node.get(part) if isinstance(node, dict) else None
+        if not isinstance(child, dict):
+            raise _grid_error(f"parameters.{key}", f"the design has no section {where}.{part} "
+                              f"(known: {', '.join(k for k, v in node.items() if isinstance(v, dict))})")
+        node, where = child, f"{where}.{part}"
+    if parts[-1] not in node or isinstance(node[parts[-1]], dict):
+        known = ", ".join(k for k, v in node.items() if not isinstance(v, dict))
+        raise _grid_error(f"parameters.{key}", f"unknown key of {where} (known: {known})")
+    return node, parts[-1]
+
+
+def _design_value(key: str, base, value):
+    """``value`` checked against the kind of the design file's ``base`` value."""
+    if isinstance(base, bool) or isinstance(base, str) or base is None:
+        return value
+    if isinstance(base, list):
+        if not isinstance(value, list):
+            raise _grid_error(f"parameters.{key}", f"expected a list, as in the design file, got {value!r}")
+        return value
+    number = _number(f"parameters.{key}", value)
+    if isinstance(base, int):
+        if not number.is_integer():
+            raise _grid_error(f"parameters.{key}", f"expected a whole number, got {value!r}")
+        return int(number)
+    return number
+
+
+#: scene keys a reduced model sets: a grid with design inputs cannot vary them as well
+_SET_BY_REDUCED_MODEL = ("robot.reduced_model", "bellows.count", "bellows.compliance_m_per_pa",
+                         "cellular.cs2_output_at_max_m", "cellular.cs1_lift_low_at_max_m",
+                         "cellular.cs1_lift_high_at_max_m")
+
+
+def _reduce_designs(base: dict, varied: dict, folder: Path | None, quiet: bool) -> tuple[dict, dict]:
+    """Replace the ``design.*`` keys of ``varied`` by ``robot.reduced_model``: one FE reduction
+    per distinct design, cached in ``folder``. Returns (the scene keys, the FE's record)."""
+    import copy
+
+    from tqdm import tqdm
+
+    from .fea.cache import default_folder, reduced_model
+
+    for key in _SET_BY_REDUCED_MODEL:
+        if key in varied:
+            raise _grid_error(f"parameters.{key}", "set by the reduced model of each design (vary "
+                              "the design file's inputs instead, design.bellow.count...)")
+    design_keys = [k for k in varied if k.startswith(DESIGN_PREFIX)]
+    n = len(next(iter(varied.values())))
+    combos = [tuple(varied[k][i] for k in design_keys) for i in range(n)]
+    designs = {}                                   # every distinct design, checked before any solve
+    for combo in dict.fromkeys(combos):
+        design = copy.deepcopy(base)
+        for key, value in zip(design_keys, combo):
+            node, name = _design_slot(design, key)
+            node[name] = _design_value(key, node[name], value)
+        designs[combo] = design
+    folder = Path(folder) if folder is not None else default_folder()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SceneError(f"--fea-cache: cannot create {str(folder)!r}: {exc.strerror or exc}") from None
+    paths, solved, start = {}, 0, time.perf_counter()
+    with tqdm(designs.items(), unit="design", file=sys.stderr, disable=True if quiet else None,
+              dynamic_ncols=True, desc="fea reduce") as bar:
+        for combo, design in bar:
+            try:
+                paths[combo], fresh = reduced_model(design, folder)
+            except (ValueError, RuntimeError) as exc:
+                text = ", ".join(f"{k}={v!r}" for k, v in zip(design_keys, combo))
+                raise SceneError(f"parameters: design ({text}): fea reduce: {exc}") from None
+            solved += fresh
+    scene_keys = {k: v for k, v in varied.items() if k not in design_keys}
+    scene_keys["robot.reduced_model"] = [str(paths[c]) for c in combos]
+    record = {"designs": len(designs), "solved": solved, "cached": len(designs) - solved,
+              "folder": str(folder), "wall_time_s": time.perf_counter() - start}
+    return scene_keys, record
 
 
 def _chunk_job(rows: np.ndarray, tier: str, cycles: int, control_dt_s: float, max_step_s: float,
@@ -305,7 +443,7 @@ def design_rows(sweep: Sweep, result: BatchResult) -> tuple[list[dict], list[dic
         reports = cycle_reports(result.records[i], status)
         total = sum(r["displacement_mm"] for r in reports)
         sim_time = status[_STATUS["sim_time_s"]]
-        row = {"design": i, **batch.overrides(i), "cycles": len(reports),
+        row = {"design": i, **{k: v[i] for k, v in sweep.inputs.items()}, "cycles": len(reports),
                "mean_displacement_mm": total / len(reports) if reports else 0.0,
                "displacement_mm": total,
                "speed_mm_s": total / sim_time if sim_time > 0 else 0.0,
@@ -344,6 +482,7 @@ def write_results(sweep: Sweep, result: BatchResult, timing: dict, out_dir: Path
         "wall_time_s": timing["wall_time_s"], "resumed_designs": timing["resumed_designs"],
         "simulated_design_s": sim,
         "design_s_per_wall_s": sim / timing["wall_time_s"] if timing["wall_time_s"] > 0 else math.inf,
+        "fea": sweep.fea,
         "unstable": sum(not d["stable"] for d in designs),
         "faulted": sum(bool(d["fault"]) for d in designs),
         "with_warnings": sum(bool(d["warnings"]) for d in designs),
@@ -405,6 +544,10 @@ def format_summary(summary: dict) -> str:
              f"{summary['design_s_per_wall_s']:.0f} simulated design-seconds per wall second",
              f"unstable {summary['unstable']}, gait faults {summary['faulted']}, "
              f"outside validity {summary['with_warnings']}"]
+    fea = summary.get("fea")
+    if fea:
+        lines.append(f"fea reduce: {fea['designs']} distinct designs, {fea['solved']} solved, "
+                     f"{fea['cached']} from the cache {fea['folder']} ({fea['wall_time_s']:.1f} s)")
     best = summary["best"]
     if best:
         params = ", ".join(f"{k}={best[k]!r}" for k in summary["parameters"])

@@ -97,6 +97,15 @@ parameters:
     ("scene: flat\ntier: L3\nparameters: {incline.angle_deg: [1]}\n", r"tier: the batch kernel runs L0, L1, L2"),
     ("scene: flat3d\nparameters: {incline.angle_deg: [1]}\n", r"effects\.contact3d: not supported"),
     ("scene: nosuchscene\nparameters: {incline.angle_deg: [1]}\n", r"no scene named 'nosuchscene'"),
+    ("scene: flat\nparameters: {design.cellular.cs2_angle: [150]}\n",
+     r"parameters\.design\.cellular\.cs2_angle: unknown key of design\.cellular \(known: .*cs2_angle_deg"),
+    ("scene: flat\nparameters: {design.cells.cs2_angle_deg: [150]}\n",
+     r"parameters\.design\.cells\.cs2_angle_deg: the design has no section design\.cells \(known: bellow, cellular"),
+    ("scene: flat\nparameters: {design.bellow.count: [6.5]}\n",
+     r"parameters\.design\.bellow\.count: expected a whole number"),
+    ("scene: flat\nparameters: {design.cellular.cs2_angle_deg: [150], bellows.count: [6]}\n",
+     r"parameters\.bellows\.count: set by the reduced model of each design"),
+    ("scene: flat\ndesign: nosuch.yaml\nparameters: {incline.angle_deg: [1]}\n", r"design: cannot read"),
 ])
 def test_bad_grid_files_give_named_errors(tmp_path, capsys, text, message):
     grid = _grid(tmp_path, text)
@@ -290,3 +299,45 @@ def test_a_grid_names_its_tier(tmp_path, capsys):
     direct = run_batch(sweep.batch, 2, tier="L1", increments=3)
     swept, _ = run_sweep(sweep, quiet=True)
     assert np.array_equal(direct.records, swept.records)
+
+
+def test_design_inputs_are_reduced_once_per_distinct_design_and_cached(tmp_path, capsys):
+    # two CS2 angles (one repeated) of config/robot.yaml at one pressure: 2 FE solves; the
+    # second sweep, into another folder with the same cache, solves none and gives the same table
+    grid = _grid(tmp_path, """\
+scene: flat
+cycles: 2
+parameters:
+  design.cellular.cs2_angle_deg: [150, 180, 150]
+  gait.target_pressure_pa: [3000]
+""")
+    cache = tmp_path / "cache"
+    runs = []
+    for out in ("first", "second"):
+        assert cli.main(["sweep", "--grid", str(grid), "--out", str(tmp_path / out), "--fea-cache",
+                         str(cache), "--json"]) == 0
+        runs.append(json.loads(capsys.readouterr().out))
+    assert [r["fea"]["solved"] for r in runs] == [2, 0]
+    assert [r["fea"]["cached"] for r in runs] == [0, 2] and runs[0]["fea"]["designs"] == 2
+    assert len(list(cache.glob("*.json"))) == 2
+    table = (tmp_path / "first" / "designs.csv").read_text()
+    assert table == (tmp_path / "second" / "designs.csv").read_text()
+    with open(tmp_path / "first" / "designs.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [float(r["design.cellular.cs2_angle_deg"]) for r in rows] == [150.0, 180.0, 150.0]
+    # each design ran with its own reduced model, the one the FE wrote for its angle
+    sweep = load_grid(grid, fea_cache=cache)
+    assert sweep.fea["solved"] == 0
+    models = [json.loads(Path(p).read_text()) for p in sweep.batch.varied["robot.reduced_model"]]
+    assert [m["cellular"]["cs2"]["angle_deg"] for m in models] == [150.0, 180.0, 150.0]
+    gap = load_scene("flat").effects["cellular"]["gap_m"]
+    reach = [m["cellular"]["cs2"]["output_m"][-1] for m in models]
+    assert reach[0] > gap > reach[1]          # at 180 deg the rear pad no longer reaches the ground
+    disp = [float(r["mean_displacement_mm"]) for r in rows]
+    assert disp[0] == disp[2] and disp[0] > 1.5 * disp[1]
+    # and the kernel ran them as the Python twin does
+    from worm_sim.runner import run
+
+    for i in range(2):
+        ref = run(sweep.batch.scene_of(i), "L2", 2)
+        assert disp[i] == pytest.approx(np.mean([c["displacement_mm"] for c in ref["cycles"]]), rel=1e-9)

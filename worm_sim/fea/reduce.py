@@ -51,9 +51,14 @@ def _section(data: dict, name: str, keys: set[str]) -> dict:
 
 def load_design(path: str | Path) -> dict[str, Any]:
     """Read and validate a design file; ValueError names the offending key."""
-    data = yaml.safe_load(Path(path).read_text())
+    return check_design(yaml.safe_load(Path(path).read_text()), str(path))
+
+
+def check_design(data: Any, source: str = "the design") -> dict[str, Any]:
+    """Validate a design's sections (as read from a design file, ``source`` names it);
+    returns it. ValueError names the offending key."""
     if not isinstance(data, dict) or data.get("schema") != DESIGN_SCHEMA:
-        raise ValueError(f"schema: expected {DESIGN_SCHEMA!r} in {path}")
+        raise ValueError(f"schema: expected {DESIGN_SCHEMA!r} in {source}")
     b = _section(data, "bellow", _BELLOW_KEYS)
     _section(b, "calibration", _CALIB_KEYS)
     if b["calibration"]["mode"] not in CALIBRATION_MODES:
@@ -172,7 +177,11 @@ def cellular_reduced(c: dict) -> tuple[dict, dict, dict]:
 
 def reduce(design_path: str | Path) -> dict:
     """Build the reduced-model dictionary from the design file at ``design_path``."""
-    data = load_design(design_path)
+    return reduce_design(load_design(design_path))
+
+
+def reduce_design(data: dict) -> dict:
+    """Build the reduced-model dictionary from a validated design (:func:`check_design`)."""
     bellow, bellow_record = bellow_reduced(data["bellow"])
     cellular, fit, cell_record = cellular_reduced(data["cellular"])
     design = {"bellow": data["bellow"], "cellular": data["cellular"],
