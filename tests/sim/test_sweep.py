@@ -153,6 +153,9 @@ def test_batch_bench_reports_both_paths_and_their_ratio(capsys):
             k = row[name]
             assert k["ratio"] == pytest.approx(k["design_s_per_s"] / row["python"]["design_s_per_s"])
             assert k["design_cycles_per_s"] == pytest.approx(row["designs"] * row["cycles"] / k["wall_s"])
+        assert row["kernel_all"]["ratio_same_cores"] == pytest.approx(
+            row["kernel_all"]["design_s_per_s"] / row["python_all"]["design_s_per_s"])
+        assert row["python_all"]["designs_timed"] == row["python"]["designs_timed"]
 
 
 class _Terminal(io.StringIO):

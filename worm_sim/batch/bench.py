@@ -6,18 +6,24 @@ each batch size it measures, side by side in one run:
 
 * ``python``: the per-design loop, a scene built for each design and ``runner.run`` on it
   (timed on at most ``PYTHON_DESIGNS`` designs: its cost is linear in the designs);
+  ``python_all``: the same loop spread over every core by a process pool (started and
+  imported before the clock starts);
 * ``kernel_1``: the compiled kernel in one thread; ``kernel_all``: on every core (``prange``);
 * ``build_s``: building the parameter rows of the whole batch (validation included).
 
 Rates are simulated design-seconds per wall second and designs x cycles per wall second;
-ratios are against the Python loop. The compile time (or the load of numba's on-disk cache,
-when the kernel was compiled before on this machine) is reported separately and excluded.
+``ratio`` is against the one-core Python loop, ``ratio_same_cores`` (``kernel_all``) against
+the loop on every core. The compile time (or the load of numba's on-disk cache, when the
+kernel was compiled before on this machine) is reported separately and excluded. Each size
+is timed once: the largest run takes seconds, and repeating it would only lengthen the bench.
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
@@ -27,7 +33,7 @@ from . import design_batch, run_batch, warm_up
 from .kernel import STATUS
 
 CYCLES = 10
-SIZES = (1, 100, 1000)
+SIZES = (1, 100, 1000, 10000)
 QUICK_SIZES = (1, 20)
 PYTHON_DESIGNS = 20
 
@@ -39,53 +45,80 @@ def _designs(n: int, seed: int = 12) -> dict:
             "gait.target_pressure_pa": [float(v) for v in rng.uniform(2500.0, 6000.0, n)]}
 
 
+def _python_designs(scene_name: str, designs: list[dict], cycles: int) -> float:
+    """The per-design loop on ``designs`` (overrides of ``scene_name``); its simulated seconds."""
+    return sum(run(load_scene(scene_name, d), "L2", cycles)["sim_time_s"] for d in designs)
+
+
+def _python_all(pool: ProcessPoolExecutor, workers: int, designs: list[dict], cycles: int):
+    """(wall seconds, simulated seconds) of the loop split over the pool's ``workers``."""
+    start = time.perf_counter()
+    parts = [designs[w::workers] for w in range(workers) if designs[w::workers]]
+    sim = sum(pool.map(_python_designs, ["flat"] * len(parts), parts, [cycles] * len(parts)))
+    return time.perf_counter() - start, sim
+
+
 def run_batch_bench(quick: bool = False, sizes: tuple[int, ...] | None = None,
                     cycles: int | None = None) -> dict:
     """Measure every size; returns the JSON-ready table."""
     import numba
 
     cycles = cycles or (2 if quick else CYCLES)
-    compile_s = warm_up()
     cores = numba.config.NUMBA_NUM_THREADS
-    scene = load_scene("flat")
-    rows = []
-    for n in sizes or (QUICK_SIZES if quick else SIZES):
-        start = time.perf_counter()
-        batch = design_batch(scene, _designs(n))
-        build_s = time.perf_counter() - start
-        m = min(n, PYTHON_DESIGNS)
-        start, sim = time.perf_counter(), 0.0
-        for i in range(m):
-            sim += run(batch.scene_of(i), "L2", cycles)["sim_time_s"]
-        py_wall = time.perf_counter() - start
-        row = {"designs": n, "cycles": cycles, "build_s": build_s,
-               "python": {"designs_timed": m, "wall_s": py_wall,
-                          "design_s_per_s": sim / py_wall,
-                          "design_cycles_per_s": m * cycles / py_wall}}
-        for name, threads in (("kernel_1", 1), ("kernel_all", None)):
-            result = run_batch(batch, cycles, threads=threads)
-            sim_k = float(np.sum(result.status[:, STATUS.index("sim_time_s")]))
-            done = float(np.sum(result.status[:, STATUS.index("cycles_done")]))
-            row[name] = {"wall_s": result.wall_time_s,
-                         "design_s_per_s": sim_k / result.wall_time_s,
-                         "design_cycles_per_s": done / result.wall_time_s,
-                         "ratio": (sim_k / result.wall_time_s) / row["python"]["design_s_per_s"]}
-        rows.append(row)
+    # the pool's workers are forked and imported before the kernel's threads start (a fork
+    # of a threaded process may deadlock; spawn would re-run ``python -m worm_sim``)
+    with ProcessPoolExecutor(max_workers=cores, mp_context=multiprocessing.get_context("fork")) as pool:
+        _python_all(pool, cores, [{}] * cores, 1)
+        compile_s = warm_up()
+        rows = [_measure(pool, cores, n, cycles) for n in sizes or (QUICK_SIZES if quick else SIZES)]
     return {"workload": f"flat scene, random slope/payload/pressure, {cycles} cycles per design",
             "compile_or_cache_load_s": compile_s, "cores": cores, "load_average": os.getloadavg()[0],
             "rows": rows}
+
+
+def _measure(pool: ProcessPoolExecutor, cores: int, n: int, cycles: int) -> dict:
+    """One row of the table: ``n`` designs through every path."""
+    start = time.perf_counter()
+    batch = design_batch(load_scene("flat"), _designs(n))
+    build_s = time.perf_counter() - start
+    m = min(n, PYTHON_DESIGNS)
+    start, sim = time.perf_counter(), 0.0
+    for i in range(m):
+        sim += run(batch.scene_of(i), "L2", cycles)["sim_time_s"]
+    py_wall = time.perf_counter() - start
+    row = {"designs": n, "cycles": cycles, "build_s": build_s,
+           "python": {"designs_timed": m, "wall_s": py_wall, "design_s_per_s": sim / py_wall,
+                      "design_cycles_per_s": m * cycles / py_wall}}
+    all_wall, all_sim = _python_all(pool, cores, [batch.overrides(i) for i in range(m)], cycles)
+    row["python_all"] = {"designs_timed": m, "wall_s": all_wall, "design_s_per_s": all_sim / all_wall,
+                         "design_cycles_per_s": m * cycles / all_wall}
+    for name, threads in (("kernel_1", 1), ("kernel_all", None)):
+        result = run_batch(batch, cycles, threads=threads)
+        sim_k = float(np.sum(result.status[:, STATUS.index("sim_time_s")]))
+        done = float(np.sum(result.status[:, STATUS.index("cycles_done")]))
+        row[name] = {"wall_s": result.wall_time_s,
+                     "design_s_per_s": sim_k / result.wall_time_s,
+                     "design_cycles_per_s": done / result.wall_time_s,
+                     "ratio": (sim_k / result.wall_time_s) / row["python"]["design_s_per_s"]}
+    row["kernel_all"]["ratio_same_cores"] = (row["kernel_all"]["design_s_per_s"]
+                                             / row["python_all"]["design_s_per_s"])
+    return row
 
 
 def format_batch_bench(res: dict) -> str:
     lines = [res["workload"],
              f"kernel compile (or cache load) {res['compile_or_cache_load_s']:.2f} s, excluded; "
              f"{res['cores']} cores; load average {res['load_average']:.2f}",
-             f"{'designs':>8} {'python d-s/s':>13} {'kernel 1 core':>14} {'x':>6} "
-             f"{'kernel all':>11} {'x':>6} {'rows built s':>12}"]
+             f"{'designs':>8} {'python 1 core':>13} {'python all':>11} {'kernel 1 core':>14} {'x':>6} "
+             f"{'kernel all':>11} {'x':>6} {'x all':>6} {'kernel s':>9} {'rows built s':>12}"]
     for r in res["rows"]:
         lines.append(f"{r['designs']:8d} {r['python']['design_s_per_s']:13.0f} "
+                     f"{r['python_all']['design_s_per_s']:11.0f} "
                      f"{r['kernel_1']['design_s_per_s']:14.0f} {r['kernel_1']['ratio']:6.0f} "
                      f"{r['kernel_all']['design_s_per_s']:11.0f} {r['kernel_all']['ratio']:6.0f} "
+                     f"{r['kernel_all']['ratio_same_cores']:6.0f} {r['kernel_all']['wall_s']:9.3f} "
                      f"{r['build_s']:12.4f}")
-    lines.append("rates: simulated design-seconds per wall second; x: against the Python loop")
+    lines.append("rates: simulated design-seconds per wall second; x: against the Python loop on "
+                 "1 core; x all: kernel on all cores against the Python loop on all cores; "
+                 "kernel s: wall time of the kernel on all cores")
     return "\n".join(lines)
