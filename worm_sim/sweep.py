@@ -290,13 +290,16 @@ def _reduce_designs(base: dict, varied: dict, folder: Path | None, quiet: bool) 
     design_keys = [k for k in varied if k.startswith(DESIGN_PREFIX)]
     n = len(next(iter(varied.values())))
     combos = [tuple(varied[k][i] for k in design_keys) for i in range(n)]
+    markers = [json.dumps(c) for c in combos]      # a design's identity (its values may be lists)
     designs = {}                                   # every distinct design, checked before any solve
-    for combo in dict.fromkeys(combos):
+    for marker, combo in zip(markers, combos):
+        if marker in designs:
+            continue
         design = copy.deepcopy(base)
         for key, value in zip(design_keys, combo):
             node, name = _design_slot(design, key)
             node[name] = _design_value(key, node[name], value)
-        designs[combo] = design
+        designs[marker] = (combo, design)
     folder = Path(folder) if folder is not None else default_folder()
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -305,15 +308,15 @@ def _reduce_designs(base: dict, varied: dict, folder: Path | None, quiet: bool) 
     paths, solved, start = {}, 0, time.perf_counter()
     with tqdm(designs.items(), unit="design", file=sys.stderr, disable=True if quiet else None,
               dynamic_ncols=True, desc="fea reduce") as bar:
-        for combo, design in bar:
+        for marker, (combo, design) in bar:
             try:
-                paths[combo], fresh = reduced_model(design, folder)
+                paths[marker], fresh = reduced_model(design, folder)
             except (ValueError, RuntimeError) as exc:
                 text = ", ".join(f"{k}={v!r}" for k, v in zip(design_keys, combo))
                 raise SceneError(f"parameters: design ({text}): fea reduce: {exc}") from None
             solved += fresh
     scene_keys = {k: v for k, v in varied.items() if k not in design_keys}
-    scene_keys["robot.reduced_model"] = [str(paths[c]) for c in combos]
+    scene_keys["robot.reduced_model"] = [str(paths[m]) for m in markers]
     record = {"designs": len(designs), "solved": solved, "cached": len(designs) - solved,
               "folder": str(folder), "wall_time_s": time.perf_counter() - start}
     return scene_keys, record

@@ -6,8 +6,8 @@ each batch size it measures, side by side in one run:
 
 * ``python``: the per-design loop, a scene built for each design and ``runner.run`` on it
   (timed on at most ``PYTHON_DESIGNS`` designs: its cost is linear in the designs);
-  ``python_all``: the same loop spread over every core by a process pool (started and
-  imported before the clock starts);
+  ``python_all``: the same loop spread over every core, one worker process per core
+  (started, its imports paid, before the clock starts);
 * ``kernel_1``: the compiled kernel in one thread; ``kernel_all``: on every core (``prange``);
 * ``build_s``: building the parameter rows of the whole batch (validation included).
 
@@ -20,10 +20,12 @@ is timed once: the largest run takes seconds, and repeating it would only length
 
 from __future__ import annotations
 
-import multiprocessing
+import json
 import os
+import subprocess
+import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 
@@ -50,12 +52,51 @@ def _python_designs(scene_name: str, designs: list[dict], cycles: int) -> float:
     return sum(run(load_scene(scene_name, d), "L2", cycles)["sim_time_s"] for d in designs)
 
 
-def _python_all(pool: ProcessPoolExecutor, workers: int, designs: list[dict], cycles: int):
-    """(wall seconds, simulated seconds) of the loop split over the pool's ``workers``."""
-    start = time.perf_counter()
-    parts = [designs[w::workers] for w in range(workers) if designs[w::workers]]
-    sim = sum(pool.map(_python_designs, ["flat"] * len(parts), parts, [cycles] * len(parts)))
-    return time.perf_counter() - start, sim
+def worker() -> None:
+    """A Python-loop worker: one JSON task per stdin line (``scene``, ``designs``, ``cycles``),
+    one line with the simulated seconds back; ends at the end of its input."""
+    for line in sys.stdin:
+        task = json.loads(line)
+        print(json.dumps(_python_designs(task["scene"], task["designs"], task["cycles"])), flush=True)
+
+
+class _Workers:
+    """``n`` worker processes (plain subprocesses: no fork of this process, whose kernel
+    threads may be running, and nothing left behind once closed)."""
+
+    def __init__(self, n: int) -> None:
+        root = str(Path(__file__).resolve().parents[2])
+        path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
+        command = [sys.executable, "-c", "from worm_sim.batch.bench import worker; worker()"]
+        self.procs = [subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                       text=True, env=dict(os.environ, PYTHONPATH=path))
+                      for _ in range(n)]
+        self.run([{}] * n, 1)                           # imports paid before any timing
+
+    def run(self, designs: list[dict], cycles: int) -> tuple[float, float]:
+        """(wall seconds, simulated seconds) of ``designs`` split over the workers."""
+        start = time.perf_counter()
+        busy = []
+        for w, proc in enumerate(self.procs):
+            part = designs[w::len(self.procs)]
+            if part:
+                proc.stdin.write(json.dumps({"scene": "flat", "designs": part, "cycles": cycles}) + "\n")
+                proc.stdin.flush()
+                busy.append(proc)
+        sim = 0.0
+        for proc in busy:
+            line = proc.stdout.readline()
+            if not line:
+                raise RuntimeError(f"bench: a Python-loop worker (pid {proc.pid}) died")
+            sim += float(line)
+        return time.perf_counter() - start, sim
+
+    def close(self) -> None:
+        for proc in self.procs:
+            proc.stdin.close()
+        for proc in self.procs:
+            proc.wait()
+            proc.stdout.close()
 
 
 def run_batch_bench(quick: bool = False, sizes: tuple[int, ...] | None = None,
@@ -65,18 +106,18 @@ def run_batch_bench(quick: bool = False, sizes: tuple[int, ...] | None = None,
 
     cycles = cycles or (2 if quick else CYCLES)
     cores = numba.config.NUMBA_NUM_THREADS
-    # the pool's workers are forked and imported before the kernel's threads start (a fork
-    # of a threaded process may deadlock; spawn would re-run ``python -m worm_sim``)
-    with ProcessPoolExecutor(max_workers=cores, mp_context=multiprocessing.get_context("fork")) as pool:
-        _python_all(pool, cores, [{}] * cores, 1)
-        compile_s = warm_up()
-        rows = [_measure(pool, cores, n, cycles) for n in sizes or (QUICK_SIZES if quick else SIZES)]
+    compile_s = warm_up()
+    workers = _Workers(cores)
+    try:
+        rows = [_measure(workers, n, cycles) for n in sizes or (QUICK_SIZES if quick else SIZES)]
+    finally:
+        workers.close()
     return {"workload": f"flat scene, random slope/payload/pressure, {cycles} cycles per design",
             "compile_or_cache_load_s": compile_s, "cores": cores, "load_average": os.getloadavg()[0],
             "rows": rows}
 
 
-def _measure(pool: ProcessPoolExecutor, cores: int, n: int, cycles: int) -> dict:
+def _measure(workers: _Workers, n: int, cycles: int) -> dict:
     """One row of the table: ``n`` designs through every path."""
     start = time.perf_counter()
     batch = design_batch(load_scene("flat"), _designs(n))
@@ -89,7 +130,7 @@ def _measure(pool: ProcessPoolExecutor, cores: int, n: int, cycles: int) -> dict
     row = {"designs": n, "cycles": cycles, "build_s": build_s,
            "python": {"designs_timed": m, "wall_s": py_wall, "design_s_per_s": sim / py_wall,
                       "design_cycles_per_s": m * cycles / py_wall}}
-    all_wall, all_sim = _python_all(pool, cores, [batch.overrides(i) for i in range(m)], cycles)
+    all_wall, all_sim = workers.run([batch.overrides(i) for i in range(m)], cycles)
     row["python_all"] = {"designs_timed": m, "wall_s": all_wall, "design_s_per_s": all_sim / all_wall,
                          "design_cycles_per_s": m * cycles / all_wall}
     for name, threads in (("kernel_1", 1), ("kernel_all", None)):
