@@ -64,7 +64,7 @@ def run_rows(rows: np.ndarray, cycles: int, control_dt_s: float = 0.01,
     args = (rows, TIERS.index(tier), int(cycles), float(control_dt_s), float(max_step_s),
             int(increments), records, status)
     start = time.perf_counter()
-    if threads == 1:
+    if threads == 1 or rows.shape[0] == 1:             # one design: no thread pool to wake
         run_designs_serial(*args)
     else:
         previous = numba.get_num_threads()
