@@ -304,9 +304,13 @@ def test_a_grid_names_its_tier(tmp_path, capsys):
     assert np.array_equal(direct.records, swept.records)
 
 
-def test_design_inputs_are_reduced_once_per_distinct_design_and_cached(tmp_path, capsys):
+def test_design_inputs_are_reduced_once_per_distinct_design_and_cached(tmp_path, capsys,
+                                                                       monkeypatch):
     # two CS2 angles (one repeated) of config/robot.yaml at one pressure: 2 FE solves; the
     # second sweep, into another folder with the same cache, solves none and gives the same table
+    # (both given as relative paths, as a user types them: a scene resolves a relative
+    # reduced_model against the scene's folder, so the cache's paths must be absolute)
+    monkeypatch.chdir(tmp_path)
     grid = _grid(tmp_path, """\
 scene: flat
 cycles: 2
@@ -317,8 +321,8 @@ parameters:
     cache = tmp_path / "cache"
     runs = []
     for out in ("first", "second"):
-        assert cli.main(["sweep", "--grid", str(grid), "--out", str(tmp_path / out), "--fea-cache",
-                         str(cache), "--json"]) == 0
+        assert cli.main(["sweep", "--grid", str(grid), "--out", out, "--fea-cache", "cache",
+                         "--json"]) == 0
         runs.append(json.loads(capsys.readouterr().out))
     assert [r["fea"]["solved"] for r in runs] == [2, 0]
     assert [r["fea"]["cached"] for r in runs] == [0, 2] and runs[0]["fea"]["designs"] == 2

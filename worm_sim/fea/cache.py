@@ -33,10 +33,11 @@ def design_key(design: dict) -> str:
 
 
 def reduced_model(design: dict, folder: Path) -> tuple[Path, bool]:
-    """(path of the reduced-model JSON of ``design``, whether the FE solved it now). The design
-    is validated first (ValueError names the key); FE failures raise as ``fea reduce``'s."""
+    """(absolute path of the reduced-model JSON of ``design``, whether the FE solved it now).
+    The design is validated first (ValueError names the key); FE failures raise as ``fea
+    reduce``'s. The path is absolute: a scene resolves a relative one against its own folder."""
     check_design(design)
-    path = Path(folder) / f"{design_key(design)}.json"
+    path = Path(folder).resolve() / f"{design_key(design)}.json"
     if path.is_file():
         return path, False
     model = reduce_design(design)
