@@ -35,6 +35,7 @@ from typing import NoReturn
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.guard_condition import GuardCondition
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.publisher import Publisher
 from rclpy.service import Service
@@ -297,12 +298,11 @@ class ValveControllerNode(LifecycleNode):
                                    f'acknowledged after {EXIT_ACK_TIMEOUT_S:g} s')
         self._backend.close()
         self._backend = None
+        destroy = {Publisher: self.destroy_publisher, Subscription: self.destroy_subscription,
+                   Service: self.destroy_service, Timer: self.destroy_timer,
+                   GuardCondition: self.destroy_guard_condition}
         for entity in self._entities:
-            self.destroy_publisher(entity) if isinstance(entity, Publisher) else \
-                self.destroy_subscription(entity) if isinstance(entity, Subscription) else \
-                self.destroy_service(entity) if isinstance(entity, Service) else \
-                self.destroy_timer(entity) if isinstance(entity, Timer) else \
-                self.destroy_guard_condition(entity)
+            destroy[type(entity)](entity)
         self._entities = []
 
     def destroy_node(self) -> None:
