@@ -30,7 +30,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..effects.roles import IDEAL_HOLD_N, STANDARD_ATMOSPHERE_PA
+from ..effects.pneumatics import STANDARD_ATMOSPHERE_PA
+from ..effects.roles import IDEAL_HOLD_N
 from ..tiers.base import BODY_LENGTH_FACTOR, PRESSURE_TOLERANCE, VELOCITY_BOUND_M_S
 from ..tiers.dynamic import GROW, MIN_STEP_S, POSITION_RTOL, PRESSURE_RTOL, SHRINK
 from ..tiers.quasistatic import TIE_N

@@ -36,6 +36,9 @@ from typing import NamedTuple
 from ..params import Param, ParamGroup, SceneError
 from ..vocabulary import Valve
 
+#: absolute ambient pressure [Pa] at sea level: the default, and a scene's with no chamber
+STANDARD_ATMOSPHERE_PA = 101325.0
+
 PARAMS = ParamGroup("pneumatics", (
     Param("model", "-", "dynamic", "ideal (regulated supply with a lag) or dynamic (pump/orifice ODE)",
           kind=str, choices=("ideal", "dynamic")),
@@ -49,7 +52,8 @@ PARAMS = ParamGroup("pneumatics", (
     Param("orifice_diameter_m", "m", 1.0e-3, "vent valve orifice (assumption)", lo=0.0),
     Param("orifice_cd", "1", 0.6, "orifice discharge coefficient (assumption)", lo=0.0, hi=1.0),
     Param("leak_m3_per_s_pa", "m^3/(s*Pa)", 2e-11, "laminar leak conductance (assumption)", lo=0.0),
-    Param("atmosphere_pa", "Pa", 101325.0, "ambient absolute pressure", lo=0.0, lo_open=True),
+    Param("atmosphere_pa", "Pa", STANDARD_ATMOSPHERE_PA, "ambient absolute pressure", lo=0.0,
+          lo_open=True),
     Param("air_density_kg_m3", "kg/m^3", 1.204, "ambient air density (20 C)", lo=0.0, lo_open=True),
 ), doc="chamber pressure from pump duty and valve")
 

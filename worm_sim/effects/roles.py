@@ -23,13 +23,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
-from .pneumatics import AirSpring
+from .pneumatics import STANDARD_ATMOSPHERE_PA, AirSpring
 from ..vocabulary import Valve
 
 #: an "infinite" friction capacity [N] for ideal anchors; finite so arithmetic stays finite
 IDEAL_HOLD_N = 1e9
-#: absolute ambient pressure [Pa] of a scene with no chamber effect
-STANDARD_ATMOSPHERE_PA = 101325.0
 #: pad height [m] reported for a lifted end when no effect models the pads (nominal)
 NOMINAL_LIFT_M = 1e-3
 #: rear pad height above the ground at rest [m] when no effect models the pads
