@@ -11,7 +11,6 @@ import faulthandler
 import os
 import signal
 import sys
-import threading
 from collections.abc import Callable, Sequence
 from typing import NoReturn
 
@@ -106,9 +105,11 @@ def run_node(make_node: Callable[..., Node], args: Sequence[str] | None = None) 
 
 def _spin_node(make_node: Callable[..., Node], args: Sequence[str] | None) -> int:
     faulthandler.register(STACK_DUMP_SIGNAL, all_threads=True)
-    stop = threading.Event()
+    # A plain flag: a handler that took a lock (threading.Event.set does) deadlocks when a
+    # second signal interrupts it inside the lock, as a burst of signals does.
+    stop: list[int] = []
     for signum in STOP_SIGNALS:
-        signal.signal(signum, lambda *_: stop.set())
+        signal.signal(signum, lambda signum, _frame: stop.append(signum))
     parent = supervisor_pid()
     if parent is not None and os.getppid() != parent:
         print(f'{sys.argv[0]}: worm_bringup (pid {parent}) is already gone, not starting',
@@ -121,7 +122,7 @@ def _spin_node(make_node: Callable[..., Node], args: Sequence[str] | None) -> in
         node = make_node()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
+        while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
             if parent is not None and os.getppid() != parent:
                 node.get_logger().warning(f'worm_bringup (pid {parent}) is gone: stopping')

@@ -330,6 +330,23 @@ def test_a_node_dumps_its_threads_stacks_on_sigusr1_and_goes_on(ros_domain):
         node.wait()
 
 
+def test_a_burst_of_stop_signals_still_stops_a_node(ros_domain):
+    """Signals that interrupt the stop handler itself (a killed bringup's parent-death SIGTERM
+    beside an operator's Ctrl-C, a supervisor's repeated SIGTERM) must not deadlock it: a
+    handler that took a lock hung the twin in a futex wait, so its pump ran on."""
+    for _ in range(3):
+        node = subprocess.Popen([sys.executable, '-m', 'worm_ros.valve_controller'],
+                                stderr=subprocess.PIPE, text=True)
+        try:
+            assert any('backend sim' in line for line in iter(node.stderr.readline, ''))
+            for _ in range(200):
+                node.send_signal(signal.SIGTERM)
+            assert node.wait(timeout=STOP_DEADLINE_S) == 0
+        finally:
+            node.kill()
+            node.wait()
+
+
 def test_discovery_stays_on_this_host_unless_opened(monkeypatch):
     monkeypatch.delenv(DISCOVERY_RANGE_ENV)
     assert apply_discovery_range(None) == 'LOCALHOST'
