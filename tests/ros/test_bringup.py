@@ -72,10 +72,19 @@ def test_two_robots_in_namespaces_crawl_at_once_each_on_its_own_clock(ros_domain
     """``--namespace r1`` and ``--namespace r2`` in one domain: each robot crawls, records only
     its own topics, and runs on its own twin's clock (/r1/clock, /r2/clock), so its sim time
     never jumps back (two twins on one /clock would interleave their times)."""
+    # Two whole systems on this 2-core machine starve each other (each takes about 1.9 cores
+    # at real-time factor 1): they run at a quarter of real time, and with steady-clock
+    # watchdogs of 5 s, as this test is about names and clocks, not about timing.
+    patient = ['--real-time-factor', '0.25',
+               '--node-arg', 'worm_gait_manager:feedback_timeout_s:=5.0',
+               '--node-arg', 'worm_valve_controller:command_timeout_s:=5.0',
+               '--node-arg', 'worm_valve_controller:sim_state_timeout_s:=5.0',
+               '--node-arg', 'worm_sim_node:actuator_timeout_s:=5.0']
     runs = {}
     for name in ('r1', 'r2'):
         runs[name] = subprocess.Popen(
-            bringup(tmp_path, '--cycles', '2', '--namespace', name, '--run-name', name),
+            bringup(tmp_path, '--cycles', '2', '--namespace', name, '--run-name', name,
+                    *patient),
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     outputs = {name: run.communicate(timeout=300) for name, run in runs.items()}
     for name, run in runs.items():
