@@ -1,4 +1,5 @@
 """The system as its users start it: worm_bringup and four node processes on their own domain."""
+import contextlib
 import json
 import os
 import signal
@@ -317,13 +318,24 @@ def test_a_third_signal_kills_all_but_the_controller_and_the_bag_is_repaired(ros
     assert bag['/worm/actuator'] and bag['/worm/state']
 
 
-def test_a_node_dumps_its_threads_stacks_on_sigusr1_and_goes_on(ros_domain):
-    """What an operator (or the stop tests above) does with a node that seems stuck."""
+@contextlib.contextmanager
+def started_controller():
+    """A valve controller run by hand (sim backend), once it has logged its start; killed
+    after the block whatever happened. Yields the process and its stderr lines."""
     node = subprocess.Popen([sys.executable, '-m', 'worm_ros.valve_controller'],
                             stderr=subprocess.PIPE, text=True)
     try:
         lines = iter(node.stderr.readline, '')
         assert any('backend sim' in line for line in lines), 'the controller never started'
+        yield node, lines
+    finally:
+        node.kill()
+        node.wait()
+
+
+def test_a_node_dumps_its_threads_stacks_on_sigusr1_and_goes_on(ros_domain):
+    """What an operator (or the stop tests above) does with a node that seems stuck."""
+    with started_controller() as (node, lines):
         node.send_signal(STACK_DUMP_SIGNAL)
         dump = []
         for line in lines:
@@ -334,9 +346,6 @@ def test_a_node_dumps_its_threads_stacks_on_sigusr1_and_goes_on(ros_domain):
         assert node.poll() is None, 'the dump stopped the node'
         node.send_signal(signal.SIGTERM)
         assert node.wait(timeout=STOP_DEADLINE_S) == 0
-    finally:
-        node.kill()
-        node.wait()
 
 
 def test_a_burst_of_stop_signals_still_stops_a_node(ros_domain):
@@ -344,16 +353,10 @@ def test_a_burst_of_stop_signals_still_stops_a_node(ros_domain):
     beside an operator's Ctrl-C, a supervisor's repeated SIGTERM) must not deadlock it: a
     handler that took a lock hung the twin in a futex wait, so its pump ran on."""
     for _ in range(3):
-        node = subprocess.Popen([sys.executable, '-m', 'worm_ros.valve_controller'],
-                                stderr=subprocess.PIPE, text=True)
-        try:
-            assert any('backend sim' in line for line in iter(node.stderr.readline, ''))
+        with started_controller() as (node, _lines):
             for _ in range(200):
                 node.send_signal(signal.SIGTERM)
             assert node.wait(timeout=STOP_DEADLINE_S) == 0
-        finally:
-            node.kill()
-            node.wait()
 
 
 def test_discovery_stays_on_this_host_unless_opened(monkeypatch):
