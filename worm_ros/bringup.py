@@ -62,8 +62,8 @@ from worm_ros.qos import REPORT_QOS
 from worm_ros.real_time import RealTimeFactorMeter
 from worm_ros.safety import (DEFAULT_MAX_GOAL_PRESSURE_PA, DEFAULT_MAX_PRESSURE_PA,
                              check_goal_pressure_margin)
-from worm_ros.runtime import (DISCOVERY_RANGE_ENV, STOP_SIGNALS, SUPERVISOR_PID_ENV,
-                              limit_discovery)
+from worm_ros.runtime import (DISCOVERY_RANGE_ENV, STACK_DUMP_SIGNAL, STOP_SIGNALS,
+                              SUPERVISOR_PID_ENV, limit_discovery)
 
 #: Node groups in the order they are stopped: vent first (the valve controller vents on exit),
 #: close the bag last.
@@ -74,6 +74,8 @@ STOP_STAGES = (('worm_valve_controller',), ('worm_gait_manager', 'worm_sim_node'
 STAGE_GRACE_S = 1.5
 #: s left to each later stage after a second stop signal; a third kills them at once.
 ESCALATED_GRACE_S = 0.5
+#: s a node that outlived its grace is given to print its stacks before it is killed.
+STACK_DUMP_WAIT_S = 0.1
 SPIN_PERIOD_S = 0.1
 DISCOVERY_RANGES = ('localhost', 'subnet')
 TABLE_HEADER = (f'{"cycle":>5}  {"elongation mm":>13}  {"displacement mm":>15}  '
@@ -240,11 +242,24 @@ class NodeProcesses:
             for name in stage:
                 process = self.processes[name]
                 if process.poll() is None:
-                    emit(f'worm_bringup: {name} did not stop in time, killing it', sys.stderr)
+                    emit(f'worm_bringup: {name} did not stop in time, killing it; its threads '
+                         'were at:', sys.stderr)
+                    dump_stacks(process)
                     process.kill()
                     process.wait()
                     self.killed.append(name)
         return {name: process.returncode for name, process in self.processes.items()}
+
+
+def dump_stacks(process: subprocess.Popen) -> None:
+    """Have a node print every thread's Python stack to the shared stderr (``kill -USR1``),
+    and give it ``STACK_DUMP_WAIT_S`` to do so: the dump is written from the signal handler,
+    so even a node stuck in a lock answers."""
+    process.send_signal(STACK_DUMP_SIGNAL)
+    try:
+        process.wait(timeout=STACK_DUMP_WAIT_S)
+    except subprocess.TimeoutExpired:
+        pass
 
 
 def namespace_remaps(namespace: str) -> list[str]:

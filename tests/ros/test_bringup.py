@@ -295,7 +295,8 @@ def test_every_stop_of_bringup_vents_and_leaves_no_node(ros, tmp_path, monkeypat
         assert summary['reason'] == signals[0].name
         assert summary['signals'] == [s.name for s in signals]
         assert summary['achieved_real_time_factor'] > 0.0
-        assert summary['nodes_killed'] == [] and summary['bag_repair'] is None
+        assert summary['nodes_killed'] == [], run.log.read_text()  # with the killed one's stacks
+        assert summary['bag_repair'] is None
     bag = read_bag(run.run_dir / 'bag')
     if signals[0] != signal.SIGKILL:  # stopped in order: the bag closed after the vent
         assert is_vent(bag['/worm/actuator'][-1])
