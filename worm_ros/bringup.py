@@ -49,7 +49,7 @@ from rclpy.validate_namespace import validate_namespace
 from rosbags.rosbag2.errors import ReaderError
 from rosgraph_msgs.msg import Clock as ClockMsg
 from worm_msgs.action import Crawl
-from worm_msgs.msg import CycleReport
+from worm_msgs.msg import CycleReport, WormState
 
 from worm_sim.gait import CycleRecord, cycle_in_display_units
 from worm_sim.tiers import TIERS
@@ -58,7 +58,7 @@ from worm_ros.backends import BACKEND_NAMES
 from worm_ros.bag import STORAGE_PLUGINS, WORM_TOPICS, BagInUseError
 from worm_ros.bag_repair import BagRepairError, repair, repair_runs
 from worm_ros.config import default_params_file
-from worm_ros.qos import REPORT_QOS
+from worm_ros.qos import LOCKSTEP_CONTROL_QOS, REPORT_QOS
 from worm_ros.real_time import RealTimeFactorMeter
 from worm_ros.safety import (DEFAULT_MAX_GOAL_PRESSURE_PA, DEFAULT_MAX_PRESSURE_PA,
                              check_goal_pressure_margin)
@@ -109,7 +109,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument('--pressure-kpa', type=float, default=3.0,
                         help='inflation target, kPa gauge (default 3)')
     parser.add_argument('--real-time-factor', type=float, default=1.0,
-                        help='sim seconds per wall second (default 1)')
+                        help='sim seconds per wall second (default 1; with --lockstep at most '
+                             'this, and 0 for as fast as the messages go)')
+    parser.add_argument('--lockstep', action='store_true',
+                        help='deterministic: the twin advances one step only once the valve '
+                             'controller has answered its state, with the gait manager\'s '
+                             'command for it (sim backend only)')
     parser.add_argument('--scene', default='flat', help='twin scene name or path')
     parser.add_argument('--tier', default='L2', choices=tuple(TIERS))
     parser.add_argument('--backend', default='sim', choices=BACKEND_NAMES)
@@ -134,8 +139,15 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         parser.error('--cycles: must be >= 0')
     if not args.pressure_kpa > 0:
         parser.error('--pressure-kpa: must be > 0')
-    if not args.real_time_factor > 0:
-        parser.error('--real-time-factor: must be > 0')
+    if not (args.real_time_factor > 0 or (args.lockstep and args.real_time_factor == 0)):
+        parser.error('--real-time-factor: must be > 0 (0, as fast as the messages go, only '
+                     'with --lockstep)')
+    if args.backend == 'serial' and args.lockstep:
+        parser.error('--lockstep: the board runs on wall time and cannot wait for the twin; '
+                     'lockstep needs --backend sim')
+    if args.backend == 'serial' and args.real_time_factor != 1.0:
+        parser.error(f'--real-time-factor {args.real_time_factor:g}: real hardware runs on '
+                     'wall time; with --backend serial the twin follows at 1')
     args.namespace = '/' + args.namespace.strip('/')
     try:
         validate_namespace(args.namespace)
@@ -272,16 +284,17 @@ def namespace_remaps(namespace: str) -> list[str]:
 def node_overrides(args: argparse.Namespace, bag_path: Path) -> dict[str, list[str]]:
     # A twin slower than real time stretches every phase in wall time: so do the gait's
     # steady-clock phase timeouts.
-    wall_timeout_scale = max(1.0, 1.0 / args.real_time_factor)
+    wall_timeout_scale = max(1.0, 1.0 / args.real_time_factor) if args.real_time_factor else 1.0
+    lockstep = f'lockstep:={str(args.lockstep).lower()}'
     overrides = {
         'worm_sim_node': ['publish_clock:=true', f'real_time_factor:={args.real_time_factor}',
-                          f'scene:={args.scene}', f'tier:={args.tier}'],
+                          f'scene:={args.scene}', f'tier:={args.tier}', lockstep],
         'worm_valve_controller': ['use_sim_time:=true', f'backend:={args.backend}',
-                                  'autostart:=false'],
+                                  'autostart:=false', lockstep],
         'worm_gait_manager': ['use_sim_time:=true',
-                              f'wall_timeout_scale:={wall_timeout_scale!r}'],
+                              f'wall_timeout_scale:={wall_timeout_scale!r}', lockstep],
         'worm_recorder': ['use_sim_time:=true', f'output:={bag_path}',
-                          f'storage:={args.storage}'],
+                          f'storage:={args.storage}', lockstep],
     }
     for item in args.node_arg:
         node, sep, assignment = item.partition(':')
@@ -375,7 +388,7 @@ class CrawlClient:
         emit(table_line(row))
 
     def run(self, spin_until: SpinUntil, cycles: int, pressure_pa: float, meter: ClockMeter,
-            controller: ControllerLifecycle):
+            controller: ControllerLifecycle, lockstep: bool = False):
         """Return the action result; raises RuntimeError if a node dies, a transition or the
         goal fails, Interrupted on a stop signal. ``meter`` is sampled while the goal runs.
         The controller is activated (its board armed) just before the goal is sent."""
@@ -383,8 +396,15 @@ class CrawlClient:
                    f'waiting for the {self.node.resolve_topic_name(topics.CRAWL)} server', 30.0)
         spin_until(self._recorder_subscribed, 'waiting for the recorder to subscribe', 30.0)
         # Discovery between two participants can take a few seconds on a loaded machine; the
-        # crawl is measured against /clock, so it starts once bringup receives it.
-        spin_until(meter.receiving, 'waiting for /clock from the twin', 30.0)
+        # crawl is measured against /clock, so it starts once bringup receives it. A lockstep
+        # twin sends its first state once and waits: bringup takes it as a late joiner.
+        if lockstep:
+            first = []
+            self.node.create_subscription(WormState, topics.STATE, first.append,
+                                          LOCKSTEP_CONTROL_QOS)
+            spin_until(lambda: bool(first), 'waiting for the first state of the twin', 30.0)
+        else:
+            spin_until(meter.receiving, 'waiting for /clock from the twin', 30.0)
         controller.transition(spin_until, Transition.TRANSITION_ACTIVATE)
         sent = self._client.send_goal_async(Crawl.Goal(cycles=cycles, pressure=pressure_pa))
         spin_until(sent.done, 'sending the goal', 30.0)
@@ -503,7 +523,7 @@ def main(argv: list[str] | None = None) -> int:
                 status = 1
         else:
             result = client.run(spin_until, args.cycles, args.pressure_kpa * 1e3, meter,
-                                controller)
+                                controller, args.lockstep)
             if not result.success:
                 reason = f'crawl failed: {result.message}'
                 status = 1
@@ -530,7 +550,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = {
         'run': run_name,
         'settings': {'cycles': args.cycles, 'pressure_kpa': args.pressure_kpa,
-                     'real_time_factor': args.real_time_factor, 'scene': args.scene,
+                     'real_time_factor': args.real_time_factor, 'lockstep': args.lockstep, 'scene': args.scene,
                      'tier': args.tier, 'backend': args.backend, 'storage': args.storage,
                      'params_file': str(params_file), 'namespace': args.namespace,
                      'discovery_range': os.environ[DISCOVERY_RANGE_ENV]},

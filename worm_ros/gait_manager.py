@@ -26,6 +26,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
+from rclpy.time import Time
 from worm_msgs.action import Crawl
 from worm_msgs.msg import CycleReport, GaitStatus, PumpStatus, ValveCommand, WormState
 
@@ -33,8 +34,9 @@ from worm_sim.gait import PARAMS as GAIT_PARAMS
 from worm_sim.gait import GaitConfig, GaitSequencer, Phase
 from worm_sim.vocabulary import Action
 from worm_ros import topics
-from worm_ros.params import ParameterError, declare_float
-from worm_ros.qos import CONTROL_QOS, REPORT_QOS, STATE_QOS
+from worm_ros.params import ParameterError, declare_bool, declare_float
+from worm_ros.qos import (CONTROL_QOS, LOCKSTEP_CONTROL_QOS, LOCKSTEP_QOS, REPORT_QOS,
+                          STATE_QOS)
 from worm_ros.runtime import run_node
 from worm_ros.safety import (DEFAULT_MAX_GOAL_PRESSURE_PA, GOAL_PRESSURE_MARGIN, Fault,
                              fault_names)
@@ -76,6 +78,7 @@ class _Run:
         self.accepted_s = time.monotonic()
         self.phase = Phase.IDLE
         self.phase_entered_s = self.accepted_s
+        self.answered_ns: int | None = None  # lockstep: sim time of the state last answered
 
 
 class GaitManagerNode(Node):
@@ -104,6 +107,11 @@ class GaitManagerNode(Node):
             self, 'wall_timeout_scale', 1.0,
             '1: phase timeouts on the steady clock are this many times the sim-time ones (set '
             'it to 1/real_time_factor when the twin runs slower than real time)', 1.0, 1000.0)
+        self._lockstep = declare_bool(
+            self, 'lockstep', False,
+            'drive the gait from /worm/state: answer each state once, with the valve command '
+            'stamped with its sim time, and publish nothing on the steady clock '
+            '(worm_bringup --lockstep)')
         self._run: _Run | None = None
         self._state: WormState | None = None
         self._state_s: float | None = None
@@ -113,10 +121,12 @@ class GaitManagerNode(Node):
         self._clock_moved_s = time.monotonic()
         self._action = Action.DEFLATE
 
-        self._valve_pub = self.create_publisher(ValveCommand, topics.VALVE_COMMAND, STATE_QOS)
-        self._gait_pub = self.create_publisher(GaitStatus, topics.GAIT, STATE_QOS)
+        stream_qos = LOCKSTEP_QOS if self._lockstep else STATE_QOS
+        self._valve_pub = self.create_publisher(ValveCommand, topics.VALVE_COMMAND, stream_qos)
+        self._gait_pub = self.create_publisher(GaitStatus, topics.GAIT, stream_qos)
         self._cycle_pub = self.create_publisher(CycleReport, topics.CYCLE, REPORT_QOS)
-        self.create_subscription(WormState, topics.STATE, self._on_state, CONTROL_QOS)
+        self.create_subscription(WormState, topics.STATE, self._on_state,
+                                 LOCKSTEP_CONTROL_QOS if self._lockstep else CONTROL_QOS)
         self.create_subscription(PumpStatus, topics.PUMP_STATUS, self._on_pump_status,
                                  CONTROL_QOS)
         self.create_timer(command_period_s, self._tick,
@@ -169,17 +179,41 @@ class GaitManagerNode(Node):
         self._run = run
         self.get_logger().info(f'crawl: {goal_handle.request.cycles} cycle(s) at '
                                f'{config.target_pressure_pa:g} Pa')
+        if self._lockstep and self._state is not None:
+            self._answer_state(run, self._state)  # the twin waits on it
         await run.done
         return run.result
 
     # Feedback from the plant -----------------------------------------------------------------
     def _on_state(self, msg: WormState) -> None:
         self._state, self._state_s = msg, time.monotonic()
+        if self._lockstep and self._run is not None:
+            self._answer_state(self._run, msg)
+
+    def _answer_state(self, run: _Run, state: WormState) -> None:
+        """Lockstep: advance the gait once on ``state``, at its sim time, and answer it with
+        the valve command stamped with that time (the controller waits for it)."""
+        if self._stopped_by_safety(run):
+            return
+        stamp = Time.from_msg(state.header.stamp)
+        if stamp.nanoseconds == run.answered_ns:
+            return
+        run.answered_ns = stamp.nanoseconds
+        t_s = stamp.nanoseconds * 1e-9
+        if not run.started:
+            run.sequencer.start(t_s, state.front_position, state.rear_position)
+            run.started = True
+            self._clock_moved_s = max(self._clock_moved_s, time.monotonic())
+        self._advance(run, t_s, state.pressure, state, state.pump_cut_at_target,
+                      stamp.to_msg())
+        # The next state and the controller's answer are due from now: their silence counts
+        # from here, not from a state that waited for this goal.
+        self._state_s = self._status_s = time.monotonic()
 
     def _on_pump_status(self, msg: PumpStatus) -> None:
         self._status, self._status_s = msg, time.monotonic()
         run, state = self._run, self._state
-        if run is None or self._stopped_by_safety(run):
+        if run is None or self._stopped_by_safety(run) or self._lockstep:
             return
         if state is None:
             return
@@ -198,9 +232,15 @@ class GaitManagerNode(Node):
             run.started = True
             # The stopped-clock check counts from the start, not from before this goal.
             self._clock_moved_s = max(self._clock_moved_s, time.monotonic())
-        step = run.sequencer.update(now_ns * 1e-9, msg.pressure, state.elongation,
-                                    state.front_position, state.rear_position)
-        self._command(step.action)
+        self._advance(run, now_ns * 1e-9, msg.pressure, state, msg.target_reached)
+
+    def _advance(self, run: _Run, t_s: float, pressure_pa: float, state: WormState,
+                 target_reached: bool, answer_stamp=None) -> None:
+        """Run the sequencer on one sample of feedback and act on its step: command, result,
+        cycle report, feedback; end the goal on a fault or when done."""
+        step = run.sequencer.update(t_s, pressure_pa, state.elongation, state.front_position,
+                                    state.rear_position, target_reached)
+        self._command(step.action, answer_stamp)
         run.result.cycles_completed = step.cycle
         run.result.distance = step.distance_m
         if step.cycle_record is not None:
@@ -246,6 +286,11 @@ class GaitManagerNode(Node):
                     'the valve controller is not active (lifecycle state inactive)'
                 return f'not started within {self._start_timeout_s:g} s: {why}'
             return None
+        if status is None:  # lockstep: the controller has not answered the first state yet
+            if now_s - run.accepted_s > self._feedback_timeout_s:
+                return (f'no {self.resolve_topic_name(topics.PUMP_STATUS)} for '
+                        f'{now_s - run.accepted_s:.1f} s: the valve controller is lost')
+            return None
         if status.fault:
             return self._fault_cause(status)
         if not status.active:
@@ -285,11 +330,13 @@ class GaitManagerNode(Node):
         run.done.set_result(True)
 
     # Outputs ---------------------------------------------------------------------------------
-    def _command(self, action: Action) -> None:
+    def _command(self, action: Action, answer_stamp=None) -> None:
+        """Command ``action``: a lockstep answer always (stamped with the sim time of the
+        state it answers), otherwise only a change (the tick renews it)."""
         changed = action != self._action
         self._action = action
-        if changed:
-            self._send(action)
+        if changed or answer_stamp is not None:
+            self._send(action, answer_stamp)
 
     def _tick(self) -> None:
         """Steady-clock tick: watch the clock and the safety state, renew the command."""
@@ -298,13 +345,19 @@ class GaitManagerNode(Node):
             self._clock_ns, self._clock_moved_s = now_ns, time.monotonic()
         run = self._run
         if run is not None and not self._stopped_by_safety(run):
-            if run.started:
+            if run.started and not self._lockstep:
                 self._send(self._action)
-        self._publish_gait(self._run)
+        if not self._lockstep:  # in lockstep the gait status changes only with a state
+            self._publish_gait(self._run)
 
-    def _send(self, action: Action) -> None:
-        msg = ValveCommand(action=int(action))
-        msg.header.stamp = self.get_clock().now().to_msg()
+    def _send(self, action: Action, stamp=None) -> None:
+        """Publish ``action``; an INFLATE carries the goal's target pressure, at which the valve
+        controller (and the plant, where it can) stops the pump."""
+        run = self._run
+        target_pa = run.sequencer.config.target_pressure_pa \
+            if action == Action.INFLATE and run is not None else 0.0
+        msg = ValveCommand(action=int(action), target_pressure=target_pa)
+        msg.header.stamp = stamp or self.get_clock().now().to_msg()
         self._valve_pub.publish(msg)
 
     def _publish_gait(self, run: _Run | None) -> None:

@@ -19,3 +19,12 @@ REPORT_QOS = _reliable(1000, DurabilityPolicy.TRANSIENT_LOCAL)
 
 #: A recorder's subscriptions: a deep queue, so bursts are not dropped.
 RECORD_QOS = _reliable(1000)
+
+#: Lockstep (``worm_bringup --lockstep``): each message of the loop is sent once, and a node
+#: or recorder that matches a publisher late must still get every one of them, so publishers
+#: keep their history for late joiners. Deep enough for the start of a run.
+LOCKSTEP_HISTORY = 5000
+LOCKSTEP_QOS = _reliable(LOCKSTEP_HISTORY, DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: A lockstep loop input: the newest message, also one sent before this subscription matched.
+LOCKSTEP_CONTROL_QOS = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)

@@ -18,9 +18,9 @@ from rclpy.node import Node
 from worm_ros import topics
 from worm_ros.bag import (DEFAULT_FLUSH_PERIOD_S, STORAGE_PLUGINS, WORM_TOPICS, BagWriter,
                           worm_typestore)
-from worm_ros.params import (ParameterError, declare_choice, declare_float, declare_string,
-                             declare_string_list)
-from worm_ros.qos import RECORD_QOS, REPORT_QOS
+from worm_ros.params import (ParameterError, declare_bool, declare_choice, declare_float,
+                             declare_string, declare_string_list)
+from worm_ros.qos import LOCKSTEP_QOS, RECORD_QOS, REPORT_QOS
 from worm_ros.runtime import run_node
 
 
@@ -43,6 +43,10 @@ class RecorderNode(Node):
             self, 'flush_period_s', DEFAULT_FLUSH_PERIOD_S,
             's between flushes of the bag to disk: the most a crash of the recorder loses',
             0.01, 1.0, old_name='flush_period')
+        lockstep = declare_bool(
+            self, 'lockstep', False,
+            'subscribe as a late joiner of the lockstep streams, so that every message sent '
+            'before this recorder matched is recorded too (worm_bringup --lockstep)')
         names = declare_string_list(self, 'topics', list(WORM_TOPICS),
                                     'topics to record (relative to the namespace)')
         unknown = [t for t in names if t.lstrip('/') not in WORM_TOPICS]
@@ -61,7 +65,7 @@ class RecorderNode(Node):
         self._recording = []
         cycle_topic = self.resolve_topic_name(topics.CYCLE)
         for topic, msgtype in recorded.items():
-            qos = REPORT_QOS if topic == cycle_topic else RECORD_QOS
+            qos = REPORT_QOS if topic == cycle_topic else LOCKSTEP_QOS if lockstep else RECORD_QOS
             self._recording.append(self.create_subscription(
                 message_class(msgtype), topic,
                 lambda data, t=topic: self._bag.write(t, self.get_clock().now().nanoseconds,

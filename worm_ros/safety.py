@@ -13,6 +13,8 @@ that are actually commanded, and which faults are active. Rules, in priority ord
    until the pressure is below ``max_pressure_pa * rearm_fraction``.
 6. command watchdog: INFLATE or HOLD not renewed within ``command_timeout_s``: vent
    (FAULT_WATCHDOG). DEFLATE is already the safe state and needs no renewal.
+7. target: an INFLATE with a target pressure becomes HOLD once a reading reaches the target,
+   until the next command without it (``worm_sim.cutoff``).
 Before the first command the controller vents, with no fault.
 """
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum
 
+from worm_sim.cutoff import TargetCutoff
 from worm_sim.vocabulary import REARM_FRACTION, Action, Valve, actuation
 from worm_ros.bits import flag_names
 
@@ -89,13 +92,16 @@ class SafetyLimits:
 
 @dataclass(frozen=True)
 class Decision:
-    """What to command now: duty in [0, 1], valve, the action in force, FAULT_* bits, why."""
+    """What to command now: duty in [0, 1], valve, the action in force, FAULT_* bits, why;
+    the INFLATE target in force (Pa, 0 if none) and whether it was reached."""
 
     pump_duty: float
     valve: int
     action: Action
     fault: int
     fault_text: str
+    target_pa: float = 0.0
+    target_reached: bool = False
 
 
 class SafetySupervisor:
@@ -109,6 +115,7 @@ class SafetySupervisor:
         self._overpressure = False
         self._intruders: tuple[str, ...] = ()
         self._void_before_ns = -1  # commands sent (source clock, ns) up to this are refused
+        self._cutoff = TargetCutoff()
 
     @property
     def estopped(self) -> bool:
@@ -120,24 +127,31 @@ class SafetySupervisor:
         either drops the command in force. Once the foreign writers are gone, every command
         sent before ``now_ns`` stays refused, so none of theirs still in a queue can count."""
         if foreign or commander_lost:
-            self._requested = None
+            self._drop_command()
         if self._intruders:
             self._void_before_ns = now_ns
         self._intruders = tuple(foreign)
 
-    def command(self, action: Action, now_s: float, sent_ns: int | None = None) -> None:
+    def command(self, action: Action, now_s: float, sent_ns: int | None = None,
+                target_pa: float = 0.0) -> None:
         """Record a valve command received at monotonic time ``now_s`` (s) and sent at
-        ``sent_ns`` (the writer's wall clock, ns, if known). Refused while a foreign writer is
-        on the topic, since it cannot be told from the commander's, and when it was sent before
-        the last foreign writer was seen gone."""
+        ``sent_ns`` (the writer's wall clock, ns, if known), with its target pressure (Pa, 0:
+        none; only an INFLATE's counts). Refused while a foreign writer is on the topic, since
+        it cannot be told from the commander's, and when it was sent before the last foreign
+        writer was seen gone."""
         if self._intruders or (sent_ns is not None and sent_ns <= self._void_before_ns):
             return
         self._requested, self._requested_at_s = Action(action), now_s
+        self._cutoff.command(target_pa if action == Action.INFLATE else 0.0)
+
+    def _drop_command(self) -> None:
+        self._requested = None
+        self._cutoff.command(0.0)
 
     def release(self) -> None:
         """Drop the command in force (the controller was deactivated): vent, no fault; only a
         new command restarts anything."""
-        self._requested = None
+        self._drop_command()
 
     def estop(self) -> None:
         """Latch the emergency stop."""
@@ -148,12 +162,15 @@ class SafetySupervisor:
         what this cleared (empty if nothing was latched here)."""
         cleared = ['e-stop'] if self._estop else []
         self._estop = False
-        self._requested = None
+        self._drop_command()
         return cleared
 
     def decide(self, now_s: float, pressure_pa: float, link_ok: bool,
-               backend_fault: int = 0, backend_fault_text: str = '') -> Decision:
-        """Apply the rules above at monotonic time ``now_s`` (s) to the latest reading."""
+               backend_fault: int = 0, backend_fault_text: str = '',
+               plant_target_reached: bool = False) -> Decision:
+        """Apply the rules above at monotonic time ``now_s`` (s) to the latest reading;
+        ``plant_target_reached``: the plant says it cut its pump at the target itself (its own
+        reading, which this one may have missed)."""
         limits = self.limits
         if pressure_pa > limits.max_pressure_pa:
             self._overpressure = True
@@ -175,6 +192,11 @@ class SafetySupervisor:
 
         action = self._requested
         fault, texts = backend_fault, [backend_fault_text] if backend_fault_text else []
+        cutoff = self._cutoff
+        if plant_target_reached:
+            cutoff.trip()
+        if action == Action.INFLATE and cutoff.observe(pressure_pa):
+            action = Action.HOLD
         watched = action in (Action.INFLATE, Action.HOLD)
         if watched and now_s - self._requested_at_s > limits.command_timeout_s:
             fault |= Fault.WATCHDOG
@@ -188,7 +210,8 @@ class SafetySupervisor:
             elif action == Action.INFLATE:
                 action = Action.HOLD
         duty, valve = actuation(action, limits.inflate_duty)
-        return Decision(duty, valve, action, fault, '; '.join(texts))
+        return Decision(duty, valve, action, fault, '; '.join(texts), cutoff.target_pa,
+                        cutoff.reached)
 
     @staticmethod
     def _vent(fault: int, text: str, backend_text: str) -> Decision:

@@ -40,17 +40,19 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.publisher import Publisher
 from rclpy.service import Service
 from rclpy.subscription import Subscription
+from rclpy.time import Time
 from rclpy.timer import Timer
 from std_srvs.srv import Trigger
 from worm_msgs.msg import ActuatorCommand, PumpStatus, ValveCommand
 
+from worm_sim.cutoff import check_target
 from worm_sim.vocabulary import Action, Valve
 from worm_ros import topics
 from worm_ros.backends import BACKEND_NAMES, backend_class
 from worm_ros.backends.base import PumpBackend
 from worm_ros.params import (ParameterError, declare_bool, declare_choice, declare_float,
                              declare_string)
-from worm_ros.qos import STATE_QOS
+from worm_ros.qos import LOCKSTEP_CONTROL_QOS, LOCKSTEP_QOS, STATE_QOS
 from worm_ros.runtime import TransitionFailed, run_node
 from worm_ros.safety import DEFAULT_MAX_PRESSURE_PA, SafetyLimits, SafetySupervisor
 
@@ -104,6 +106,15 @@ class ValveControllerNode(LifecycleNode):
         self._commander_seen = False
         self._limits = limits
         self._control_period_s = control_period_s
+        self._lockstep = declare_bool(
+            self, 'lockstep', False,
+            'answer each twin state once, with the commander\'s command stamped with that '
+            'state\'s sim time (worm_bringup --lockstep); other control steps publish only a '
+            'fault that changes the pump or valve')
+        self._pending: ValveCommand | None = None  # lockstep: the newest command, by its stamp
+        self._answered_ns: int | None = None  # lockstep: sim time of the state last answered
+        self._published: tuple | None = (0.0, Valve.VENT, 0.0)  # lockstep: last (duty, valve,
+        # cut-off) sent; the twin starts vented
         self._supervisor = SafetySupervisor(limits)
         self._lock = threading.Lock()
         self._backend_class = backend_class(backend_name)
@@ -129,18 +140,19 @@ class ValveControllerNode(LifecycleNode):
             self.get_logger().error(f'configure failed: {error}')
             return TransitionCallbackReturn.FAILURE
         self._backend = backend
-        self._actuator_pub = self.create_publisher(ActuatorCommand, topics.ACTUATOR, STATE_QOS)
-        self._status_pub = self.create_publisher(PumpStatus, topics.PUMP_STATUS, STATE_QOS)
+        stream_qos = LOCKSTEP_QOS if self._lockstep else STATE_QOS
+        self._actuator_pub = self.create_publisher(ActuatorCommand, topics.ACTUATOR, stream_qos)
+        self._status_pub = self.create_publisher(PumpStatus, topics.PUMP_STATUS, stream_qos)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         # A fresh reading (from the serial link's I/O thread, or the twin's state) wakes the
         # executor, and the control step runs there: the I/O thread only ever waits on its
         # port, never on this node's lock or on a publish, so the board's watchdog is fed.
-        guard = self.create_guard_condition(self._control_step)
+        guard = self.create_guard_condition(self._on_reading)
         self._entities = [
             self._actuator_pub, self._status_pub, self._diagnostics_pub, guard,
             self.create_subscription(ValveCommand, topics.VALVE_COMMAND, self._on_command,
-                                     STATE_QOS),
+                                     LOCKSTEP_CONTROL_QOS if self._lockstep else STATE_QOS),
             self.create_service(Trigger, topics.ESTOP, self._on_estop),
             self.create_service(Trigger, topics.RESET, self._on_reset),
             self.create_timer(self._control_period_s, self._control_step, clock=steady),
@@ -191,11 +203,51 @@ class ValveControllerNode(LifecycleNode):
                 f'valve_command: unknown action {msg.action}, ignored (expected 0, 1 or 2)',
                 throttle_duration_sec=1.0)
             return
+        error = self._target_error(msg.target_pressure)
+        if error:
+            self.get_logger().error(f'valve_command: {error}, ignored', throttle_duration_sec=1.0)
+            return
         self._check_writers()  # who is writing, before the command counts
+        if self._lockstep:
+            self._pending = msg
+            self._answer()
+            return
         with self._lock:
             self._supervisor.command(Action(msg.action), time.monotonic(),
-                                     info.get('source_timestamp'))
+                                     info.get('source_timestamp'), msg.target_pressure)
         self._control_step()
+
+    def _on_reading(self) -> None:
+        if self._lockstep:
+            self._answer()
+        self._control_step()
+
+    def _answer(self) -> None:
+        """Lockstep: once the twin's state and the commander's command for it (stamped with
+        its sim time) are both here, take the command, decide on that state and publish the
+        answer stamped with the same sim time; the twin then advances one step."""
+        command, reading = self._pending, self._backend.reading()
+        sample_ns = reading.sample_time_ns
+        if command is None or sample_ns is None or sample_ns == self._answered_ns \
+                or Time.from_msg(command.header.stamp).nanoseconds != sample_ns:
+            return
+        with self._lock:
+            self._supervisor.command(Action(command.action), time.monotonic(), None,
+                                     command.target_pressure)
+        self._answered_ns = sample_ns
+        self._control_step(Time(nanoseconds=sample_ns).to_msg())
+        self._backend.answered()
+
+    def _target_error(self, target_pa: float) -> str:
+        """Why a command's target pressure cannot be obeyed, '' if it can."""
+        try:
+            check_target(target_pa)
+        except ValueError as error:
+            return str(error)
+        if target_pa > self._limits.max_pressure_pa:
+            return (f'target_pressure {target_pa:g} Pa is above max_pressure_pa '
+                    f'{self._limits.max_pressure_pa:g} Pa')
+        return ''
 
     def _on_estop(self, request: Trigger.Request, response: Trigger.Response):
         with self._lock:
@@ -244,24 +296,35 @@ class ValveControllerNode(LifecycleNode):
         self.get_logger().info(f'{topics.RESET}: {response.message}')
         return response
 
-    def _control_step(self) -> None:
+    def _control_step(self, answer_stamp=None) -> None:
         """Decide and command from the latest reading (on the executor; the lock serialises it
-        with ``destroy_node``'s final vent)."""
+        with ``destroy_node``'s final vent). In lockstep only an answer (``answer_stamp``, the
+        sim time of the state it answers) or a fault that changes the pump or valve is
+        published: anything else would advance the twin past a state the gait has not seen."""
         with self._lock:
             reading = self._backend.reading()
             decision = self._supervisor.decide(time.monotonic(), reading.pressure_pa,
                                                reading.link_ok, reading.fault,
-                                               reading.fault_text)
-            self._backend.apply(decision.pump_duty, decision.valve)
-            stamp = self.get_clock().now().to_msg()
-            command = ActuatorCommand(pump_duty=decision.pump_duty, valve=decision.valve)
+                                               reading.fault_text, reading.target_reached)
+            cutoff_pa = decision.target_pa if decision.action == Action.INFLATE else 0.0
+            self._backend.apply(decision.pump_duty, decision.valve, cutoff_pa)
+            sent = (decision.pump_duty, decision.valve, cutoff_pa)
+            if self._lockstep and answer_stamp is None and (sent == self._published
+                                                            or not decision.fault):
+                return  # the twin waits for answers; between them only a fault is news
+            self._published = sent
+            stamp = answer_stamp or self.get_clock().now().to_msg()
+            command = ActuatorCommand(pump_duty=decision.pump_duty, valve=decision.valve,
+                                      pump_cutoff_pressure=cutoff_pa)
             command.header.stamp = stamp
             self._actuator_pub.publish(command)
             status = PumpStatus(
                 pressure=reading.pressure_pa, pump_duty=decision.pump_duty,
                 valve=decision.valve, action=int(decision.action), backend=self._backend.name,
                 link_ok=reading.link_ok, fault=decision.fault, fault_text=decision.fault_text,
-                max_pressure=self._limits.max_pressure_pa, active=self._active)
+                max_pressure=self._limits.max_pressure_pa, active=self._active,
+                target_pressure=decision.target_pa, target_reached=decision.target_reached,
+                plant_cuts_at_target=self._backend.plant_cuts_at_target)
             status.header.stamp = stamp
             self._status_pub.publish(status)
 
@@ -289,7 +352,10 @@ class ValveControllerNode(LifecycleNode):
             self._active = False
             self._backend.safe_stop()
             command = ActuatorCommand(pump_duty=0.0, valve=Valve.VENT)
-            command.header.stamp = self.get_clock().now().to_msg()
+            # In lockstep it carries the sim time of the last state answered, so the twin
+            # obeys it without taking it for the answer to the state it waits on.
+            command.header.stamp = self.get_clock().now().to_msg() if not self._lockstep \
+                else Time(nanoseconds=self._answered_ns or 0).to_msg()
             self._actuator_pub.publish(command)
         if not self._actuator_pub.wait_for_all_acked(Duration(seconds=EXIT_ACK_TIMEOUT_S)):
             # Fast DDS acknowledges on its heartbeat period, often later than this: the

@@ -68,6 +68,9 @@ def _parser() -> argparse.ArgumentParser:
                         "if the anchors switch mid-ramp while an end slides)")
     p.add_argument("--closed-loop", action="store_true",
                    help="step L0/L1 in time through the gait too (default: per-cycle quasi-static)")
+    p.add_argument("--plant-cutoff", action="store_true",
+                   help="the pump cuts itself at the target at the tier's internal step, as in "
+                        "the ROS system (default: at the control step after the sample)")
     p.add_argument("--json", action="store_true")
     p = sub.add_parser("sweep", help="many designs through the compiled batch kernel (L0, L1, L2)")
     p.add_argument("--grid", required=True, help="grid file (config/sweeps/NAME.yaml, see worm_sim.sweep)")
@@ -167,7 +170,7 @@ def _run(args) -> tuple[dict, str]:
 
     scene = load_scene(args.scene, parse_overrides(args.overrides))
     res = run(scene, args.tier, args.cycles, args.control_dt, args.max_step, args.increments,
-              True if args.closed_loop else None)
+              True if args.closed_loop else None, args.plant_cutoff)
     lines = [f"scene {res['scene']}  tier {res['tier']}  ({res['mode']})",
              f"{'cycle':>5} {'disp mm':>8} {'elong mm':>8} {'slip ext':>8} {'slip con':>8} "
              f"{'lost mm':>8} {'peak kPa':>8} {'dur s':>6}"]

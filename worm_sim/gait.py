@@ -167,11 +167,14 @@ class GaitSequencer:
         return t_s - self._calm_since >= self.config.settle_time_s
 
     def update(self, t_s: float, pressure_pa: float, elongation_m: float,
-               front_position_m: float, rear_position_m: float | None = None) -> GaitStep:
+               front_position_m: float, rear_position_m: float | None = None,
+               target_reached: bool = False) -> GaitStep:
         """Advance the phase logic with the latest feedback; returns what to command.
 
         With ``rear_position_m`` the cycle records also count back-slip: the rear moving
         backward while extending, the front moving backward while contracting.
+        ``target_reached`` says that whatever cut the pump at the INFLATE target has done so
+        (its reading reached it even if this one, later, is lower): INFLATING ends as well.
         """
         if self._done or self.phase == Phase.IDLE:
             return self._step(None)
@@ -188,7 +191,7 @@ class GaitSequencer:
             return self._step(None)
         record = None
         if self.phase == Phase.INFLATING:
-            if pressure_pa >= cfg.target_pressure_pa:
+            if target_reached or pressure_pa >= cfg.target_pressure_pa:
                 self._enter(Phase.ELONGATED, t_s)
         elif self.phase == Phase.ELONGATED:
             if self._settled(t_s, elongation_m):

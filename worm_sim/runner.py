@@ -19,7 +19,7 @@ import time
 from .gait import CycleRecord, GaitConfig, GaitSequencer, cycle_in_display_units
 from .scene import Scene
 from .twin import Twin
-from .vocabulary import actuation
+from .vocabulary import Action, actuation
 
 
 
@@ -36,8 +36,14 @@ def gait_config(scene: Scene) -> GaitConfig:
 
 
 def run(scene: Scene, tier: str, cycles: int, control_dt_s: float = 0.01,
-        max_step_s: float | None = None, increments: int = 2, closed_loop: bool | None = None) -> dict:
+        max_step_s: float | None = None, increments: int = 2, closed_loop: bool | None = None,
+        plant_cutoff: bool = False) -> dict:
     """Run ``cycles`` cycles; returns the JSON-ready report (see the CLI's ``run``).
+
+    ``plant_cutoff``: the INFLATE carries the target to the pump, which cuts itself at the
+    tier's internal step (:meth:`Twin.step`), as the ROS system does (the twin, a protocol 2
+    board); without it the pump stops only at the next control step after the sample that
+    reached the target.
 
     A gait fault (a phase timed out) ends the run with ``fault`` set. The quasi-static tiers
     then report no cycles: their per-cycle evaluation assumes the closed-loop cycle that sets
@@ -53,7 +59,7 @@ def run(scene: Scene, tier: str, cycles: int, control_dt_s: float = 0.01,
         closed_loop = tier not in ("L0", "L1")
     start = time.perf_counter()
     if closed_loop:
-        reports, fault = _closed_loop(twin, cycles, control_dt_s)
+        reports, fault = _closed_loop(twin, cycles, control_dt_s, plant_cutoff)
         sim_time = twin.state.time_s
         cycle_wall = time.perf_counter() - start
         warnings = twin.state.warnings
@@ -83,6 +89,7 @@ def run(scene: Scene, tier: str, cycles: int, control_dt_s: float = 0.01,
         "stable": state.stable, "unstable_reason": state.unstable_reason, "fault": fault,
         "warnings": list(dict.fromkeys(warnings)),
         "settings": {"control_dt_s": control_dt_s, "max_step_s": twin.max_step_s,
+                     "plant_cutoff": plant_cutoff,
                      "increments": increments, "scene": scene.to_dict()},
     }
 
@@ -92,18 +99,21 @@ def _check_count(name: str, value: object) -> None:
         raise ValueError(f"{name}: must be a whole number >= 1, got {value!r}")
 
 
-def _closed_loop(twin: Twin, cycles: int, dt: float) -> tuple[list[dict], str]:
+def _closed_loop(twin: Twin, cycles: int, dt: float,
+                 plant_cutoff: bool = False) -> tuple[list[dict], str]:
     cfg = gait_config(twin.scene)
     seq = GaitSequencer(cfg, cycles)
     s = twin.state
     step = seq.start(s.time_s, s.front_position_m, s.rear_position_m)
     reports: list[dict] = []
     while not step.done:
-        s = twin.step(dt, *actuation(step.action, cfg.inflate_duty))
+        cutoff_pa = cfg.target_pressure_pa if plant_cutoff and step.action == Action.INFLATE \
+            else 0.0
+        s = twin.step(dt, *actuation(step.action, cfg.inflate_duty), cutoff_pa)
         if not s.stable:
             return reports, ""
         step = seq.update(s.time_s, s.pressure_pa, s.elongation_m, s.front_position_m,
-                          s.rear_position_m)
+                          s.rear_position_m, twin.cutoff.reached)
         rec = step.cycle_record
         if rec is not None:
             reports.append(_report(rec, twin.plant.bellows.free_elongation(rec.peak_pressure_pa)))

@@ -6,6 +6,7 @@ import math
 import numbers
 from dataclasses import dataclass
 
+from .cutoff import TargetCutoff, check_target
 from .vocabulary import Valve
 from .scene import Scene, build_plant, load_scene
 from .tiers import tier_class
@@ -44,6 +45,8 @@ class Twin:
     steps exactly ``max_step_s`` and carries the remainder of ``dt_s`` to the next call.
     ``validity`` checks the scene against its effects' validity ranges at construction and
     the pressure and elongation after every :meth:`step`; ``state.warnings`` carries the result.
+    ``cutoff`` is the pump's own cut-off at an INFLATE target (:meth:`step`'s
+    ``pump_cutoff_pa``), as a pump-driver board has one.
     """
 
     def __init__(self, scene: Scene | str, tier: str = "L2", max_step_s: float | None = None) -> None:
@@ -64,9 +67,16 @@ class Twin:
             self.tier.use_step(float(max_step_s))
         self.max_step_s = self.tier.default_step_s
         self._debt = 0.0          # time owed to a fixed-step tier [s]
+        self.cutoff = TargetCutoff()
 
-    def step(self, dt_s: float, pump_duty: float, valve: int) -> TwinState:
-        """Advance ``dt_s`` seconds under ``pump_duty`` in [0, 1] and ``valve`` (0 closed, 1 vent)."""
+    def step(self, dt_s: float, pump_duty: float, valve: int,
+             pump_cutoff_pa: float = 0.0) -> TwinState:
+        """Advance ``dt_s`` seconds under ``pump_duty`` in [0, 1] and ``valve`` (0 closed, 1 vent).
+
+        ``pump_cutoff_pa`` > 0 (Pa gauge): the pump stops before the first internal step that
+        starts at or above it, and stays stopped while the same cut-off is renewed
+        (``worm_sim.cutoff``): the target where the sample is, at the tier's own step.
+        """
         if not (isinstance(dt_s, numbers.Real) and math.isfinite(dt_s) and dt_s >= 0):
             raise ValueError(f"dt_s: must be a finite number of seconds >= 0, got {dt_s!r}")
         if not (isinstance(pump_duty, numbers.Real) and 0.0 <= pump_duty <= 1.0):
@@ -86,7 +96,12 @@ class Twin:
             h = dt_s / n
         duty, valve = float(pump_duty), int(valve)
         dt_s = float(dt_s)
+        cutoff = self.cutoff
+        cutoff.command(check_target(pump_cutoff_pa) if duty > 0.0 else 0.0)
+        watch = cutoff.target_pa > 0.0
         for _ in range(n):
+            if watch and cutoff.observe(tier.p):
+                duty = 0.0
             tier.advance(h, duty, valve)
             if not tier.stable:
                 break

@@ -21,3 +21,8 @@ uint8 fault            # FAULT_* bit flags, 0 = none
 string fault_text      # human-readable description of the active faults
 float64 max_pressure   # Pa, gauge: the controller's over-pressure limit in force
 bool active            # lifecycle state active: valve commands are obeyed (else vented, ignored)
+float64 target_pressure   # Pa gauge: the INFLATE target in force, 0 if none
+bool target_reached       # the pressure reached target_pressure: the pump is off until the next
+                          # INFLATE (the action in force reads HOLD)
+bool plant_cuts_at_target # the plant itself cuts the pump at the target (the twin, a protocol 2
+                          # board); else only the controller does, at its readings

@@ -6,3 +6,5 @@ uint8 DEFLATE=2   # pump off, valve open to atmosphere
 
 std_msgs/Header header
 uint8 action
+float64 target_pressure   # Pa gauge, INFLATE only: the pump stops once the pressure read next to
+                          # the plant reaches it, and stays off until the next INFLATE (0: none)

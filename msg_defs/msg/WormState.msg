@@ -18,6 +18,8 @@ bool rear_slipping        # the rear extreme slides over the ground
 string tier               # fidelity tier of the twin ("L0".."L3")
 bool stable               # false once the integration went unstable; see unstable_reason
 string unstable_reason
+bool pump_cut_at_target   # the twin holds its pump off: its pressure reached the INFLATE target
+                          # (ActuatorCommand.pump_cutoff_pressure), until a command without it
 bool actuator_timeout     # true while no /worm/actuator came within actuator_timeout (also
                           # before the first): the twin holds its pump off and vents
 string[] warnings         # validity ranges the run has left (e.g. a pressure the bellows model

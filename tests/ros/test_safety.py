@@ -115,3 +115,52 @@ def test_reset_reports_what_it_cleared():
     assert s.reset() == []
     s.estop()
     assert s.reset() == ['e-stop']
+
+
+def test_an_inflate_target_stops_the_pump_at_the_reading_and_stays_stopped():
+    """The cut-off where the sample is: HOLD from the first reading at the target, latched
+    while the pressure falls back (the bellows stretching) and the same INFLATE is renewed."""
+    s = supervisor()
+    s.command(Action.INFLATE, 0.0, target_pa=3000.0)
+    d = s.decide(0.1, 2999.0, link_ok=True)
+    assert (d.pump_duty, d.action, d.target_pa, d.target_reached) == (0.8, Action.INFLATE,
+                                                                      3000.0, False)
+    d = s.decide(0.2, 3000.0, link_ok=True)
+    assert (d.pump_duty, d.valve, d.action, d.target_reached) == (0.0, Valve.CLOSED,
+                                                                  Action.HOLD, True)
+    s.command(Action.INFLATE, 0.3, target_pa=3000.0)  # the gait renews, not yet aware
+    d = s.decide(0.4, 2900.0, link_ok=True)
+    assert d.action == Action.HOLD and d.target_reached and d.fault == 0
+
+
+def test_a_command_without_the_target_rearms_the_cutoff():
+    s = supervisor()
+    s.command(Action.INFLATE, 0.0, target_pa=3000.0)
+    assert s.decide(0.1, 3100.0, link_ok=True).target_reached
+    s.command(Action.DEFLATE, 0.2)
+    d = s.decide(0.3, 40.0, link_ok=True)
+    assert d.action == Action.DEFLATE and not d.target_reached and d.target_pa == 0.0
+    s.command(Action.INFLATE, 0.4, target_pa=3000.0)
+    assert s.decide(0.5, 40.0, link_ok=True).pump_duty == 0.8
+
+
+def test_an_inflate_without_a_target_pumps_past_any_pressure_below_the_limit():
+    s = supervisor()
+    s.command(Action.INFLATE, 0.0)
+    d = s.decide(0.1, 9000.0, link_ok=True)
+    assert d.pump_duty == 0.8 and not d.target_reached
+
+
+def test_a_hold_or_deflate_never_takes_a_target():
+    s = supervisor()
+    s.command(Action.HOLD, 0.0, target_pa=3000.0)
+    d = s.decide(0.1, 3500.0, link_ok=True)
+    assert d.target_pa == 0.0 and not d.target_reached and d.action == Action.HOLD
+
+
+def test_a_plant_that_cut_at_the_target_stops_the_controller_too():
+    """The plant's own sample reached the target (this reading, later, is below it)."""
+    s = supervisor()
+    s.command(Action.INFLATE, 0.0, target_pa=3000.0)
+    d = s.decide(0.1, 2950.0, link_ok=True, plant_target_reached=True)
+    assert d.action == Action.HOLD and d.target_reached

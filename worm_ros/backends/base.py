@@ -21,6 +21,9 @@ class BackendReading:
     ``fault`` carries ``worm_msgs/PumpStatus`` FAULT_* bits raised by the backend itself (for
     example a fault the board latched, or FAULT_LINK); the node ORs in its own.
     ``stamp_s`` is the monotonic time (s) the reading arrived, None before the first one.
+    ``target_reached``: the plant reports that it cut its pump at the INFLATE target.
+    ``sample_time_ns``: the plant's own clock at the sample (the twin's sim time), where it has
+    one; a lockstep answer carries it.
     """
 
     pressure_pa: float
@@ -30,6 +33,8 @@ class BackendReading:
     fault: int = 0
     fault_text: str = ''
     stamp_s: float | None = None
+    target_reached: bool = False
+    sample_time_ns: int | None = None
 
 
 @dataclass(frozen=True)
@@ -88,8 +93,15 @@ class PumpBackend(ABC):
         beyond the vent the node commands."""
 
     @abstractmethod
-    def apply(self, pump_duty: float, valve: int) -> None:
-        """Command the pump duty (0..1) and valve; must not block for long."""
+    def apply(self, pump_duty: float, valve: int, target_pressure_pa: float = 0.0) -> None:
+        """Command the pump duty (0..1) and valve; must not block for long.
+        ``target_pressure_pa`` > 0: the action in force is INFLATE, and a plant that can cuts
+        the pump itself once its own reading reaches it (0: no target)."""
+
+    @property
+    def plant_cuts_at_target(self) -> bool:
+        """Whether the plant itself cuts the pump at ``apply``'s target; the default cannot."""
+        return False
 
     @abstractmethod
     def reading(self) -> BackendReading:
@@ -107,6 +119,10 @@ class PumpBackend(ABC):
     @abstractmethod
     def safe_stop(self) -> None:
         """Bring the plant to its safe state (pump off, vent) as fast as possible."""
+
+    def answered(self) -> None:
+        """The node has answered the latest reading (lockstep): the plant may now send the
+        next one. The default plant does not wait for answers."""
 
     def diagnostics(self) -> BackendDiagnostics | None:
         """Return link statistics for ``/diagnostics``, or None if the backend has none."""

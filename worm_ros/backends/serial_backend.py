@@ -135,7 +135,7 @@ class SerialBackend(PumpBackend):
     def deactivate(self) -> None:
         self._link.safe_stop()  # pump off, vent, disarmed
 
-    def apply(self, pump_duty: float, valve: int) -> None:
+    def apply(self, pump_duty: float, valve: int, target_pressure_pa: float = 0.0) -> None:
         self._link.set_output(pump_duty, valve)
 
     def reading(self) -> BackendReading:

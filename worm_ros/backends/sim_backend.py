@@ -2,8 +2,11 @@
 
 The twin integrates whatever the valve controller publishes on ``/worm/actuator``, so this
 backend has nothing to send: ``apply`` only records the command, and the readings are the
-twin's. A twin that stops publishing (for longer than ``sim_state_timeout_s``) is a lost link; a
-twin that reports itself unstable is an implausible sensor.
+twin's. The INFLATE target reaches the twin on that topic too (``pump_cutoff_pressure``), and
+the twin cuts its pump at its own samples, as a protocol 2 board does at its ADC rate. A twin that stops publishing (for longer than ``sim_state_timeout_s``) is a lost link; a
+twin that reports itself unstable is an implausible sensor. In lockstep the twin waits for
+the controller's answer to each state before it sends the next, so only a twin that is late
+after an answer is lost.
 """
 from __future__ import annotations
 
@@ -11,12 +14,13 @@ import threading
 import time
 
 from rclpy.node import Node
+from rclpy.time import Time
 from worm_msgs.msg import ActuatorCommand, PumpStatus, WormState
 
 from worm_ros import topics
 from worm_ros.backends.base import BackendReading, PumpBackend, ResetOutcome
 from worm_ros.params import declare_float
-from worm_ros.qos import CONTROL_QOS
+from worm_ros.qos import CONTROL_QOS, LOCKSTEP_CONTROL_QOS
 
 
 class SimBackend(PumpBackend):
@@ -24,16 +28,19 @@ class SimBackend(PumpBackend):
 
     name = 'sim'
 
-    def __init__(self, node: Node, state_timeout_s: float) -> None:
+    def __init__(self, node: Node, state_timeout_s: float, lockstep: bool = False) -> None:
         self._state_timeout_s = state_timeout_s
+        self._lockstep = lockstep
         self._lock = threading.Lock()
         self._state: WormState | None = None
         self._stamp_s: float | None = None
+        self._answered_s: float | None = None  # lockstep: when the latest state was answered
         self._duty = 0.0
         self._valve = ActuatorCommand.VALVE_VENT
         self._node = node
-        self._subscription = node.create_subscription(WormState, topics.STATE, self._on_state,
-                                                      CONTROL_QOS)
+        self._subscription = node.create_subscription(
+            WormState, topics.STATE, self._on_state,
+            LOCKSTEP_CONTROL_QOS if lockstep else CONTROL_QOS)
 
     @classmethod
     def declare_parameters(cls, node: Node) -> None:
@@ -43,32 +50,48 @@ class SimBackend(PumpBackend):
 
     @classmethod
     def from_node(cls, node: Node) -> SimBackend:
-        return cls(node, node.get_parameter('sim_state_timeout_s').value)
+        return cls(node, node.get_parameter('sim_state_timeout_s').value,
+                   node.get_parameter('lockstep').value)
 
     def _on_state(self, msg: WormState) -> None:
         with self._lock:
             self._state = msg
             self._stamp_s = time.monotonic()
+            self._answered_s = None
         self.notify_reading()
 
-    def apply(self, pump_duty: float, valve: int) -> None:
+    def answered(self) -> None:
+        with self._lock:
+            self._answered_s = time.monotonic()
+
+    @property
+    def plant_cuts_at_target(self) -> bool:
+        return True
+
+    def apply(self, pump_duty: float, valve: int, target_pressure_pa: float = 0.0) -> None:
         with self._lock:
             self._duty, self._valve = pump_duty, valve
 
     def reading(self) -> BackendReading:
         with self._lock:
             state, stamp_s, duty, valve = self._state, self._stamp_s, self._duty, self._valve
+            answered_s = self._answered_s
         if state is None:
             return BackendReading(0.0, duty, valve, link_ok=False, fault=PumpStatus.FAULT_LINK,
                                   fault_text='no state from the twin yet')
-        fresh = time.monotonic() - stamp_s <= self._state_timeout_s
+        if self._lockstep:  # a twin waiting for our answer is not late
+            fresh = answered_s is None or time.monotonic() - answered_s <= self._state_timeout_s
+        else:
+            fresh = time.monotonic() - stamp_s <= self._state_timeout_s
         fault, text = 0, ''
         if not fresh:
             fault, text = PumpStatus.FAULT_LINK, 'twin state is stale'
         elif not state.stable:
             fault, text = PumpStatus.FAULT_SENSOR, f'twin unstable: {state.unstable_reason}'
         return BackendReading(state.pressure, duty, valve, link_ok=fresh, fault=fault,
-                              fault_text=text, stamp_s=stamp_s)
+                              fault_text=text, stamp_s=stamp_s,
+                              target_reached=state.pump_cut_at_target,
+                              sample_time_ns=Time.from_msg(state.header.stamp).nanoseconds)
 
     def close(self) -> None:
         """Stop listening to the twin (the node's cleanup)."""

@@ -1,0 +1,62 @@
+"""``worm_bringup --lockstep``: the system on sim time, reproducible to the last digit and equal
+to the offline runner, and the arguments lockstep and real hardware refuse."""
+import json
+import subprocess
+
+import pytest
+import yaml
+
+from tests.ros.test_bringup import bringup, read_bag
+from worm_ros.bringup import parse_args
+from worm_ros.config import default_params_file
+from worm_sim import load_scene
+from worm_sim.runner import run
+
+pytestmark = pytest.mark.ros
+CYCLES = 2
+
+
+def lockstep_run(tmp_path, name: str) -> tuple[dict, dict]:
+    """One lockstep crawl as fast as the messages go: its summary and its bag's messages."""
+    done = subprocess.run(
+        bringup(tmp_path, '--cycles', str(CYCLES), '--lockstep', '--real-time-factor', '0',
+                '--run-name', name), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads((tmp_path / name / 'summary.json').read_text())
+    return summary, read_bag(tmp_path / name / 'bag')
+
+
+def test_two_lockstep_runs_are_identical_and_equal_the_offline_runner(ros_domain, tmp_path):
+    (first, first_bag), (second, second_bag) = (lockstep_run(tmp_path, 'one'),
+                                                 lockstep_run(tmp_path, 'two'))
+    assert first['settings']['lockstep'] is True
+    assert [c['cycle'] for c in first['cycles']] == list(range(1, CYCLES + 1))
+    assert first['cycles'] == second['cycles']  # every digit
+    assert {t: len(m) for t, m in first_bag.items()} == \
+        {t: len(m) for t, m in second_bag.items()}
+
+    # Each answer is stamped with the sim time of the state it answers.
+    states = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in first_bag['/worm/state']}
+    answers = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in first_bag['/worm/valve_command']}
+    assert answers <= states
+
+    # The offline runner with the twin's control step and the pump's own cut-off at the target.
+    params = yaml.safe_load(default_params_file().read_text())
+    step_s = params['/**/worm_sim_node']['ros__parameters']['step_period_s']
+    offline = run(load_scene('flat'), 'L2', CYCLES, control_dt_s=step_s, plant_cutoff=True)
+    for ros_cycle, offline_cycle in zip(first['cycles'], offline['cycles'], strict=True):
+        assert ros_cycle['displacement_mm'] == pytest.approx(offline_cycle['displacement_mm'],
+                                                             rel=1e-3)
+        assert ros_cycle['peak_pressure_kpa'] == pytest.approx(3.0, rel=0.01)
+
+
+@pytest.mark.parametrize('argv, refused', [
+    (['--cycles', '1', '--real-time-factor', '0'], '--real-time-factor'),
+    (['--cycles', '1', '--lockstep', '--backend', 'serial'], '--lockstep'),
+    (['--cycles', '1', '--backend', 'serial', '--real-time-factor', '5'], 'wall time'),
+])
+def test_bringup_refuses_what_lockstep_and_real_hardware_cannot_do(argv, refused, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        parse_args(argv)
+    assert stopped.value.code == 2
+    assert refused in capsys.readouterr().err
