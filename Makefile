@@ -65,9 +65,14 @@ demo: env
 firmware:
 	$(MAKE) -C firmware hex
 
+# Debian packages the Python tests need (iproute2, for the two-host test's namespaces).
+$(BUILD)/.test-deps-installed: scripts/install-test-deps.sh
+	sh scripts/install-test-deps.sh
+	@mkdir -p $(BUILD) && if command -v ip >/dev/null; then touch $@; fi
+
 # C unit tests of the firmware and the builds the serial tests use (emulator, .hex, simavr
 # harness), then every Python test.
-test: env
+test: env $(BUILD)/.test-deps-installed
 	$(MAKE) -C firmware test
 	$(PY) -m pytest --durations=25 $(PYTEST_ARGS)
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import queue
 import sys
 import threading
@@ -31,6 +32,7 @@ from worm_msgs.msg import ActuatorCommand, PumpStatus
 
 from worm_ros import topics
 from worm_ros.qos import RECORD_QOS
+from worm_ros.runtime import supervisor_pid
 
 SPIN_SLICE_S = 0.05
 
@@ -126,6 +128,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('role', choices=tuple(ROLES))
     args = parser.parse_args(argv)
+    parent = supervisor_pid()  # the test session: this peer stops when it dies
+    if parent is not None and os.getppid() != parent:
+        raise SystemExit(f'netns_peer: the test session (pid {parent}) is already gone')
     rclpy.init()
     node = Node(f'netns_{args.role}')
     role = ROLES[args.role](node)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -30,7 +31,7 @@ from worm_msgs.msg import ActuatorCommand, PumpStatus
 
 from tests.ros.crawl_checks import GAIT_PHASES
 from worm_ros.config import default_params_file
-from worm_ros.runtime import DISCOVERY_RANGE_ENV
+from worm_ros.runtime import DISCOVERY_RANGE_ENV, SUPERVISOR_PID_ENV
 
 pytestmark = pytest.mark.ros
 
@@ -69,6 +70,19 @@ class Host:
     address: str
 
 
+#: The namespaces of a test session: ``worm<pid of the session>-<host>``.
+NETNS_NAME = re.compile(r'worm(\d+)-(robot|op)')
+
+
+def delete_stale_namespaces() -> None:
+    """Delete the namespaces a killed test session left (its pid is gone, or is ours)."""
+    listed = ip('netns', 'list').stdout.split()
+    for name in listed:
+        match = NETNS_NAME.fullmatch(name)
+        if match and (int(match[1]) == os.getpid() or not Path(f'/proc/{match[1]}').exists()):
+            ip('netns', 'delete', name)
+
+
 class HostPair:
     """Two namespaces, ``robot`` and ``operator``, joined by a veth pair, loopback up in each;
     ``close`` deletes them (and with them the pair)."""
@@ -81,8 +95,8 @@ class HostPair:
 
     def make(self) -> str | None:
         """Create the namespaces and the pair; None, or why they cannot be made."""
+        delete_stale_namespaces()
         for host in (self.robot, self.operator):
-            ip('netns', 'delete', host.netns)  # a stale one of a killed session with our pid
             done = ip('netns', 'add', host.netns)
             if done.returncode:
                 return f'ip netns add {host.netns}: {done.stderr.strip()}'
@@ -188,8 +202,9 @@ class TwoHosts:
         """The environment of a process on ``host``: this test's domain, UDP only, and the
         discovery under test: the whole subnet (multicast), or this host and the other one
         named as a static peer (unicast, what a network without multicast needs)."""
+        # The session as the nodes' supervisor: should it be killed, they stop by themselves.
         env = {**os.environ, 'PYTHONPATH': str(REPO), TRANSPORTS_ENV: 'UDPv4',
-               'RCUTILS_LOGGING_BUFFERED_STREAM': '0'}
+               SUPERVISOR_PID_ENV: str(os.getpid()), 'RCUTILS_LOGGING_BUFFERED_STREAM': '0'}
         env.pop(STATIC_PEERS_ENV, None)
         if self._discovery == 'subnet':
             env[DISCOVERY_RANGE_ENV] = 'SUBNET'
@@ -258,8 +273,9 @@ class TwoHosts:
 
 
 @pytest.fixture(params=DISCOVERIES)
-def two_hosts(request, ros_domain, tmp_path):
-    """The robot's and the operator's hosts, with nothing left of them after the test."""
+def two_hosts(request, tmp_path):
+    """The robot's and the operator's hosts on this test's own ROS domain, with nothing left
+    of them after the test."""
     if os.geteuid() != 0:
         pytest.skip('network namespaces need root (CAP_NET_ADMIN): not root')
     if shutil.which('ip') is None:
@@ -271,6 +287,7 @@ def two_hosts(request, ros_domain, tmp_path):
         why = pair.make()
         if why is not None:
             pytest.skip(f'network namespaces cannot be made here: {why}')
+        request.getfixturevalue('ros_domain')  # sets ROS_DOMAIN_ID for the processes
         yield hosts
     finally:
         hosts.stop()
