@@ -2,9 +2,10 @@
 
 Two network namespaces joined by a veth pair stand for the robot's computer and the operator's:
 each has its own interfaces, addresses and loopback, so the nodes in one reach the other only
-through the pair, as two machines through a cable. Fast DDS is restricted to UDPv4
-(``FASTDDS_BUILTIN_TRANSPORTS``): its shared-memory transport works between any processes of one
-machine that see ``/dev/shm``, namespaces or not, and would carry the data past a cut link.
+through the pair, as two machines through a cable. Fast DDS is held to UDPv4
+(``FASTDDS_BUILTIN_TRANSPORTS``) where rmw_fastrtps lets it be: the namespaces share one
+``/dev/shm``, and data that took the shared-memory transport would pass a cut link, so the cut
+would prove nothing.
 
 Needs root (CAP_NET_ADMIN) and iproute2 (``scripts/install-test-deps.sh``, run by ``make
 test``); where the namespaces cannot be made the test is skipped, saying why.
@@ -199,9 +200,10 @@ class TwoHosts:
         return self._discovery == 'subnet'
 
     def env(self, host: Host) -> dict[str, str]:
-        """The environment of a process on ``host``: this test's domain, UDP only, and the
-        discovery under test: the whole subnet (multicast), or this host and the other one
-        named as a static peer (unicast, what a network without multicast needs)."""
+        """The environment of a process on ``host``: this test's domain, UDPv4 as Fast DDS's
+        transport (see ``udp_only``), and the discovery under test: the whole subnet
+        (multicast), or this host and the other one named as a static peer (unicast, what a
+        network without multicast needs)."""
         # The session as the nodes' supervisor: should it be killed, they stop by themselves.
         env = {**os.environ, 'PYTHONPATH': str(REPO), TRANSPORTS_ENV: 'UDPv4',
                SUPERVISOR_PID_ENV: str(os.getpid()), 'RCUTILS_LOGGING_BUFFERED_STREAM': '0'}
@@ -312,7 +314,7 @@ def test_controller_and_twin_on_two_hosts_crawl_vent_on_a_cut_link_and_crawl_aga
     hosts, pair = two_hosts, two_hosts.pair
     hosts.node('controller', pair.robot, 'worm_ros.valve_controller', 'use_sim_time:=true',
                f'configure_timeout_s:={START_TIMEOUT_S}')
-    watch, seen = hosts.peer('watch', pair.robot)
+    _, seen = hosts.peer('watch', pair.robot)
     hosts.node('twin', pair.operator, 'worm_ros.sim_node', 'publish_clock:=true')
     hosts.node('gait', pair.operator, 'worm_ros.gait_manager', 'use_sim_time:=true')
     operator, told = hosts.peer('operate', pair.operator)
@@ -353,6 +355,7 @@ def test_controller_and_twin_on_two_hosts_crawl_vent_on_a_cut_link_and_crawl_aga
     seen.next(lambda e: e['event'] == 'actuator' and e['pump_duty'] > 0.0, GOAL_TIMEOUT_S,
               'the pump inflating for the second goal', describe)
     cut_s = pair.set_link(up=False)
+
     def after_cut(events: list[dict]) -> tuple[dict, dict] | None:
         """The first vent and the first lost-link status after the cut, once both came."""
         vent = next((e for e in events if e['t'] >= cut_s and e['event'] == 'actuator'
@@ -378,7 +381,8 @@ def test_controller_and_twin_on_two_hosts_crawl_vent_on_a_cut_link_and_crawl_aga
     assert not pumped, f'the pump ran while the link was cut: {pumped}'
 
     # (3) The link back, a new goal crawls again.
-    seen.next(lambda e: e['event'] == 'status' and not e['fault'] and e['link_ok'],
+    seen.wait(lambda events: any(e['t'] >= restored_s and e['event'] == 'status'
+                                 and not e['fault'] and e['link_ok'] for e in events),
               START_TIMEOUT_S, 'the controller to see the twin again', describe)
     result = crawl(1)[-1]
     assert result['success'] and result['cycles_completed'] == 1, result
