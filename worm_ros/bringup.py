@@ -51,13 +51,15 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from worm_msgs.action import Crawl
 from worm_msgs.msg import CycleReport, WormState
 
+from worm_sim import load_scene
 from worm_sim.gait import CycleRecord, cycle_in_display_units
+from worm_sim.runner import learned_settle_time_s
 from worm_sim.tiers import TIERS
 from worm_ros import topics
 from worm_ros.backends import BACKEND_NAMES
 from worm_ros.bag import STORAGE_PLUGINS, WORM_TOPICS, BagInUseError
 from worm_ros.bag_repair import BagRepairError, repair, repair_runs
-from worm_ros.config import default_params_file
+from worm_ros.config import default_params_file, scene_reference
 from worm_ros.qos import LOCKSTEP_CONTROL_QOS, REPORT_QOS
 from worm_ros.real_time import RealTimeFactorMeter
 from worm_ros.safety import (DEFAULT_MAX_GOAL_PRESSURE_PA, DEFAULT_MAX_PRESSURE_PA,
@@ -286,15 +288,21 @@ def node_overrides(args: argparse.Namespace, bag_path: Path) -> dict[str, list[s
     # steady-clock phase timeouts.
     wall_timeout_scale = max(1.0, 1.0 / args.real_time_factor) if args.real_time_factor else 1.0
     lockstep = f'lockstep:={str(args.lockstep).lower()}'
+    # Real hardware runs on wall time: the twin is a shadow, not the clock, and the gait
+    # decides on measured pressure and time alone (a settle time learned from the twin).
+    sim_time = f'use_sim_time:={str(not on_hardware(args)).lower()}'
+    gait = [sim_time, f'wall_timeout_scale:={wall_timeout_scale!r}', lockstep]
+    if on_hardware(args):
+        gait.append(f'sensorless_settle_time_s:={learned_settle_time(args)!r}')
     overrides = {
-        'worm_sim_node': ['publish_clock:=true', f'real_time_factor:={args.real_time_factor}',
+        'worm_sim_node': [f'publish_clock:={str(not on_hardware(args)).lower()}',
+                          f'real_time_factor:={args.real_time_factor}',
                           f'scene:={args.scene}', f'tier:={args.tier}', lockstep],
-        'worm_valve_controller': ['use_sim_time:=true', f'backend:={args.backend}',
-                                  'autostart:=false', lockstep],
-        'worm_gait_manager': ['use_sim_time:=true',
-                              f'wall_timeout_scale:={wall_timeout_scale!r}', lockstep],
-        'worm_recorder': ['use_sim_time:=true', f'output:={bag_path}',
-                          f'storage:={args.storage}', lockstep],
+        'worm_valve_controller': [sim_time, f'backend:={args.backend}', 'autostart:=false',
+                                  lockstep],
+        'worm_gait_manager': gait,
+        'worm_recorder': [sim_time, f'output:={bag_path}', f'storage:={args.storage}',
+                          lockstep],
     }
     for item in args.node_arg:
         node, sep, assignment = item.partition(':')
@@ -303,6 +311,20 @@ def node_overrides(args: argparse.Namespace, bag_path: Path) -> dict[str, list[s
                              f'NODE one of {", ".join(overrides)}')
         overrides[node].append(assignment)
     return overrides
+
+
+def on_hardware(args: argparse.Namespace) -> bool:
+    """Whether the pump is real (the serial backend): then every node runs on wall time."""
+    return args.backend == 'serial'
+
+
+def learned_settle_time(args: argparse.Namespace) -> float:
+    """s the gait of a robot without an elongation sensor waits in ELONGATED and CONTRACTED:
+    the twin's, for the scene of this run (``worm_sim.runner.learned_settle_time_s``)."""
+    try:
+        return learned_settle_time_s(load_scene(scene_reference(args.scene)))
+    except ValueError as error:
+        raise SystemExit(f'worm_bringup: --scene {args.scene}: {error}') from None
 
 
 def check_pressure_limits(params_file: Path, overrides: dict[str, list[str]]) -> None:
@@ -388,7 +410,7 @@ class CrawlClient:
         emit(table_line(row))
 
     def run(self, spin_until: SpinUntil, cycles: int, pressure_pa: float, meter: ClockMeter,
-            controller: ControllerLifecycle, lockstep: bool = False):
+            controller: ControllerLifecycle, lockstep: bool = False, wall_time: bool = False):
         """Return the action result; raises RuntimeError if a node dies, a transition or the
         goal fails, Interrupted on a stop signal. ``meter`` is sampled while the goal runs.
         The controller is activated (its board armed) just before the goal is sent."""
@@ -398,12 +420,13 @@ class CrawlClient:
         # Discovery between two participants can take a few seconds on a loaded machine; the
         # crawl is measured against /clock, so it starts once bringup receives it. A lockstep
         # twin sends its first state once and waits: bringup takes it as a late joiner.
+        # On real hardware nothing runs on the twin's clock.
         if lockstep:
             first = []
             self.node.create_subscription(WormState, topics.STATE, first.append,
                                           LOCKSTEP_CONTROL_QOS)
             spin_until(lambda: bool(first), 'waiting for the first state of the twin', 30.0)
-        else:
+        elif not wall_time:
             spin_until(meter.receiving, 'waiting for /clock from the twin', 30.0)
         controller.transition(spin_until, Transition.TRANSITION_ACTIVATE)
         sent = self._client.send_goal_async(Crawl.Goal(cycles=cycles, pressure=pressure_pa))
@@ -496,7 +519,7 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)  # argv is ours, not rcl's
     node = Node('worm_bringup', namespace=args.namespace,
                 cli_args=['--ros-args', *namespace_remaps(args.namespace)],
-                parameter_overrides=[Parameter('use_sim_time', value=True)])
+                parameter_overrides=[Parameter('use_sim_time', value=not on_hardware(args))])
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     processes = NodeProcesses(params_file, overrides, args.namespace)
@@ -523,7 +546,7 @@ def main(argv: list[str] | None = None) -> int:
                 status = 1
         else:
             result = client.run(spin_until, args.cycles, args.pressure_kpa * 1e3, meter,
-                                controller, args.lockstep)
+                                controller, args.lockstep, on_hardware(args))
             if not result.success:
                 reason = f'crawl failed: {result.message}'
                 status = 1
@@ -550,7 +573,8 @@ def main(argv: list[str] | None = None) -> int:
     summary = {
         'run': run_name,
         'settings': {'cycles': args.cycles, 'pressure_kpa': args.pressure_kpa,
-                     'real_time_factor': args.real_time_factor, 'lockstep': args.lockstep, 'scene': args.scene,
+                     'real_time_factor': args.real_time_factor, 'lockstep': args.lockstep,
+                     'clock': 'wall' if on_hardware(args) else 'sim', 'scene': args.scene,
                      'tier': args.tier, 'backend': args.backend, 'storage': args.storage,
                      'params_file': str(params_file), 'namespace': args.namespace,
                      'discovery_range': os.environ[DISCOVERY_RANGE_ENV]},

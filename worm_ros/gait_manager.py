@@ -68,9 +68,11 @@ def declare_gait_config(node: Node) -> GaitConfig:
 class _Run:
     """One accepted goal in progress; times ``*_s`` are monotonic (steady) seconds."""
 
-    def __init__(self, goal_handle, config: GaitConfig) -> None:
+    def __init__(self, goal_handle, config: GaitConfig,
+                 sensorless_settle_s: float | None) -> None:
         self.goal_handle = goal_handle
-        self.sequencer = GaitSequencer(config, cycles=goal_handle.request.cycles)
+        self.sequencer = GaitSequencer(config, cycles=goal_handle.request.cycles,
+                                       sensorless_settle_s=sensorless_settle_s)
         self.done = Future()
         self.result = Crawl.Result()
         self.last_feedback: tuple[int, int] | None = None
@@ -107,6 +109,11 @@ class GaitManagerNode(Node):
             self, 'wall_timeout_scale', 1.0,
             '1: phase timeouts on the steady clock are this many times the sim-time ones (set '
             'it to 1/real_time_factor when the twin runs slower than real time)', 1.0, 1000.0)
+        self._sensorless_settle_s = declare_float(
+            self, 'sensorless_settle_time_s', 0.0,
+            's: for a robot that measures only its pressure (real hardware), ELONGATED and '
+            'CONTRACTED each last this long and /worm/state\'s elongation (a model\'s) drives '
+            'no transition; 0: settle on that elongation', 0.0, 60.0) or None
         self._lockstep = declare_bool(
             self, 'lockstep', False,
             'drive the gait from /worm/state: answer each state once, with the valve command '
@@ -172,7 +179,7 @@ class GaitManagerNode(Node):
         except ValueError as error:  # the controller's limit became known after acceptance
             goal_handle.abort()
             return Crawl.Result(success=False, message=f'goal refused: {error}')
-        run = _Run(goal_handle, config)
+        run = _Run(goal_handle, config, self._sensorless_settle_s)
         if self._run is not None:
             goal_handle.abort()
             return Crawl.Result(success=False, message='a crawl is already running')

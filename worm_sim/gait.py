@@ -10,6 +10,7 @@ gait with a fault naming the phase. Times in s, pressures in Pa (gauge), lengths
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, fields
 
 from .params import Param, ParamGroup
@@ -114,11 +115,22 @@ _ACTION = {Phase.IDLE: Action.DEFLATE, Phase.INFLATING: Action.INFLATE,
 
 
 class GaitSequencer:
-    """Runs ``cycles`` crawl cycles from feedback. ``IDLE`` means vent (the safe state)."""
+    """Runs ``cycles`` crawl cycles from feedback. ``IDLE`` means vent (the safe state).
 
-    def __init__(self, config: GaitConfig, cycles: int) -> None:
+    ``sensorless_settle_s``: a robot with no elongation sensor (real hardware measures only the
+    pressure) ends ELONGATED and CONTRACTED after this many seconds, and its transitions use
+    measured pressure and time only; None settles on the elongation passed to :meth:`update`.
+    """
+
+    def __init__(self, config: GaitConfig, cycles: int,
+                 sensorless_settle_s: float | None = None) -> None:
         if not isinstance(cycles, int) or cycles < 1:
             raise ValueError(f"cycles: must be an integer >= 1, got {cycles!r}")
+        if sensorless_settle_s is not None and not (math.isfinite(sensorless_settle_s)
+                                                    and sensorless_settle_s > 0):
+            raise ValueError("sensorless_settle_s: must be a finite time > 0 s, got "
+                             f"{sensorless_settle_s!r}")
+        self.sensorless_settle_s = sensorless_settle_s
         self.config = config
         self.cycles = cycles
         self.phase = Phase.IDLE
@@ -155,6 +167,8 @@ class GaitSequencer:
         self._calm_since = None      # time since which the elongation rate has been small
 
     def _settled(self, t_s: float, elongation_m: float) -> bool:
+        if self.sensorless_settle_s is not None:
+            return t_s - self._phase_t0 >= self.sensorless_settle_s
         last, self._last = self._last, (t_s, elongation_m)
         if last is None or t_s <= last[0]:
             return False

@@ -16,7 +16,7 @@ import math
 import numbers
 import time
 
-from .gait import CycleRecord, GaitConfig, GaitSequencer, cycle_in_display_units
+from .gait import CycleRecord, GaitConfig, GaitSequencer, Phase, cycle_in_display_units
 from .scene import Scene
 from .twin import Twin
 from .vocabulary import Action, actuation
@@ -138,3 +138,29 @@ def _quasi_static(twin: Twin, cycles: int, peak_pa: float, increments: int,
         if not twin.tier.stable:
             break
     return reports
+
+
+def learned_settle_time_s(scene: Scene, tier: str = "L2", control_dt_s: float = 0.01) -> float:
+    """The settle time of a robot that measures only its pressure (``GaitSequencer``'s
+    ``sensorless_settle_s``), learned from the twin: the longer of its ELONGATED and
+    CONTRACTED phases in a second closed-loop cycle (the first starts from rest). ValueError
+    if the twin's gait faults or goes unstable."""
+    twin = Twin(scene, tier)
+    cfg = gait_config(scene)
+    sequencer = GaitSequencer(cfg, cycles=2)
+    s = twin.state
+    step = sequencer.start(s.time_s, s.front_position_m, s.rear_position_m)
+    phase, entered_s = step.phase, s.time_s
+    durations: dict[Phase, float] = {}
+    while not step.done:
+        s = twin.step(control_dt_s, *actuation(step.action, cfg.inflate_duty))
+        if not s.stable:
+            raise ValueError(f"settle time: the twin went unstable: {s.unstable_reason}")
+        step = sequencer.update(s.time_s, s.pressure_pa, s.elongation_m, s.front_position_m,
+                                s.rear_position_m)
+        if step.phase != phase:
+            durations[phase] = s.time_s - entered_s
+            phase, entered_s = step.phase, s.time_s
+    if step.fault:
+        raise ValueError(f"settle time: the twin's gait faulted: {step.fault}")
+    return max(durations[Phase.ELONGATED], durations[Phase.CONTRACTED])

@@ -7,10 +7,10 @@ import pytest
 import yaml
 
 from tests.ros.test_bringup import bringup, read_bag
-from worm_ros.bringup import parse_args
+from worm_ros.bringup import node_overrides, parse_args
 from worm_ros.config import default_params_file
 from worm_sim import load_scene
-from worm_sim.runner import run
+from worm_sim.runner import learned_settle_time_s, run
 
 pytestmark = pytest.mark.ros
 CYCLES = 2
@@ -60,3 +60,15 @@ def test_bringup_refuses_what_lockstep_and_real_hardware_cannot_do(argv, refused
         parse_args(argv)
     assert stopped.value.code == 2
     assert refused in capsys.readouterr().err
+
+
+def test_on_real_hardware_every_node_runs_on_wall_time_and_the_gait_on_a_learned_settle():
+    overrides = node_overrides(parse_args(['--cycles', '1', '--backend', 'serial']), None)
+    assert all('use_sim_time:=false' in overrides[node] for node in
+               ('worm_valve_controller', 'worm_gait_manager', 'worm_recorder'))
+    assert 'publish_clock:=false' in overrides['worm_sim_node']
+    settle = [a for a in overrides['worm_gait_manager'] if a.startswith('sensorless_settle')]
+    assert settle == [f'sensorless_settle_time_s:={learned_settle_time_s(load_scene("flat"))!r}']
+    simulated = node_overrides(parse_args(['--cycles', '1']), None)
+    assert not any(a.startswith('sensorless') for a in simulated['worm_gait_manager'])
+    assert 'publish_clock:=true' in simulated['worm_sim_node']

@@ -84,3 +84,20 @@ def test_the_offline_runner_with_the_plant_cutoff_peaks_at_the_target():
         report = run(load_scene('flat'), 'L2', 3, control_dt_s, plant_cutoff=True)
         for cycle in report['cycles']:
             assert abs(cycle['peak_pressure_kpa'] / 3.0 - 1.0) < 0.01, (control_dt_s, cycle)
+
+
+def test_without_an_elongation_sensor_the_gait_settles_on_time_alone():
+    """Real hardware measures only the pressure: an elongation that never settles (here one
+    that keeps growing) does not hold the gait, the settle time does."""
+    sequencer = GaitSequencer(GaitConfig(target_pressure_pa=3000.0), cycles=1,
+                              sensorless_settle_s=0.5)
+    sequencer.start(0.0, 0.0)
+    assert sequencer.update(0.1, 3000.0, 0.001, 0.0).phase == Phase.ELONGATED
+    assert sequencer.update(0.5, 3000.0, 0.002, 0.0).phase == Phase.ELONGATED
+    assert sequencer.update(0.61, 3000.0, 0.003, 0.0).phase == Phase.DEFLATING
+
+
+@pytest.mark.parametrize('bad', [0.0, -1.0, math.nan])
+def test_a_bad_sensorless_settle_time_is_named(bad):
+    with pytest.raises(ValueError, match='sensorless_settle_s'):
+        GaitSequencer(GaitConfig(), cycles=1, sensorless_settle_s=bad)
