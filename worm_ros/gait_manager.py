@@ -246,7 +246,8 @@ class GaitManagerNode(Node):
         """Run the sequencer on one sample of feedback and act on its step: command, result,
         cycle report, feedback; end the goal on a fault or when done."""
         step = run.sequencer.update(t_s, pressure_pa, state.elongation, state.front_position,
-                                    state.rear_position, target_reached)
+                                    state.rear_position, target_reached,
+                                    state.pump_cut_pressure if state.pump_cut_at_target else 0.0)
         self._command(step.action, answer_stamp)
         run.result.cycles_completed = step.cycle
         run.result.distance = step.distance_m

@@ -189,7 +189,8 @@ class WormSimNode(Node):
             else WormState.ANCHOR_RELEASED,
             front_slipping=state.front_slipping, rear_slipping=state.rear_slipping,
             tier=self._twin.tier_name, stable=state.stable, unstable_reason=state.unstable_reason,
-            pump_cut_at_target=self._twin.cutoff.reached, actuator_timeout=timed_out,
+            pump_cut_at_target=self._twin.cutoff.reached,
+            pump_cut_pressure=self._twin.cutoff.reached_at_pa, actuator_timeout=timed_out,
             warnings=list(state.warnings))
         msg.header.stamp = stamp
         msg.header.frame_id = 'world'

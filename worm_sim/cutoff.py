@@ -27,12 +27,13 @@ class TargetCutoff:
     def __init__(self) -> None:
         self.target_pa = 0.0
         self.reached = False
+        self.reached_at_pa = 0.0  # the reading that tripped the latch (0: not tripped here)
 
     def command(self, target_pa: float) -> None:
         """A command arrived: ``target_pa`` > 0 for an INFLATE with a target, else 0. Renewing
         the same target keeps the latch; any other command re-arms it."""
         if target_pa != self.target_pa or target_pa <= 0.0:
-            self.reached = False
+            self.reached, self.reached_at_pa = False, 0.0
         self.target_pa = target_pa if target_pa > 0.0 else 0.0
 
     def trip(self) -> None:
@@ -42,6 +43,6 @@ class TargetCutoff:
 
     def observe(self, pressure_pa: float) -> bool:
         """Take a reading; True while the pump must stay off for the target."""
-        if self.target_pa > 0.0 and pressure_pa >= self.target_pa:
-            self.reached = True
+        if self.target_pa > 0.0 and pressure_pa >= self.target_pa and not self.reached:
+            self.reached, self.reached_at_pa = True, pressure_pa
         return self.reached

@@ -182,20 +182,22 @@ class GaitSequencer:
 
     def update(self, t_s: float, pressure_pa: float, elongation_m: float,
                front_position_m: float, rear_position_m: float | None = None,
-               target_reached: bool = False) -> GaitStep:
+               target_reached: bool = False, peak_pressure_pa: float = 0.0) -> GaitStep:
         """Advance the phase logic with the latest feedback; returns what to command.
 
         With ``rear_position_m`` the cycle records also count back-slip: the rear moving
         backward while extending, the front moving backward while contracting.
         ``target_reached`` says that whatever cut the pump at the INFLATE target has done so
         (its reading reached it even if this one, later, is lower): INFLATING ends as well.
+        ``peak_pressure_pa``: a peak the plant measured between the samples given here (the
+        pressure at which it cut its pump); the cycle's peak is the highest of both.
         """
         if self._done or self.phase == Phase.IDLE:
             return self._step(None)
         cfg = self.config
         self._count_backslip(front_position_m, rear_position_m)
         self._distance = front_position_m - self._origin
-        self._peak_p = max(self._peak_p, pressure_pa)
+        self._peak_p = max(self._peak_p, pressure_pa, peak_pressure_pa)
         self._peak_e = max(self._peak_e, elongation_m)
         if t_s - self._phase_t0 > cfg.timeout(self.phase):
             self.fault = (f"timeout in phase {self.phase.name} after {cfg.timeout(self.phase):g} s "

@@ -112,8 +112,9 @@ def _closed_loop(twin: Twin, cycles: int, dt: float,
         s = twin.step(dt, *actuation(step.action, cfg.inflate_duty), cutoff_pa)
         if not s.stable:
             return reports, ""
+        cut = twin.cutoff
         step = seq.update(s.time_s, s.pressure_pa, s.elongation_m, s.front_position_m,
-                          s.rear_position_m, twin.cutoff.reached)
+                          s.rear_position_m, cut.reached, cut.reached_at_pa)
         rec = step.cycle_record
         if rec is not None:
             reports.append(_report(rec, twin.plant.bellows.free_elongation(rec.peak_pressure_pa)))

@@ -10,7 +10,8 @@ from worm_sim.gait import GaitConfig, GaitSequencer, Phase
 def test_the_cutoff_latches_until_a_command_without_the_target():
     cutoff = TargetCutoff()
     cutoff.command(3000.0)
-    assert [cutoff.observe(p) for p in (1000.0, 3000.0, 2500.0)] == [False, True, True]
+    assert [cutoff.observe(p) for p in (1000.0, 3010.0, 2500.0)] == [False, True, True]
+    assert cutoff.reached_at_pa == 3010.0  # the peak, kept while latched
     cutoff.command(3000.0)  # renewed: still latched
     assert cutoff.observe(2500.0)
     cutoff.command(0.0)
