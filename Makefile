@@ -8,7 +8,9 @@ CYCLES ?= 5
 PRESSURE_KPA ?= 3.0
 PYTEST_ARGS ?=
 
-MSG_SOURCES := $(shell find msg_defs -type f)
+# msg_defs/ is worm_msgs; msg_defs/tf2_msgs/ the standard tf2_msgs (no wheel has it)
+MSG_SOURCES := $(shell find msg_defs -path msg_defs/tf2_msgs -prune -o -type f -print)
+TF2_MSG_SOURCES := $(shell find msg_defs/tf2_msgs -type f)
 PROJECT_SOURCES := setup.py setup.cfg package.xml
 REQUIREMENTS := requirements/runtime.txt requirements/build.txt requirements/test.txt
 LOCK := requirements/lock.txt
@@ -39,22 +41,33 @@ lock: | $(PY)
 	  --python-platform x86_64-manylinux_2_28 --custom-compile-command 'make lock' \
 	  $(REQUIREMENTS) -o $(LOCK)
 
-# worm_msgs, built with ament_cmake + rosidl and installed into the venv prefix.
-$(VENV)/.worm-msgs-installed: $(MSG_SOURCES) $(VENV)/.requirements-installed
+# An interface package, built with ament_cmake + rosidl and installed into the venv prefix:
+# $(call build-interfaces,<source folder>,<package>), then a check that Python imports it.
+define build-interfaces
 	mkdir -p $(BUILD)
-	cmake -S msg_defs -B $(BUILD)/msg_defs -DCMAKE_INSTALL_PREFIX=$(abspath $(VENV)) \
+	cmake -S $(1) -B $(BUILD)/$(2) -DCMAKE_INSTALL_PREFIX=$(abspath $(VENV)) \
 	  -DCMAKE_PREFIX_PATH=$(abspath $(VENV)) -DPython3_EXECUTABLE=$(abspath $(PY)) \
-	  -DBUILD_TESTING=OFF > $(BUILD)/msg_defs-configure.log 2>&1 \
-	  || { cat $(BUILD)/msg_defs-configure.log; exit 1; }
-	cmake --build $(BUILD)/msg_defs -j2 > $(BUILD)/msg_defs-build.log 2>&1 \
-	  || { tail -50 $(BUILD)/msg_defs-build.log; exit 1; }
-	cmake --install $(BUILD)/msg_defs > $(BUILD)/msg_defs-install.log 2>&1 \
-	  || { cat $(BUILD)/msg_defs-install.log; exit 1; }
+	  -DBUILD_TESTING=OFF > $(BUILD)/$(2)-configure.log 2>&1 \
+	  || { cat $(BUILD)/$(2)-configure.log; exit 1; }
+	cmake --build $(BUILD)/$(2) -j2 > $(BUILD)/$(2)-build.log 2>&1 \
+	  || { tail -50 $(BUILD)/$(2)-build.log; exit 1; }
+	cmake --install $(BUILD)/$(2) > $(BUILD)/$(2)-install.log 2>&1 \
+	  || { cat $(BUILD)/$(2)-install.log; exit 1; }
+endef
+
+$(VENV)/.worm-msgs-installed: $(MSG_SOURCES) $(VENV)/.requirements-installed
+	$(call build-interfaces,msg_defs,msg_defs)
 	$(PY) -c "import worm_msgs.msg, worm_msgs.action"
 	touch $@
 
+$(VENV)/.tf2-msgs-installed: $(TF2_MSG_SOURCES) $(VENV)/.requirements-installed
+	$(call build-interfaces,msg_defs/tf2_msgs,tf2_msgs)
+	$(PY) -c "import tf2_msgs.msg"
+	touch $@
+
 # This project, editable, so source edits need no reinstall.
-$(VENV)/.project-installed: $(PROJECT_SOURCES) $(VENV)/.worm-msgs-installed
+$(VENV)/.project-installed: $(PROJECT_SOURCES) $(VENV)/.worm-msgs-installed \
+                           $(VENV)/.tf2-msgs-installed
 	$(PY) -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation --config-settings editable_mode=compat -e .
 	touch $@
 
