@@ -49,6 +49,8 @@ WORM_TOPICS = {
     topics.PUMP_STATUS: 'worm_msgs/msg/PumpStatus',
     topics.GAIT: 'worm_msgs/msg/GaitStatus',
     topics.CYCLE: 'worm_msgs/msg/CycleReport',
+    topics.MARKERS: 'visualization_msgs/msg/MarkerArray',
+    topics.TF: 'tf2_msgs/msg/TFMessage',
 }
 
 

@@ -2,7 +2,8 @@
 
 Subscribes ``/worm/actuator`` (worm_msgs/ActuatorCommand) and publishes ``/worm/state``
 (worm_msgs/WormState) every ``step_period_s`` of sim time, and ``/clock`` when
-``publish_clock`` is true. It steps on its own steady clock: one step of ``step_period_s`` sim
+``publish_clock`` is true; the robot for RViz and Foxglove (``/worm/markers`` and ``/tf``, see
+``worm_ros.markers``) every ``marker_period_s``. It steps on its own steady clock: one step of ``step_period_s`` sim
 seconds every ``step_period / real_time_factor`` wall seconds. With real hardware it runs as a
 shadow twin, fed by the same actuator commands as the pump.
 
@@ -28,6 +29,7 @@ import worm_sim.tiers
 from worm_sim.scene import parse_overrides
 from worm_ros import topics
 from worm_ros.config import scene_reference
+from worm_ros.markers import RobotView
 from worm_ros.params import (ParameterError, declare_bool, declare_choice, declare_float,
                              declare_string, declare_string_list)
 from worm_ros.qos import CONTROL_QOS, STATE_QOS
@@ -61,6 +63,8 @@ class WormSimNode(Node):
             old_name='actuator_timeout')
         publish_clock = declare_bool(self, 'publish_clock', False,
                                      'publish /clock from the twin (sim time)')
+        marker_period_s = declare_float(self, 'marker_period_s', 0.04,
+                                        's of sim time between /worm/markers and /tf', 1e-3, 10.0)
         try:
             overrides = parse_overrides(override_items)
         except ValueError as error:
@@ -77,6 +81,7 @@ class WormSimNode(Node):
 
         self._state_pub = self.create_publisher(WormState, topics.STATE, STATE_QOS)
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, 10) if publish_clock else None
+        self._robot_view = RobotView(self, marker_period_s)
         self.create_subscription(ActuatorCommand, topics.ACTUATOR, self._on_actuator,
                                  CONTROL_QOS)
         self.create_timer(self._step_s / self._real_time_factor, self._tick,
@@ -143,6 +148,7 @@ class WormSimNode(Node):
         msg.header.stamp = stamp
         msg.header.frame_id = 'world'
         self._state_pub.publish(msg)
+        self._robot_view.publish(msg, state.time_s)
 
 
 def main(args=None) -> NoReturn:

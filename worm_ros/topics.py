@@ -2,7 +2,9 @@
 
 Topics, services and the action are relative names, resolved in the node's namespace: at the
 root they are ``/worm/state`` and so on, and ``worm_bringup --namespace r1`` moves a whole robot
-to ``/r1/worm/...``, so that two robots share one graph. ``/clock`` and ``/diagnostics`` stay
+to ``/r1/worm/...``, so that two robots share one graph. ``tf`` too is relative: ``/tf`` at the
+root, ``/r1/tf`` in a namespace (the multi-robot convention of Nav2; point RViz's TF at it with
+``--ros-args -r /tf:=/r1/tf``). ``/clock`` and ``/diagnostics`` stay
 global, as ROS tools expect them; a namespaced bringup remaps ``/clock`` to ``/<ns>/clock``, so
 each robot runs on the sim time of its own twin.
 """
@@ -12,6 +14,8 @@ ACTUATOR = 'worm/actuator'
 PUMP_STATUS = 'worm/pump_status'
 GAIT = 'worm/gait'
 CYCLE = 'worm/cycle'
+MARKERS = 'worm/markers'
+TF = 'tf'
 CRAWL = 'worm/crawl'
 ESTOP = 'worm/estop'
 RESET = 'worm/reset'

@@ -9,6 +9,15 @@ from .params import Param, ParamGroup
 
 #: Rest length of the whole robot, front edge of CS1 casing to rear edge of CS2 casing [m] (paper).
 REST_LENGTH_M = 0.16014
+#: Each PLA casing's (length along the crawl, width, height) [m] (paper: 58.87 x 41 x 46 mm).
+CASING_SIZE_M = (0.05887, 0.041, 0.046)
+#: Each pad's footprint (length, width) [m]: 8 mm long (paper), 12 mm wide (the CS thickness).
+PAD_FOOTPRINT_M = (0.008, 0.012)
+#: Pad heights [m] (paper): CS1's (front) 5 mm, CS2's (rear) 3 mm.
+FRONT_PAD_HEIGHT_M = 0.005
+REAR_PAD_HEIGHT_M = 0.003
+#: Outer (large hoop) diameter of the bellows stack [m] (paper: 33 mm).
+BELLOWS_DIAMETER_M = 0.033
 
 PARAMS = ParamGroup("robot", (
     Param("rest_length_m", "m", REST_LENGTH_M, "whole-robot rest length (paper: 160.14 mm)",

@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 
 from ..params import Param, ParamGroup
+from ..robot import CASING_SIZE_M, FRONT_PAD_HEIGHT_M, PAD_FOOTPRINT_M, REAR_PAD_HEIGHT_M
 
 PARAMS = ParamGroup("contact3d", (
     Param("timestep_s", "s", 1e-3, "MuJoCo time step", lo=1e-5, hi=0.01),
@@ -56,10 +57,10 @@ PARAMS = ParamGroup("contact3d", (
           lo_open=True),
 ), doc="MuJoCo 3D contact of casings and pads")
 
-CASING_HALF = (0.058870 / 2, 0.041 / 2, 0.046 / 2)     # [m] half sizes of a casing box
-PAD_HALF_XY = (0.004, 0.006)                           # [m] 8 mm x 12 mm footprint
-FRONT_PAD_HALF_Z = 0.0025                              # CS1 pad, 5 mm tall
-REAR_PAD_HALF_Z = 0.0015                               # CS2 pad, 3 mm tall
+CASING_HALF = tuple(s / 2 for s in CASING_SIZE_M)     # [m] half sizes of a casing box
+PAD_HALF_XY = tuple(s / 2 for s in PAD_FOOTPRINT_M)    # [m] 8 mm x 12 mm footprint
+FRONT_PAD_HALF_Z = FRONT_PAD_HEIGHT_M / 2              # CS1 pad, 5 mm tall
+REAR_PAD_HALF_Z = REAR_PAD_HEIGHT_M / 2                # CS2 pad, 3 mm tall
 #: MuJoCo contact impedance (dmin, dmax, width [m])
 CONTACT_SOLIMP = "0.95 0.99 0.0005"
 
