@@ -78,9 +78,15 @@ demo: env
 firmware:
 	$(MAKE) -C firmware hex
 
+# MuJoCo's offscreen rendering on the CPU (EGL on Mesa's llvmpipe), for the render tests.
+RENDER_PKGS := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1
+$(BUILD)/.render-deps: scripts/install-debian-packages.sh
+	sh scripts/install-debian-packages.sh "render deps" $(RENDER_PKGS)
+	@mkdir -p $(BUILD) && touch $@
+
 # C unit tests of the firmware and the builds the serial tests use (emulator, .hex, simavr
 # harness), then every Python test.
-test: env
+test: env $(BUILD)/.render-deps
 	$(MAKE) -C firmware test
 	$(PY) -m pytest --durations=25 $(PYTEST_ARGS)
 

@@ -1,9 +1,10 @@
-"""Command line: ``python -m worm_sim {model,poisson,run,sweep,bench,params,fea} ... [--json]``.
+"""Command line: ``python -m worm_sim {model,poisson,run,sweep,bench,render,params,fea} ... [--json]``.
 
 Every command prints a human-readable summary, or one JSON object with ``--json``. Exit
 status: 0 done; 1 a run went unstable or its gait faulted (``sweep``: a design went unstable;
 designs whose gait faults are results, counted in its summary); 2 bad input (a scene, a ``--set``
-value or an argument), with a message naming the key and the value. Results outside an
+value or an argument), with a message naming the key and the value; ``render``: 1 also when no
+offscreen OpenGL works for the 3D view. Results outside an
 effect's validity range carry ``warnings`` (and ``warning:`` lines in the text).
 """
 
@@ -93,6 +94,24 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--batch", action="store_true",
                    help="instead: the per-design Python loop against the compiled batch kernel")
     p.add_argument("--json", action="store_true")
+    p = sub.add_parser("render", help="draw a crawl to a GIF (MP4 too with ffmpeg), or a PNG still")
+    _scene_args(p, "flat3d")
+    p.add_argument("--tier", default=None, choices=("L0", "L1", "L2", "L3"),
+                   help="default: L3 if the scene has contact3d, else L2")
+    p.add_argument("--cycles", type=_arg(int, "cycles", lo=1, hi=10000), default=2)
+    p.add_argument("--out", required=True,
+                   help="file to write: NAME.gif (and NAME.mp4 beside it when an encoder is "
+                        "available), NAME.mp4, or NAME.png (the last frame)")
+    p.add_argument("--width", type=_arg(int, "px", lo=64, hi=4096), default=640)
+    p.add_argument("--height", type=_arg(int, "px", lo=64, hi=4096), default=360)
+    p.add_argument("--fps", type=_arg(float, "frames/s", lo=1.0, hi=120.0), default=30.0,
+                   help="frames per second of sim time (and of the video)")
+    p.add_argument("--frames", type=_arg(int, "frames", lo=1), default=None,
+                   help="stop after this many frames (default: the whole crawl)")
+    p.add_argument("--view", default=None, choices=("3d", "2d"),
+                   help="3d: MuJoCo offscreen (tier L3); 2d: matplotlib side view from any "
+                        "tier (default: 3d for L3, else 2d)")
+    p.add_argument("--json", action="store_true")
     p = sub.add_parser("params", help="every scene parameter with unit, default and range")
     p.add_argument("--json", action="store_true")
     sub.add_parser("fea", help="finite-element tools (worm_sim.fea), arguments passed through",
@@ -108,14 +127,19 @@ def main(argv: list[str] | None = None) -> int:
         args = _parser().parse_args(argv)
     except SystemExit as exc:          # argparse: usage errors (2, message printed) or --help (0)
         return int(exc.code or 0)
+    from .render.gl import GLUnavailableError
+
     try:
         result, text = _COMMANDS[args.command](args)
     except (SceneError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except GLUnavailableError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     text += "".join(f"\nwarning: {w}" for w in result.get("warnings", ()))
     print(json.dumps(result, indent=2) if args.json else text)
-    if args.command == "run" and (not result["stable"] or result["fault"]):
+    if args.command in ("run", "render") and (not result["stable"] or result["fault"]):
         return 1
     if args.command == "sweep" and result["unstable"]:
         return 1
@@ -208,6 +232,57 @@ def _bench(args) -> tuple[dict, str]:
     return res, format_table(res)
 
 
+def _render(args) -> tuple[dict, str]:
+    from .render import render_crawl
+    from .render.video import NO_ENCODER, mp4_encoder, write_gif, write_mp4, write_png
+
+    out = Path(args.out)
+    if out.suffix.lower() not in (".gif", ".mp4", ".png"):
+        raise ValueError(f"--out: {out} must end in .gif, .mp4 or .png")
+    if not out.parent.is_dir():
+        raise ValueError(f"--out: folder {out.parent} does not exist")
+    encoder = mp4_encoder()
+    if out.suffix.lower() == ".mp4" and encoder is None:
+        raise ValueError(f"--out: {out}: {NO_ENCODER}; write a .gif instead")
+    scene = load_scene(args.scene, parse_overrides(args.overrides))
+    tier = args.tier or ("L3" if "contact3d" in scene.effects else "L2")
+    try:
+        rendering = render_crawl(scene, tier, args.cycles, args.width, args.height, args.fps,
+                                 args.frames, args.view)
+    except ValueError as exc:   # name the option of an argument render_crawl refused
+        named = str(exc).split(":")[0] in ("cycles", "width", "height", "fps", "frames", "view",
+                                           "tier")
+        raise ValueError(f"--{exc}" if named else str(exc)) from None
+    written, notes = [], []
+    suffix = out.suffix.lower()
+    if suffix == ".png":
+        write_png(rendering.frames[-1], out)
+        written.append(out)
+    if suffix == ".gif":
+        write_gif(rendering.frames, out, args.fps)
+        written.append(out)
+    if suffix == ".mp4" or (suffix == ".gif" and encoder is not None):
+        mp4 = out.with_suffix(".mp4")
+        write_mp4(rendering.frames, mp4, args.fps, encoder)
+        written.append(mp4)
+    elif suffix == ".gif":
+        notes.append(f"note: {NO_ENCODER}: wrote the GIF only")
+    how = (f"MuJoCo offscreen ({rendering.gl_backend.upper()})" if rendering.view == "3d"
+           else "2D side view")
+    res = {"scene": scene.name, "tier": tier, "view": rendering.view,
+           "gl_backend": rendering.gl_backend, "written": [str(p) for p in written],
+           "frames": len(rendering.frames), "width": args.width, "height": args.height,
+           "fps": args.fps, "sim_time_s": rendering.times_s[-1],
+           "robot_boxes_px": rendering.robot_boxes_px, "caption_box_px": rendering.caption_box_px,
+           "stable": rendering.stable, "fault": rendering.fault, "notes": notes}
+    lines = [f"wrote {', '.join(map(str, written))}: {len(rendering.frames)} frames, "
+             f"{args.width}x{args.height} at {args.fps:g} fps, {rendering.times_s[-1]:.2f} s of "
+             f"scene {scene.name}, tier {tier}, {how}", *notes]
+    if rendering.fault or not rendering.stable:
+        lines.append(f"the crawl stopped early: {rendering.fault}")
+    return res, "\n".join(lines)
+
+
 def _params(args) -> tuple[dict, str]:
     from . import gait, robot
     from .effects import REGISTRY, effect_params
@@ -226,4 +301,4 @@ def _params(args) -> tuple[dict, str]:
 
 
 _COMMANDS = {"model": _model, "poisson": _poisson, "run": _run, "sweep": _sweep, "bench": _bench,
-             "params": _params}
+             "render": _render, "params": _params}

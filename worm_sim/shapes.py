@@ -19,6 +19,11 @@ from dataclasses import dataclass
 from .robot import (BELLOWS_DIAMETER_M, CASING_SIZE_M, FRONT_PAD_HEIGHT_M, PAD_FOOTPRINT_M,
                     REAR_PAD_HEIGHT_M)
 
+#: The grid board the robot crawls on (as in the paper's test): a line every GRID_STEP_M [m],
+#: a longer one every GRID_MAJOR_EVERY lines.
+GRID_STEP_M = 0.01
+GRID_MAJOR_EVERY = 5
+
 #: Height [m] of a released pad's bottom above the ground (the CS2 gap at rest, paper: 2 mm).
 RELEASED_PAD_CLEARANCE_M = 0.002
 
