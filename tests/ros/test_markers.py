@@ -1,10 +1,13 @@
 """The robot for RViz and Foxglove: the twin's markers and transforms, recorded and decoded."""
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from PIL import Image
 from rclpy.parameter import Parameter
 from worm_msgs.msg import ActuatorCommand, WormState
 
+from worm_ros.marker_plot import plot_bag, read_robot
 from worm_ros.qos import STATE_QOS
 from worm_ros.recorder import RecorderNode
 from worm_ros.sim_node import WormSimNode
@@ -100,3 +103,12 @@ def test_recorded_markers_and_transforms_draw_the_state_they_are_stamped_with(ro
         assert by_child['rear_extreme'].transform.translation.x == state.rear_position
         assert by_child['front_extreme'].transform.translation.x == state.front_position
         assert by_child['front_extreme'].transform.rotation.w == 1.0
+
+    # the README's picture of a bag: rosbags reads the same markers, and they are drawn
+    plotted_arrays, plotted_frames = read_robot(bag)
+    assert len(plotted_arrays) == len(decoded(bag, '/worm/markers'))
+    assert len(plotted_frames) == len(decoded(bag, '/tf'))
+    with Image.open(plot_bag(bag, tmp_path / 'markers.png')) as image:
+        pixels = np.asarray(image.convert('RGB'))
+    # the engaged pads are in the picture, in their green (seen through the casing)
+    assert (np.abs(pixels - (38, 166, 64)) < 40).all(axis=2).any()
