@@ -7,7 +7,7 @@ through the pair, as two machines through a cable. Fast DDS is held to UDPv4
 ``/dev/shm``, and data that took the shared-memory transport would pass a cut link, so the cut
 would prove nothing.
 
-Needs root (CAP_NET_ADMIN) and iproute2 (``scripts/install-test-deps.sh``, run by ``make
+Needs root (CAP_NET_ADMIN) and iproute2 (``TEST_PKGS`` of the Makefile, installed by ``make
 test``); where the namespaces cannot be made the test is skipped, saying why.
 """
 from __future__ import annotations
@@ -281,8 +281,8 @@ def two_hosts(request, tmp_path):
     if os.geteuid() != 0:
         pytest.skip('network namespaces need root (CAP_NET_ADMIN): not root')
     if shutil.which('ip') is None:
-        pytest.fail('`ip` (iproute2) is missing: run scripts/install-test-deps.sh '
-                    '(make test does)')
+        pytest.fail('`ip` (iproute2) is missing: install it (make test does: '
+                    'TEST_PKGS in the Makefile)')
     pair = HostPair()
     hosts = TwoHosts(pair, tmp_path, request.param)
     try:
