@@ -248,7 +248,10 @@ class GaitManagerNode(Node):
         step = run.sequencer.update(t_s, pressure_pa, state.elongation, state.front_position,
                                     state.rear_position, target_reached,
                                     state.pump_cut_pressure if state.pump_cut_at_target else 0.0)
-        self._command(step.action, answer_stamp)
+        if answer_stamp is None or not (step.done or step.fault):
+            # The state that ends the crawl goes unanswered: the lockstep loop rests on it, so
+            # a run ends on the same step however late bringup stops the nodes.
+            self._command(step.action, answer_stamp)
         run.result.cycles_completed = step.cycle
         run.result.distance = step.distance_m
         if step.cycle_record is not None:
