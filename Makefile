@@ -58,16 +58,25 @@ $(VENV)/.project-installed: $(PROJECT_SOURCES) $(VENV)/.worm-msgs-installed
 	$(PY) -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation --config-settings editable_mode=compat -e .
 	touch $@
 
+# Crawls CYCLES cycles and prints the path of the run's report (runs/<run>/report.html).
 demo: env
-	$(VENV)/bin/worm_bringup --cycles $(CYCLES) --pressure-kpa $(PRESSURE_KPA) --real-time-factor 2
+	$(VENV)/bin/worm_bringup --cycles $(CYCLES) --pressure-kpa $(PRESSURE_KPA) --real-time-factor 2 \
+	  --report
 
 # The pump-driver firmware for the board (installs gcc-avr and friends when missing).
 firmware:
 	$(MAKE) -C firmware hex
 
+# Debian's chromium, which the browser test of the run report drives headless (installed
+# when missing; a no-op otherwise).
+CHROMIUM_STAMP := $(BUILD)/.chromium-installed
+$(CHROMIUM_STAMP): scripts/install-chromium.sh
+	sh scripts/install-chromium.sh
+	@mkdir -p $(BUILD) && touch $@
+
 # C unit tests of the firmware and the builds the serial tests use (emulator, .hex, simavr
 # harness), then every Python test.
-test: env
+test: env $(CHROMIUM_STAMP)
 	$(MAKE) -C firmware test
 	$(PY) -m pytest --durations=25 $(PYTEST_ARGS)
 

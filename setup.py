@@ -17,6 +17,7 @@ NODES = {
 }
 TOOLS = {
     'worm_bag_repair': 'worm_ros.bag_repair',
+    'worm_report': 'worm_ros.report',
 }
 
 setup(

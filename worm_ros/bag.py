@@ -37,6 +37,7 @@ from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 from rosbags.typesys.store import Typestore
 
 from worm_ros import topics
+from worm_sim.gait import CycleRecord
 
 STORAGE_PLUGINS = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 
@@ -50,6 +51,13 @@ WORM_TOPICS = {
     topics.GAIT: 'worm_msgs/msg/GaitStatus',
     topics.CYCLE: 'worm_msgs/msg/CycleReport',
 }
+
+
+def cycle_record(msg) -> CycleRecord:
+    """The gait's cycle record (SI) from a worm_msgs/CycleReport (rclpy's, or rosbags' from a
+    bag)."""
+    return CycleRecord(msg.cycle, msg.elongation, msg.displacement, msg.peak_pressure,
+                       msg.duration, msg.backslip_extension, msg.backslip_contraction)
 
 
 def worm_msgs_share() -> Path:

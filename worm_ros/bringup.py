@@ -1,5 +1,6 @@
 """worm_bringup: start the twin, the valve controller, the gait manager and the recorder,
-crawl N cycles through the ``/worm/crawl`` action, print a per-cycle table, stop cleanly.
+crawl N cycles through the ``/worm/crawl`` action, print a per-cycle table, stop cleanly;
+with ``--report``, write the run's report (``worm_ros.report``) and print its path.
 
 Each node runs as its own process (as a launch file would start them), all on sim time from the
 twin's ``/clock``. The run folder ``runs/<run>/`` receives the bag (``bag/``) and
@@ -51,11 +52,11 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from worm_msgs.action import Crawl
 from worm_msgs.msg import CycleReport
 
-from worm_sim.gait import CycleRecord, cycle_in_display_units
+from worm_sim.gait import cycle_in_display_units
 from worm_sim.tiers import TIERS
 from worm_ros import topics
 from worm_ros.backends import BACKEND_NAMES
-from worm_ros.bag import STORAGE_PLUGINS, WORM_TOPICS, BagInUseError
+from worm_ros.bag import STORAGE_PLUGINS, WORM_TOPICS, BagInUseError, cycle_record
 from worm_ros.bag_repair import BagRepairError, repair, repair_runs
 from worm_ros.config import default_params_file
 from worm_ros.qos import REPORT_QOS
@@ -78,12 +79,6 @@ SPIN_PERIOD_S = 0.1
 DISCOVERY_RANGES = ('localhost', 'subnet')
 TABLE_HEADER = (f'{"cycle":>5}  {"elongation mm":>13}  {"displacement mm":>15}  '
                 f'{"peak pressure kPa":>17}  {"duration s":>10}')
-
-
-def cycle_record(msg: CycleReport) -> CycleRecord:
-    """The gait's cycle record (SI) from its worm_msgs/CycleReport."""
-    return CycleRecord(msg.cycle, msg.elongation, msg.displacement, msg.peak_pressure,
-                       msg.duration, msg.backslip_extension, msg.backslip_contraction)
 
 
 def table_line(row: dict) -> str:
@@ -124,6 +119,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help='ROS namespace of this robot: its nodes, topics, services and '
                              'action move under it (/r1/worm/state), and its twin\'s sim time '
                              'to /<namespace>/clock; default / (topics /worm/...)')
+    parser.add_argument('--report', action='store_true',
+                        help='write the run report (runs/<run>/report.html, worm_report) at '
+                             'the end and print its path')
     parser.add_argument('--node-arg', action='append', default=[], metavar='NODE:NAME:=VALUE',
                         help='extra parameter for one node, e.g. worm_valve_controller:'
                              'serial_port:=/dev/ttyACM0 (repeatable)')
@@ -537,7 +535,22 @@ def main(argv: list[str] | None = None) -> int:
     if result is not None:
         emit(f'total: {result.cycles_completed} cycle(s), {result.distance * 1e3:.3f} mm in '
              f'{wall_s:.1f} s wall; bag and summary in {run_dir}')
+    if args.report:
+        report_status = write_run_report(run_dir)
+        status = status or report_status
     return status
+
+
+def write_run_report(run_dir: Path) -> int:
+    """Write the run's report (``worm_ros.report``) and print its path; 1 if it failed."""
+    from worm_ros.report import RunError, write_report
+
+    try:
+        emit(f'report: {write_report(run_dir).resolve()}')
+    except (RunError, OSError, ValueError) as error:
+        emit(f'worm_bringup: no report: {error}', sys.stderr)
+        return 1
+    return 0
 
 
 if __name__ == '__main__':
