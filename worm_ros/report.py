@@ -50,6 +50,8 @@ SHADOW_DEVIATION = 'worm/shadow/deviation'
 #: Phase band colours (the crawl's phases 1 to 4; IDLE gets none).
 PHASE_COLOURS = {Phase.INFLATING: '#f4a582', Phase.ELONGATED: '#fddbc7',
                  Phase.DEFLATING: '#92c5de', Phase.CONTRACTED: '#d1e5f0'}
+#: Anchor timeline colours (RGB, 0..1): pad engaged, released (on the casing), slipping.
+ENGAGED_RGB, RELEASED_RGB, SLIPPING_RGB = (0.17, 0.43, 0.25), (0.73, 0.73, 0.73), (0.84, 0.1, 0.11)
 #: Topics the report draws from, and what their absence takes away.
 NEEDED = {topics.STATE: 'no pressure, elongation, positions or anchors',
           topics.GAIT: 'no phases or target pressure',
@@ -190,14 +192,18 @@ def _check_completeness(run: Run) -> None:
                            'bringup received')
     if summary.get('interrupted') or (summary.get('reason') not in (None, 'completed')):
         run.missing.append(f'the run did not complete: {summary.get("reason")}')
-    for name in summary.get('nodes_killed') or []:
+    killed = summary.get('nodes_killed') or []
+    for name in killed:
         run.missing.append(f'{name} did not stop in time and was killed')
+    for name, code in (summary.get('node_exit_codes') or {}).items():
+        if code and name not in killed:
+            run.missing.append(f'{name} exited with status {code}')
 
 
 # --- plots -------------------------------------------------------------------------------
 
 
-def _phase_spans(run: Run) -> list[tuple[float, float, Phase]]:
+def phase_spans(run: Run) -> list[tuple[float, float, Phase]]:
     """(start s, end s, phase) of every stretch of one gait phase."""
     gait = run.series.get(topics.GAIT)
     if gait is None:
@@ -243,7 +249,7 @@ def crawl_plot(run: Run) -> bytes | None:
         return None
     import matplotlib.pyplot as plt
 
-    spans = _phase_spans(run)
+    spans = phase_spans(run)
     fig, (pressure, elongation, position) = plt.subplots(3, 1, figsize=(11, 8), sharex=True)
     pressure.plot(state.t_s, state.values('pressure') * 1e-3, color='C3', label='chamber (twin)')
     gait = run.series.get(topics.GAIT)
@@ -286,7 +292,7 @@ def crawl_plot(run: Run) -> bytes | None:
     return _png(fig)
 
 
-def _runs(t_s: np.ndarray, flags: np.ndarray) -> list[tuple[float, float]]:
+def stretches(t_s: np.ndarray, flags: np.ndarray) -> list[tuple[float, float]]:
     """(start, width) of each stretch where ``flags`` holds, for ``broken_barh``."""
     spans, start = [], None
     for i, flag in enumerate(flags):
@@ -308,19 +314,19 @@ def anchor_plot(run: Run) -> bytes | None:
     from matplotlib.patches import Patch
 
     fig, ax = plt.subplots(figsize=(11, 2.8))
-    _shade_phases(ax, _phase_spans(run))
+    _shade_phases(ax, phase_spans(run))
     for row, end in enumerate(('rear', 'front')):
         engaged = state.values(f'{end}_anchor') > 0
         slipping = state.values(f'{end}_slipping') > 0
-        ax.broken_barh(_runs(state.t_s, ~engaged), (row + 0.1, 0.8), color='#bbbbbb')
-        ax.broken_barh(_runs(state.t_s, engaged), (row + 0.1, 0.8), color='#2b6e3f')
-        ax.broken_barh(_runs(state.t_s, slipping), (row + 0.35, 0.3), color='#d7191c')
+        ax.broken_barh(stretches(state.t_s, ~engaged), (row + 0.1, 0.8), color=RELEASED_RGB)
+        ax.broken_barh(stretches(state.t_s, engaged), (row + 0.1, 0.8), color=ENGAGED_RGB)
+        ax.broken_barh(stretches(state.t_s, slipping), (row + 0.35, 0.3), color=SLIPPING_RGB)
     ax.set_yticks([0.5, 1.5], ['rear (CS2)', 'front (CS1)'])
     ax.set_ylim(0, 2)
     ax.set_xlim(state.t_s[0], state.t_s[-1])
     ax.set_xlabel('time [s] since the first message')
     ax.set_title('Anchors')
-    ax.legend([Patch(color='#2b6e3f'), Patch(color='#bbbbbb'), Patch(color='#d7191c')],
+    ax.legend([Patch(color=ENGAGED_RGB), Patch(color=RELEASED_RGB), Patch(color=SLIPPING_RGB)],
               ['pad engaged', 'released (casing)', 'slipping'], loc='upper right',
               bbox_to_anchor=(1, -0.25), ncol=3, fontsize=8, frameon=False)
     fig.tight_layout()

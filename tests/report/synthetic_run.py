@@ -4,8 +4,8 @@ status are written as a rosbag2 MCAP bag with ``worm_ros.bag``'s writer, at the 
 recorder on sim time would stamp them with.
 
 ``python -m tests.report.synthetic_run RUN_DIR --cycles N --kill-after-cycle K`` writes the bag
-in a process that SIGKILLs itself after cycle K, half-way through writing a chunk, as a killed
-recorder leaves a bag (and no ``summary.json``, as bringup died too).
+in a process that SIGKILLs itself during cycle K + 1, half-way through writing a chunk, as a
+killed recorder leaves a bag (and no ``summary.json``, as bringup died too).
 """
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 from rosbags.rosbag2 import StoragePlugin
+from rosbags.interfaces import Nodetype
 from rosbags.typesys import get_types_from_msg
 
 from worm_ros.bag import WORM_TOPICS, DurableWriter, worm_typestore
@@ -29,6 +30,8 @@ from worm_sim.vocabulary import actuation
 CONTROL_DT_S = 0.01
 #: ROS time of the twin's t = 0 (the bag's times are not counted from zero).
 CLOCK_ORIGIN_NS = 7 * 10**9
+#: Messages written after the last cycle report before a kill.
+WRITTEN_AFTER_LAST_CYCLE = 100
 #: A deviation message of the shape a shadow twin might publish (a test-only type).
 DEVIATION_TYPE = 'test_msgs/msg/ShadowDeviation'
 DEVIATION_DEFINITION = 'std_msgs/Header header\nfloat64 pressure_pa\nfloat64 elongation_m\n'
@@ -41,14 +44,25 @@ def _stamp(typestore, t_ns: int):
     return header_type(stamp=time_type(sec=t_ns // 10**9, nanosec=t_ns % 10**9), frame_id='')
 
 
-def crawl_messages(typestore, scene: str, cycles: int, measured_gain: float = 1.0,
-                   deviation: bool = False):
-    """Yield (topic, ROS time ns, message, cycles completed) of a twin crawling ``cycles`` cycles.
+def message(typestore, typename: str, **given):
+    """A ``typename`` message of ``given`` fields; the plain fields not given are zero, False or
+    empty (the installed worm_msgs may have fields this code does not set)."""
+    defaults = {'string': '', 'bool': False, 'float32': 0.0, 'float64': 0.0}
+    for name, (kind, detail) in typestore.fielddefs[typename][1]:
+        if name not in given:
+            if kind != Nodetype.BASE:
+                raise ValueError(f'{typename}.{name}: not a plain field; give it')
+            given[name] = defaults.get(detail[0], 0)
+    return typestore.types[typename](**given)
+
+
+def crawl_messages(typestore, scene: str, cycles: int, backend: str = 'sim',
+                   measured_gain: float = 1.0, deviation: bool = False):
+    """Yield (topic, ROS time ns, message) of a twin crawling ``cycles`` cycles.
 
     ``measured_gain`` scales the pressure the pump status reports (a board that reads other than
     the twin predicts); ``deviation`` adds a message on ``DEVIATION_TOPIC`` per step.
     """
-    types = typestore.types
     twin = Twin(scene, 'L2')
     config = GaitConfig(**twin.scene.gait)
     sequencer = GaitSequencer(config, cycles)
@@ -58,32 +72,32 @@ def crawl_messages(typestore, scene: str, cycles: int, measured_gain: float = 1.
         t_ns = CLOCK_ORIGIN_NS + round(state.time_s * 1e9)
         header = _stamp(typestore, t_ns)
         duty, valve = actuation(step.action, config.inflate_duty)
-        yield topics.STATE, t_ns, types[WORM_TOPICS[topics.STATE]](
+        yield topics.STATE, t_ns, message(typestore, WORM_TOPICS[topics.STATE],
             header=header, body_length=state.body_length_m, elongation=state.elongation_m,
             pressure=state.pressure_pa, front_position=state.front_position_m,
             rear_position=state.rear_position_m, front_anchor=int(state.front_anchor),
             rear_anchor=int(state.rear_anchor), front_slipping=state.front_slipping,
             rear_slipping=state.rear_slipping, tier='L2', stable=state.stable,
-            unstable_reason='', actuator_timeout=False, warnings=[]), step.cycle
-        yield topics.GAIT, t_ns, types[WORM_TOPICS[topics.GAIT]](
+            unstable_reason='', actuator_timeout=False, warnings=[])
+        yield topics.GAIT, t_ns, message(typestore, WORM_TOPICS[topics.GAIT],
             header=header, phase=int(step.phase), cycle=step.cycle, cycles_goal=cycles,
-            distance=step.distance_m, target_pressure=config.target_pressure_pa), step.cycle
-        yield topics.PUMP_STATUS, t_ns, types[WORM_TOPICS[topics.PUMP_STATUS]](
+            distance=step.distance_m, target_pressure=config.target_pressure_pa)
+        yield topics.PUMP_STATUS, t_ns, message(typestore, WORM_TOPICS[topics.PUMP_STATUS],
             header=header, pressure=state.pressure_pa * measured_gain, pump_duty=duty,
-            valve=int(valve), action=int(step.action), backend='sim', link_ok=True, fault=0,
-            fault_text='', max_pressure=8000.0, active=True), step.cycle
+            valve=int(valve), action=int(step.action), backend=backend, link_ok=True, fault=0,
+            fault_text='', max_pressure=8000.0, active=True)
         if deviation:
-            yield DEVIATION_TOPIC, t_ns, types[DEVIATION_TYPE](
+            yield DEVIATION_TOPIC, t_ns, message(typestore, DEVIATION_TYPE,
                 header=header, pressure_pa=state.pressure_pa * (measured_gain - 1.0),
-                elongation_m=0.0), step.cycle
+                elongation_m=0.0)
         record = step.cycle_record
         if record is not None:
-            yield topics.CYCLE, t_ns, types[WORM_TOPICS[topics.CYCLE]](
+            yield topics.CYCLE, t_ns, message(typestore, WORM_TOPICS[topics.CYCLE],
                 header=header, cycle=record.cycle, elongation=record.elongation_m,
                 displacement=record.displacement_m,
                 backslip_extension=record.backslip_extension_m,
                 backslip_contraction=record.backslip_contraction_m,
-                peak_pressure=record.peak_pressure_pa, duration=record.duration_s), step.cycle
+                peak_pressure=record.peak_pressure_pa, duration=record.duration_s)
         if step.done:
             assert not step.fault, step.fault
             return
@@ -97,8 +111,8 @@ def write_run(run_dir: Path, cycles: int, scene: str = 'flat', backend: str = 's
               kill_after_cycle: int | None = None) -> list[dict]:
     """Write ``run_dir/bag`` (and ``summary.json`` unless killed); return the cycle rows.
 
-    With ``kill_after_cycle`` the process flushes the bag once that cycle is done, starts a
-    chunk it never finishes, and SIGKILLs itself.
+    With ``kill_after_cycle`` the process flushes the bag ``WRITTEN_AFTER_LAST_CYCLE``
+    messages after that cycle's report, starts a chunk it never finishes, and SIGKILLs itself.
     """
     typestore = worm_typestore()
     typestore.register(get_types_from_msg(DEVIATION_DEFINITION, DEVIATION_TYPE))
@@ -110,10 +124,10 @@ def write_run(run_dir: Path, cycles: int, scene: str = 'flat', backend: str = 's
         names[DEVIATION_TOPIC] = DEVIATION_TYPE
     connections = {name: writer.add_connection(name, msgtype, typestore=typestore)
                    for name, msgtype in names.items()}
-    rows = []
-    for topic, t_ns, msg, completed in crawl_messages(typestore, scene, cycles, measured_gain,
-                                                       deviation):
-        if kill_after_cycle is not None and completed >= kill_after_cycle:
+    rows, left_before_kill = [], None
+    for topic, t_ns, msg in crawl_messages(typestore, scene, cycles, backend, measured_gain,
+                                           deviation):
+        if left_before_kill == 0:
             writer.flush()
             # a chunk cut short by the kill: its opcode and length, a part of its bytes
             writer.storage.bio.write(struct.pack('<BQ', 0x06, 4096) + bytes(100))
@@ -128,6 +142,10 @@ def write_run(run_dir: Path, cycles: int, scene: str = 'flat', backend: str = 's
                          'backslip_contraction_mm': msg.backslip_contraction * 1e3,
                          'peak_pressure_kpa': msg.peak_pressure * 1e-3,
                          'duration_s': msg.duration})
+            if msg.cycle == kill_after_cycle:
+                left_before_kill = WRITTEN_AFTER_LAST_CYCLE
+        elif left_before_kill:
+            left_before_kill -= 1
     writer.close()
     summary = {
         'run': run_dir.name,
