@@ -12,6 +12,7 @@ import json
 import os
 import select
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -21,7 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
+from tests import children
+
 CHROMIUM = '/usr/bin/chromium'
+#: s the browser's helper processes (renderers, zygote) may take to exit after it.
+EXIT_GRACE_S = 5.0
 #: Flags for a headless chromium run as root, offline, with nothing but the page.
 FLAGS = ('--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
          '--disable-background-networking', '--disable-component-update', '--disable-sync',
@@ -60,7 +65,8 @@ class Page:
 
 
 class Browser:
-    """One headless chromium with a fresh profile; ``close()`` ends it."""
+    """One headless chromium with a fresh profile, in a process group of its own; ``close()``
+    (or leaving its ``with`` block) ends it and every helper process it started."""
 
     def __init__(self, width_px: int = 1200, height_px: int = 900) -> None:
         self._size = (width_px, height_px)
@@ -76,7 +82,7 @@ class Browser:
         self._process = subprocess.Popen(
             [CHROMIUM, *FLAGS, f'--user-data-dir={self._profile}', 'about:blank'],
             stdin=subprocess.DEVNULL, stdout=self._log, stderr=self._log,
-            preexec_fn=pipes_on_3_and_4, close_fds=False)
+            preexec_fn=pipes_on_3_and_4, close_fds=False, start_new_session=True)
         os.close(to_chromium)
         os.close(from_chromium)
         self._next_id = 0
@@ -148,18 +154,31 @@ class Browser:
         return Page(page_errors([e for e in self._events if e.get('sessionId') == session]),
                     pixels, session, self)
 
+    def __enter__(self) -> Browser:
+        return self
+
+    def __exit__(self, *_) -> None:
+        self.close()
+
     def close(self) -> None:
         try:
+            helpers = children.live_descendants(self._process.pid)
             if self._process.poll() is None:
                 try:
                     self.call('Browser.close')
                 except (BrowserError, OSError):
                     pass
                 try:
-                    self._process.wait(timeout=10)
+                    self._process.wait(timeout=EXIT_GRACE_S)
                 except subprocess.TimeoutExpired:
                     self._process.kill()
                     self._process.wait()
+            if children.wait_gone(helpers, EXIT_GRACE_S):
+                try:
+                    os.killpg(self._process.pid, signal.SIGKILL)  # this browser's group only
+                except ProcessLookupError:
+                    pass
+                children.wait_gone(helpers, EXIT_GRACE_S)
         finally:
             os.close(self._commands)
             os.close(self._replies)
