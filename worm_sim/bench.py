@@ -23,6 +23,7 @@ import math
 import time
 from pathlib import Path
 
+from . import progress
 from .runner import run
 from .scene import load_scene
 from .twin import Twin
@@ -98,11 +99,23 @@ def pneumatic_fill_check(steps) -> dict:
     return {"steps_s": list(steps), "errors": errors, "order": order(list(steps), errors)}
 
 
-def run_bench(out_dir: str | Path = "results", quick: bool = False) -> dict:
-    """Run the whole bench; writes ``bench.csv`` and ``bench.png`` into ``out_dir``."""
+#: The quasi-static tiers' per-cycle timing: cycles per run (full, quick).
+QUASI_STATIC_TIMED = {"L0": (20000, 2000), "L1": (5000, 500)}
+
+
+def run_bench(out_dir: str | Path = "results", quick: bool = False, quiet: bool = False) -> dict:
+    """Run the whole bench; writes ``bench.csv`` and ``bench.png`` into ``out_dir``. A progress
+    bar (one step per setting timed) shows unless ``quiet``."""
     steps = QUICK_STEPS if quick else STEPS
+    with progress.bar(total=1 + sum(map(len, steps.values())) + len(QUASI_STATIC_TIMED),
+                      desc="bench", unit="setting", quiet=quiet) as bar:
+        return _run_bench(Path(out_dir), quick, steps, bar)
+
+
+def _run_bench(out_dir: Path, quick: bool, steps: dict, bar) -> dict:
     flat, flat3d = load_scene("flat"), load_scene("flat3d")
     ref_disp, ref_trace, _, _ = simulate(flat, "L2", REFERENCE_STEP_S * (5 if quick else 1))
+    bar.update()
     rows, tiers = [], {}
     for tier, tier_steps in steps.items():
         scene = flat3d if tier == "L3" else flat
@@ -110,6 +123,7 @@ def run_bench(out_dir: str | Path = "results", quick: bool = False) -> dict:
         for h in tier_steps:
             (disp, trace, sim_t, stable), wall = _timed(lambda: simulate(scene, tier, h))
             results.append((h, disp, trace, sim_t, stable, wall))
+            bar.update()
         own_disp, own_trace = results[-1][1], results[-1][2]
         for h, disp, trace, sim_t, stable, wall in results:
             rows.append({"tier": tier, "step_s": h, "displacement_mm": disp * 1e3,
@@ -122,8 +136,9 @@ def run_bench(out_dir: str | Path = "results", quick: bool = False) -> dict:
             "order_displacement": order([r["step_s"] for r in mine], [r["self_disp_err"] for r in mine]),
             "order_pressure": order([r["step_s"] for r in mine], [r["self_p_err"] for r in mine]),
         }
-    for tier, n in (("L0", 20000 if not quick else 2000), ("L1", 5000 if not quick else 500)):
-        runs = [run(flat, tier, n) for _ in range(3)]
+    for tier, (full, fewer) in QUASI_STATIC_TIMED.items():
+        runs = [run(flat, tier, fewer if quick else full) for _ in range(3)]
+        bar.update()
         tiers[tier]["cycles_per_s"] = max(r["cycles_per_s"] for r in runs)      # best of 3
         tiers[tier]["quasi_static_displacement_mm"] = runs[0]["cycles"][-1]["displacement_mm"]
     for tier in ("L2", "L3"):
@@ -143,7 +158,7 @@ def run_bench(out_dir: str | Path = "results", quick: bool = False) -> dict:
               "rows": rows, "tiers": tiers, "pneumatics_closed_form": pneumatic_fill_check(
                   (0.02, 0.01, 0.005, 0.0025, 0.00125)),
               "quick": quick}
-    result["files"] = _write(result, Path(out_dir))
+    result["files"] = _write(result, out_dir)
     return result
 
 

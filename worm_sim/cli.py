@@ -1,6 +1,8 @@
 """Command line: ``python -m worm_sim {model,poisson,run,sweep,bench,params,fea} ... [--json]``.
 
-Every command prints a human-readable summary, or one JSON object with ``--json``. Exit
+Every command prints a human-readable summary, or one JSON object with ``--json``. The long
+ones (``bench``, ``sweep``, ``fea study``, ``fea bench``) show a progress bar on stderr when it
+is a terminal, and none with ``--json`` (:mod:`worm_sim.progress`). Exit
 status: 0 done; 1 a run went unstable or its gait faulted (``sweep``: a design went unstable;
 designs whose gait faults are results, counted in its summary); 2 bad input (a scene, a ``--set``
 value or an argument), with a message naming the key and the value. Results outside an
@@ -85,7 +87,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--fea-cache", default=None, metavar="DIR",
                    help="folder of the reduced models of the grid's design.* inputs, one FE "
                         "solve per distinct design (default: OUT/reduced_models)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar (it is off when stderr is not a TTY)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bar (it is off with --json, and off a terminal)")
     p.add_argument("--json", action="store_true")
     p = sub.add_parser("bench", help="accuracy against cost of every tier and step size")
     p.add_argument("--out", default="results", help="folder for bench.csv and bench.png")
@@ -189,8 +192,9 @@ def _sweep(args) -> tuple[dict, str]:
 
     out_dir = output_dir("--out", args.out)
     fea_cache = Path(args.fea_cache) if args.fea_cache else out_dir / "reduced_models"
-    sweep = load_grid(args.grid, parse_overrides(args.overrides), fea_cache, args.quiet)
-    result, timing = run_sweep(sweep, args.scheduler, args.threads, args.chunk, args.quiet,
+    quiet = args.quiet or args.json
+    sweep = load_grid(args.grid, parse_overrides(args.overrides), fea_cache, quiet)
+    result, timing = run_sweep(sweep, args.scheduler, args.threads, args.chunk, quiet,
                                out_dir / "chunks", args.resume)
     summary = write_results(sweep, result, timing, out_dir)
     return summary, format_summary(summary)
@@ -200,11 +204,11 @@ def _bench(args) -> tuple[dict, str]:
     if args.batch:
         from .batch.bench import format_batch_bench, run_batch_bench
 
-        res = run_batch_bench(quick=args.quick)
+        res = run_batch_bench(quick=args.quick, quiet=args.json)
         return res, format_batch_bench(res)
     from .bench import format_table, run_bench
 
-    res = run_bench(out_dir=output_dir("--out", args.out), quick=args.quick)
+    res = run_bench(out_dir=output_dir("--out", args.out), quick=args.quick, quiet=args.json)
     return res, format_table(res)
 
 

@@ -49,7 +49,6 @@ import itertools
 import json
 import math
 import numbers
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -57,6 +56,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from . import progress
 from .batch import BatchResult, design_batch, run_rows
 from .batch.designs import DesignBatch, cycle_reports, gait_fault, unstable_reason, validity_warnings
 from .batch.kernel import RECORD, STATUS, TIERS
@@ -279,8 +279,6 @@ def _reduce_designs(base: dict, varied: dict, folder: Path | None, quiet: bool) 
     per distinct design, cached in ``folder``. Returns (the scene keys, the FE's record)."""
     import copy
 
-    from tqdm import tqdm
-
     from .fea.cache import default_folder, reduced_model
 
     for key in _SET_BY_REDUCED_MODEL:
@@ -306,9 +304,8 @@ def _reduce_designs(base: dict, varied: dict, folder: Path | None, quiet: bool) 
     except OSError as exc:
         raise SceneError(f"--fea-cache: cannot create {str(folder)!r}: {exc.strerror or exc}") from None
     paths, solved, start = {}, 0, time.perf_counter()
-    with tqdm(designs.items(), unit="design", file=sys.stderr, disable=True if quiet else None,
-              dynamic_ncols=True, desc="fea reduce") as bar:
-        for marker, (combo, design) in bar:
+    with progress.bar(designs.items(), unit="design", desc="fea reduce", quiet=quiet) as todo:
+        for marker, (combo, design) in todo:
             try:
                 paths[marker], fresh = reduced_model(design, folder)
             except (ValueError, RuntimeError) as exc:
@@ -327,14 +324,6 @@ def _chunk_job(rows: np.ndarray, tier: str, cycles: int, control_dt_s: float, ma
     """One chunk on a Dask worker: the serial kernel in the worker's thread."""
     result = run_rows(rows, cycles, control_dt_s, max_step_s, 1, tier, increments)
     return result.records, result.status
-
-
-def _progress(total: int, quiet: bool):
-    """A tqdm bar on stderr (designs, rate, time left); off with ``quiet`` or off a TTY."""
-    from tqdm import tqdm
-
-    return tqdm(total=total, unit="design", file=sys.stderr, disable=True if quiet else None,
-                dynamic_ncols=True, desc="sweep")
 
 
 def _fingerprint(rows: np.ndarray, settings: tuple, chunk: int) -> str:
@@ -403,7 +392,7 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, threads: int | None = 
         bar.update(hi - lo)
 
     start = time.perf_counter()
-    with _progress(n, quiet) as bar:
+    with progress.bar(total=n, unit="design", desc="sweep", quiet=quiet) as bar:
         bar.update(resumed)
         if scheduler is None:
             for lo, hi in bounds:

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import progress
 from ..runner import run
 from ..scene import load_scene
 from . import design_batch, run_batch, warm_up
@@ -100,18 +101,25 @@ class _Workers:
 
 
 def run_batch_bench(quick: bool = False, sizes: tuple[int, ...] | None = None,
-                    cycles: int | None = None) -> dict:
-    """Measure every size; returns the JSON-ready table."""
+                    cycles: int | None = None, quiet: bool = False) -> dict:
+    """Measure every size; returns the JSON-ready table. A progress bar (the warm-up, then one
+    step per size) shows unless ``quiet``."""
     import numba
 
     cycles = cycles or (2 if quick else CYCLES)
     cores = numba.config.NUMBA_NUM_THREADS
-    compile_s = warm_up()
-    workers = _Workers(cores)
-    try:
-        rows = [_measure(workers, n, cycles) for n in sizes or (QUICK_SIZES if quick else SIZES)]
-    finally:
-        workers.close()
+    sizes = sizes or (QUICK_SIZES if quick else SIZES)
+    with progress.bar(total=1 + len(sizes), desc="bench --batch", unit="step", quiet=quiet) as bar:
+        compile_s = warm_up()
+        workers = _Workers(cores)
+        bar.update()
+        try:
+            rows = []
+            for n in sizes:
+                rows.append(_measure(workers, n, cycles))
+                bar.update()
+        finally:
+            workers.close()
     return {"workload": f"flat scene, random slope/payload/pressure, {cycles} cycles per design",
             "compile_or_cache_load_s": compile_s, "cores": cores, "load_average": os.getloadavg()[0],
             "rows": rows}

@@ -17,6 +17,7 @@ from typing import Callable
 
 import numpy as np
 
+from .. import progress
 from . import verify
 from .bellow import BellowDesign, elongation_m, elongation_solid_m, half_meridian, solid_mesh
 from .cells import CellDesign, angle_study, build_frame, solve_cells
@@ -42,13 +43,16 @@ def _timed(fn: Callable[[], float], budget_s: float = 0.3) -> tuple[float, float
 
 
 def _sweep(name: str, levels: list, value: Callable, dofs: Callable, analytic: float | None = None,
-           error: Callable | None = None) -> list[dict]:
-    """Run ``value(level)`` on each level; errors relative to the last level / analytic."""
+           error: Callable | None = None, bar=None) -> list[dict]:
+    """Run ``value(level)`` on each level; errors relative to the last level / analytic. Each
+    level done advances ``bar`` (a progress bar), if given."""
     rows = []
     for lv in levels:
         v, t, c = _timed(lambda: value(lv))
         rows.append({"model": name, "mesh": lv, "dofs": int(dofs(lv)), "seconds": t, "cpu_seconds": c,
                      "value": v})
+        if bar is not None:
+            bar.update()
     finest = rows[-1]["value"]
     rel = error or (lambda a, b: abs(a - b) / abs(b))
     for r in rows:
@@ -61,35 +65,46 @@ def _study_error(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(np.asarray(a) - np.asarray(b))) / np.max(np.abs(b)))
 
 
-def run(out_dir: str | Path = "results/fea", quick: bool = False) -> dict:
-    """Run every sweep, write CSV/JSON/PNG into ``out_dir`` and return the report."""
+def _sweeps(quick: bool) -> list[tuple[tuple, dict]]:
+    """The (arguments, keywords) of every model's ``_sweep``."""
     cell = CellDesign(149.0)
     bel = BellowDesign()
     k = 3 if quick else 0
+    return [
+        (("beam_elastica_tip", [2, 4, 8, 16, 32, 64][: 6 - k],
+          lambda n: verify.elastica_error(n) + 1.0, lambda n: 3 * (n + 1)), {"analytic": 1.0}),
+        (("shell_sphere_pressure", [4, 8, 16, 32, 64, 128][: 6 - k],
+          lambda n: verify.sphere_error(n) + 1.0, lambda n: 3 * (n + 1)), {"analytic": 1.0}),
+        (("shell_clamped_plate", [2, 4, 8, 16, 32][: 5 - k],
+          lambda n: verify.plate_error(n) + 1.0, lambda n: 3 * (n + 1)), {"analytic": 1.0}),
+        (("unit_cell_149deg_poisson", [1, 2, 4, 8, 16, 32][: 6 - k],
+          lambda n: solve_cells(cell, 0.15 * cell.width_m, n_per_strut=n).poisson,
+          lambda n: build_frame(cell, 1, 1, n).ndof), {}),
+        (("angle_study_13", [1, 2, 4, 8, 16][: 5 - k],
+          lambda n: angle_study(cell, STUDY_ANGLES, 0.15, n).poisson,
+          lambda n: 13 * build_frame(cell, 1, 1, n).ndof), {"error": _study_error}),
+        (("bellow_thin_shell_3kpa", [0.8e-3, 0.4e-3, 0.2e-3, 0.1e-3, 0.05e-3, 0.025e-3][: 6 - k],
+          lambda h: elongation_m(bel, 3000.0, h), lambda h: half_meridian(bel, h).ndof), {}),
+        (("bellow_q9_solid_3kpa", [0.8e-3, 0.4e-3, 0.2e-3, 0.1e-3, 0.05e-3][: 5 - k],
+          lambda h: elongation_solid_m(bel, 3000.0, h, 2), lambda h: solid_mesh(bel, h, 2).ndof), {}),
+        (("solid_lame_nu0.49_selective", [1, 2, 4, 8, 16][: 5 - k],
+          lambda n: verify.lame_error(n, 0.49) + 1.0, lambda n: 2 * 5 * (2 * n + 1)),
+         {"analytic": 1.0}),
+        (("solid_lame_nu0.49_full_locking", [1, 2, 4, 8, 16][: 5 - k],
+          lambda n: verify.lame_error(n, 0.49, selective=False) + 1.0,
+          lambda n: 2 * 5 * (2 * n + 1)), {"analytic": 1.0}),
+    ]
+
+
+def run(out_dir: str | Path = "results/fea", quick: bool = False, quiet: bool = False) -> dict:
+    """Run every sweep, write CSV/JSON/PNG into ``out_dir`` and return the report. A progress
+    bar (one step per mesh level solved) shows unless ``quiet``."""
+    sweeps = _sweeps(quick)
     rows: list[dict] = []
-    rows += _sweep("beam_elastica_tip", [2, 4, 8, 16, 32, 64][: 6 - k],
-                   lambda n: verify.elastica_error(n) + 1.0, lambda n: 3 * (n + 1), analytic=1.0)
-    rows += _sweep("shell_sphere_pressure", [4, 8, 16, 32, 64, 128][: 6 - k],
-                   lambda n: verify.sphere_error(n) + 1.0, lambda n: 3 * (n + 1), analytic=1.0)
-    rows += _sweep("shell_clamped_plate", [2, 4, 8, 16, 32][: 5 - k],
-                   lambda n: verify.plate_error(n) + 1.0, lambda n: 3 * (n + 1), analytic=1.0)
-    rows += _sweep("unit_cell_149deg_poisson", [1, 2, 4, 8, 16, 32][: 6 - k],
-                   lambda n: solve_cells(cell, 0.15 * cell.width_m, n_per_strut=n).poisson,
-                   lambda n: build_frame(cell, 1, 1, n).ndof)
-    rows += _sweep("angle_study_13", [1, 2, 4, 8, 16][: 5 - k],
-                   lambda n: angle_study(cell, STUDY_ANGLES, 0.15, n).poisson,
-                   lambda n: 13 * build_frame(cell, 1, 1, n).ndof, error=_study_error)
-    rows += _sweep("bellow_thin_shell_3kpa", [0.8e-3, 0.4e-3, 0.2e-3, 0.1e-3, 0.05e-3, 0.025e-3][: 6 - k],
-                   lambda h: elongation_m(bel, 3000.0, h),
-                   lambda h: half_meridian(bel, h).ndof)
-    rows += _sweep("bellow_q9_solid_3kpa", [0.8e-3, 0.4e-3, 0.2e-3, 0.1e-3, 0.05e-3][: 5 - k],
-                   lambda h: elongation_solid_m(bel, 3000.0, h, 2),
-                   lambda h: solid_mesh(bel, h, 2).ndof)
-    rows += _sweep("solid_lame_nu0.49_selective", [1, 2, 4, 8, 16][: 5 - k],
-                   lambda n: verify.lame_error(n, 0.49) + 1.0, lambda n: 2 * 5 * (2 * n + 1), analytic=1.0)
-    rows += _sweep("solid_lame_nu0.49_full_locking", [1, 2, 4, 8, 16][: 5 - k],
-                   lambda n: verify.lame_error(n, 0.49, selective=False) + 1.0,
-                   lambda n: 2 * 5 * (2 * n + 1), analytic=1.0)
+    with progress.bar(total=sum(len(args[1]) for args, _ in sweeps), desc="fea bench",
+                      unit="mesh", quiet=quiet) as bar:
+        for args, keywords in sweeps:
+            rows += _sweep(*args, **keywords, bar=bar)
     for r in rows:  # JSON-friendly values
         r["value"] = r["value"].tolist() if isinstance(r["value"], np.ndarray) else float(r["value"])
     out = Path(out_dir)

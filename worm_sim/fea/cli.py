@@ -62,12 +62,12 @@ def main(argv: list[str]) -> int:
     if args.command == "study":
         from . import study
 
-        res = study.run(quick=args.quick)
+        res = study.run(quick=args.quick, quiet=args.json)
         print(json.dumps(res, indent=1) if args.json else study.text(res))
         return 0
     from .bench import run
 
-    report = run(args.out_dir, quick=args.quick)
+    report = run(args.out_dir, quick=args.quick, quiet=args.json)
     if args.json:
         print(json.dumps(report, indent=1))
     else:

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import progress
 from .bellow import (PAPER_ELONGATION_M_AT_3KPA, BellowDesign, effective_modulus_pa, elongation_m,
                      elongation_nonlinear, elongation_solid_m)
 from .cells import CellDesign, angle_study, solve_cells
@@ -38,46 +39,64 @@ def cellular(base: CellDesign, n_per_strut: int = 8) -> dict[str, Any]:
     return out
 
 
-def run(quick: bool = False) -> dict[str, Any]:
-    """Baseline comparison plus the sensitivity sweeps."""
+#: Cell designs of the sensitivity study: (label, fields changed from the baseline).
+CELL_CASES = (("t=1.0mm", {"strut_thickness_m": 1.0e-3}), ("t=2.0mm", {"strut_thickness_m": 2.0e-3}),
+              ("t=3.0mm", {"strut_thickness_m": 3.0e-3}), ("H=16mm", {"height_m": 16e-3}),
+              ("H=24mm", {"height_m": 24e-3}), ("no shear", {"shear": False}))
+#: Bellow designs of the sensitivity study: (label, fields changed from the baseline).
+BELLOW_CASES = (("baseline (mid-surface 33/27 mm)", {}),
+                ("hoops as envelope (mid 32/28 mm)", {"large_diameter_m": 0.032, "small_diameter_m": 0.028}),
+                ("torus radius 1.0 mm", {"torus_radius_m": 1.0e-3}), ("wall 0.8 mm", {"wall_m": 0.8e-3}),
+                ("wall 0.5 mm", {"wall_m": 0.5e-3}),
+                ("nu 0.49 (paper: incompressible)", {"poisson_ratio": 0.49}))
+#: The large-displacement check of the bellow: at the stated modulus and at the calibrated one.
+NONLINEAR_MODULI = ("stated", "calibrated")
+
+
+def run(quick: bool = False, quiet: bool = False) -> dict[str, Any]:
+    """Baseline comparison plus the sensitivity sweeps; a progress bar (one step per design
+    solved) shows unless ``quiet``."""
+    total = 1 + len(CELL_CASES) + len(BELLOW_CASES) + len(NONLINEAR_MODULI)
+    with progress.bar(total=total, desc="fea study", unit="design", quiet=quiet) as bar:
+        return _run(quick, bar)
+
+
+def _run(quick: bool, bar) -> dict[str, Any]:
     n = 4 if quick else 8
     base = CellDesign(180.0)
     result: dict[str, Any] = {"paper": PAPER, "cellular": cellular(base, n)}
+    bar.update()
     result["cell_sensitivity"] = []
-    for label, d in (("t=1.0mm", dataclasses.replace(base, strut_thickness_m=1.0e-3)),
-                     ("t=2.0mm", dataclasses.replace(base, strut_thickness_m=2.0e-3)),
-                     ("t=3.0mm", dataclasses.replace(base, strut_thickness_m=3.0e-3)),
-                     ("H=16mm", dataclasses.replace(base, height_m=16e-3)),
-                     ("H=24mm", dataclasses.replace(base, height_m=24e-3)),
-                     ("no shear", dataclasses.replace(base, shear=False))):
-        c = cellular(d, n)
+    for label, changes in CELL_CASES:
+        c = cellular(dataclasses.replace(base, **changes), n)
         result["cell_sensitivity"].append({"case": label, **{k: c[k] for k in (
             "slope_per_deg", "intercept", "cs2_poisson", "cs1_poisson", "cs2_pad_up_m", "cs1_pad_up_m")}})
+        bar.update()
     bel = BellowDesign()
     rows = []
-    for label, d in (("baseline (mid-surface 33/27 mm)", bel),
-                     ("hoops as envelope (mid 32/28 mm)",
-                      dataclasses.replace(bel, large_diameter_m=0.032, small_diameter_m=0.028)),
-                     ("torus radius 1.0 mm", dataclasses.replace(bel, torus_radius_m=1.0e-3)),
-                     ("wall 0.8 mm", dataclasses.replace(bel, wall_m=0.8e-3)),
-                     ("wall 0.5 mm", dataclasses.replace(bel, wall_m=0.5e-3)),
-                     ("nu 0.49 (paper: incompressible)", dataclasses.replace(bel, poisson_ratio=0.49))):
+    for label, changes in BELLOW_CASES:
+        d = dataclasses.replace(bel, **changes)
         shell = elongation_m(d, 3000.0)
         solid = elongation_solid_m(d, 3000.0, 0.1e-3, 2)
         rows.append({"case": label, "shell_m": shell, "solid_m": solid,
                      "paper_over_shell": PAPER_ELONGATION_M_AT_3KPA / shell,
                      "paper_over_solid": PAPER_ELONGATION_M_AT_3KPA / solid})
+        bar.update()
     result["bellow"] = rows
     e_eff = effective_modulus_pa(bel, PAPER_ELONGATION_M_AT_3KPA / 3000.0)
     h, nt = (0.4e-3, 1) if quick else (0.2e-3, 2)
     result["bellow_nonlinear"] = []
-    for label, d in (("E = 40 MPa", bel), (f"E_eff = {e_eff / 1e6:.3f} MPa",
-                                            dataclasses.replace(bel, youngs_modulus_pa=e_eff))):
+    for modulus in NONLINEAR_MODULI:
+        if modulus == "stated":
+            d, label = bel, f"E = {bel.youngs_modulus_pa / 1e6:g} MPa"
+        else:
+            d, label = dataclasses.replace(bel, youngs_modulus_pa=e_eff), f"E_eff = {e_eff / 1e6:.3f} MPa"
         nl = elongation_nonlinear(d, [3000.0, 6000.0, 9000.0, 12000.0], h, nt)
         lin = elongation_solid_m(d, 1.0, h, nt, selective=False)
         result["bellow_nonlinear"].append({"case": label, "pressure_pa": nl.pressure_pa,
                                            "nonlinear_m": nl.elongation_m, "converged": nl.converged,
                                            "linear_m": [lin * p for p in nl.pressure_pa]})
+        bar.update()
     return result
 
 
