@@ -70,8 +70,8 @@ firmware:
 # Debian's chromium, which the browser test of the run report drives headless (installed
 # when missing; a no-op otherwise).
 CHROMIUM_STAMP := $(BUILD)/.chromium-installed
-$(CHROMIUM_STAMP): scripts/install-chromium.sh
-	sh scripts/install-chromium.sh
+$(CHROMIUM_STAMP): scripts/install-debian-packages.sh
+	sh scripts/install-debian-packages.sh chromium
 	@mkdir -p $(BUILD) && touch $@
 
 # C unit tests of the firmware and the builds the serial tests use (emulator, .hex, simavr

@@ -43,7 +43,7 @@ def missing_chromium_message() -> str | None:
     if os.access(CHROMIUM, os.X_OK):
         return None
     return (f'{CHROMIUM} is missing: `make test` installs Debian\'s chromium '
-            '(scripts/install-chromium.sh; or apt-get install chromium)')
+            '(scripts/install-debian-packages.sh chromium; or apt-get install chromium)')
 
 
 @dataclass
