@@ -116,9 +116,19 @@ def _relative(topic: str, namespace: str) -> str:
     return topic[len(prefix):] if topic.startswith(prefix) else topic.lstrip('/')
 
 
-def _read_bag(bag: Path, namespace: str, missing: list[str]) -> dict[str, Series]:
-    """Every topic of ``bag`` (read from a finished copy) by relative name; the damage found
-    goes to ``missing``. Raises BagRepairError (or ReaderError) when nothing is readable."""
+def _bag_namespace(names: list[str]) -> str:
+    """The robot's namespace, from the bag's own topic names: the prefix of its state topic
+    (``/r1/worm/state`` -> ``/r1``); ``/`` when there is none."""
+    for name in names:
+        if name.endswith('/' + topics.STATE):
+            return name[:-len(topics.STATE)].rstrip('/') or '/'
+    return '/'
+
+
+def _read_bag(bag: Path, namespace: str | None, missing: list[str]) -> dict[str, Series]:
+    """Every topic of ``bag`` (read from a finished copy) by its name relative to
+    ``namespace`` (None: found from the bag); the damage found goes to ``missing``. Raises
+    BagRepairError (or ReaderError) when nothing is readable."""
     try:
         unlock_bag(lock_bag(bag))
     except BagInUseError:
@@ -135,6 +145,8 @@ def _read_bag(bag: Path, namespace: str, missing: list[str]) -> dict[str, Series
                            f'finishing a copy{lost}; the messages after its last flush are lost')
         raw: dict[str, tuple[list[int], list]] = {}
         with AnyReader([copy]) as reader:
+            if namespace is None:
+                namespace = _bag_namespace([c.topic for c in reader.connections])
             for connection, t_ns, data in reader.messages():
                 times, messages = raw.setdefault(_relative(connection.topic, namespace),
                                                  ([], []))
@@ -169,7 +181,7 @@ def load_run(path: Path | str) -> Run:
                        'of worm_bringup (runs/<run>)')
     run = Run(path, summary, missing=missing)
     try:
-        run.series = _read_bag(bag, run.settings.get('namespace', '/'), missing)
+        run.series = _read_bag(bag, run.settings.get('namespace'), missing)
     except (BagRepairError, ReaderError, OSError) as error:
         missing.append(f'the bag is unreadable ({error}): only summary.json is shown')
     for topic, what in NEEDED.items():

@@ -17,11 +17,10 @@ import struct
 import sys
 from pathlib import Path
 
-from rosbags.rosbag2 import StoragePlugin
 from rosbags.interfaces import Nodetype
 from rosbags.typesys import get_types_from_msg
 
-from worm_ros.bag import WORM_TOPICS, DurableWriter, worm_typestore
+from worm_ros.bag import STORAGE_PLUGINS, WORM_TOPICS, DurableWriter, worm_typestore
 from worm_ros import topics
 from worm_sim.gait import GaitConfig, GaitSequencer, Phase
 from worm_sim.twin import Twin
@@ -108,20 +107,23 @@ def crawl_messages(typestore, scene: str, cycles: int, backend: str = 'sim',
 
 def write_run(run_dir: Path, cycles: int, scene: str = 'flat', backend: str = 'sim',
               measured_gain: float = 1.0, deviation: bool = False,
-              kill_after_cycle: int | None = None) -> list[dict]:
+              kill_after_cycle: int | None = None, storage: str = 'mcap',
+              namespace: str = '/') -> list[dict]:
     """Write ``run_dir/bag`` (and ``summary.json`` unless killed); return the cycle rows.
+    The robot's topics are under ``namespace``, as ``worm_bringup --namespace`` puts them.
 
     With ``kill_after_cycle`` the process flushes the bag ``WRITTEN_AFTER_LAST_CYCLE``
     messages after that cycle's report, starts a chunk it never finishes, and SIGKILLs itself.
     """
     typestore = worm_typestore()
     typestore.register(get_types_from_msg(DEVIATION_DEFINITION, DEVIATION_TYPE))
-    writer = DurableWriter(run_dir / 'bag', StoragePlugin.MCAP)
+    writer = DurableWriter(run_dir / 'bag', STORAGE_PLUGINS[storage])
     run_dir.mkdir(parents=True, exist_ok=True)
     writer.open()
-    names = {f'/{topic}': msgtype for topic, msgtype in WORM_TOPICS.items()}
+    prefix = namespace.rstrip('/')
+    names = {f'{prefix}/{topic}': msgtype for topic, msgtype in WORM_TOPICS.items()}
     if deviation:
-        names[DEVIATION_TOPIC] = DEVIATION_TYPE
+        names[prefix + DEVIATION_TOPIC] = DEVIATION_TYPE
     connections = {name: writer.add_connection(name, msgtype, typestore=typestore)
                    for name, msgtype in names.items()}
     rows, left_before_kill = [], None
@@ -133,7 +135,7 @@ def write_run(run_dir: Path, cycles: int, scene: str = 'flat', backend: str = 's
             writer.storage.bio.write(struct.pack('<BQ', 0x06, 4096) + bytes(100))
             writer.storage.bio.flush()
             os.kill(os.getpid(), signal.SIGKILL)
-        name = topic if topic.startswith('/') else f'/{topic}'
+        name = prefix + (topic if topic.startswith('/') else f'/{topic}')
         writer.write(connections[name], t_ns, typestore.serialize_cdr(msg, names[name]))
         if topic == topics.CYCLE:
             rows.append({'cycle': msg.cycle, 'displacement_mm': msg.displacement * 1e3,
@@ -150,8 +152,8 @@ def write_run(run_dir: Path, cycles: int, scene: str = 'flat', backend: str = 's
     summary = {
         'run': run_dir.name,
         'settings': {'cycles': cycles, 'pressure_kpa': 3.0, 'real_time_factor': 1.0,
-                     'scene': scene, 'tier': 'L2', 'backend': backend, 'storage': 'mcap',
-                     'params_file': 'config/worm.yaml', 'namespace': '/',
+                     'scene': scene, 'tier': 'L2', 'backend': backend, 'storage': storage,
+                     'params_file': 'config/worm.yaml', 'namespace': namespace,
                      'discovery_range': 'LOCALHOST'},
         'achieved_real_time_factor': 1.0, 'interrupted': False, 'reason': 'completed',
         'signals': [], 'cycles': rows,

@@ -209,6 +209,21 @@ def test_a_published_deviation_topic_is_shown_field_by_field(tmp_path_factory):
     assert rows[1]['max_abs'] == 0.0
 
 
+@pytest.mark.parametrize('storage, namespace, summary', [
+    ('sqlite3', '/', True), ('mcap', '/r1', True), ('mcap', '/r1', False)])
+def test_sqlite3_bags_and_namespaced_robots_give_the_same_table(complete, tmp_path, storage,
+                                                                namespace, summary):
+    """The same crawl in the other storage, or under a namespace (known from summary.json or,
+    without one, from the bag's topic names), gives the same cycle table."""
+    run_dir = tmp_path / 'run'
+    write_run(run_dir, CYCLES, storage=storage, namespace=namespace)
+    if not summary:
+        (run_dir / 'summary.json').unlink()
+    page = report_contents(run_dir)
+    assert page.table('cycles') == complete[1].table('cycles')
+    assert '/worm/state: no messages' not in page.banner
+
+
 def test_a_killed_recorder_still_gives_a_report_naming_what_is_missing(killed):
     bag_bytes = (killed / 'bag' / 'bag.mcap').read_bytes()
     page = report_contents(killed)
