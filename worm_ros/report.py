@@ -131,14 +131,16 @@ def _read_bag(bag: Path, namespace: str | None, missing: list[str]) -> dict[str,
     BagRepairError (or ReaderError) when nothing is readable."""
     try:
         unlock_bag(lock_bag(bag))
+        recording = False
     except BagInUseError:
+        recording = True
         missing.append('the recorder is still writing the bag: the report shows what it had '
                        'flushed to disk')
     with tempfile.TemporaryDirectory(prefix='worm-report-') as tmp:
         copy = Path(tmp) / 'bag'
         shutil.copytree(bag, copy)
         repaired = repair(copy)
-        if repaired.repaired:
+        if repaired.repaired and not recording:
             lost = (f', dropping the last {repaired.dropped_bytes} B a crash cut short'
                     if repaired.dropped_bytes else '')
             missing.append(f'the bag was not closed (its recorder was killed): read after '
@@ -172,9 +174,8 @@ def load_run(path: Path | str) -> Run:
                        'and the requested cycles are unknown')
     except (OSError, ValueError) as error:
         missing.append(f'summary.json: unreadable ({error})')
-    if summary is not None and not isinstance(summary, dict):
-        missing.append('summary.json: not a JSON object')
-        summary = None
+    if summary is not None:
+        summary = _checked_summary(summary, missing)
     bag = path / ((summary or {}).get('bag') or 'bag')
     if not bag.is_dir():
         raise RunError(f'{path}: no bag folder ({bag.name}/); worm_report takes a run folder '
@@ -189,6 +190,27 @@ def load_run(path: Path | str) -> Run:
             missing.append(f'/{topic}: no messages in the bag, so {what}')
     _check_completeness(run)
     return run
+
+
+#: The types of the summary.json entries the report reads.
+SUMMARY_TYPES = {'settings': dict, 'cycles': list, 'node_exit_codes': dict, 'nodes_killed': list,
+                 'result': dict, 'signals': list}
+
+
+def _checked_summary(summary, missing: list[str]) -> dict | None:
+    """``summary`` without the entries of another type than bringup writes (each named in
+    ``missing``); None if it is not a JSON object."""
+    if not isinstance(summary, dict):
+        missing.append('summary.json: not a JSON object: ignored')
+        return None
+    for key, kind in SUMMARY_TYPES.items():
+        value = summary.get(key)
+        if value is not None and not (isinstance(value, kind) and (
+                key != 'cycles' or all(isinstance(row, dict) for row in value))):
+            missing.append(f'summary.json: {key} is not a JSON {"array" if kind is list else "object"}'
+                           f'{" of objects" if key == "cycles" else ""}: ignored')
+            del summary[key]
+    return summary
 
 
 def _check_completeness(run: Run) -> None:

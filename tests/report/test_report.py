@@ -1,5 +1,6 @@
 """The run report (``worm_report``) from bags written here without ROS: a twin crawling under the
-gait sequencer (``tests.report.synthetic_run``), complete, with a shadow twin, and killed."""
+gait sequencer (``tests.report.synthetic_run``): complete, beside hardware, with a deviation
+topic, killed, still being recorded, unreadable, in sqlite3, under a namespace."""
 import base64
 import json
 import os
@@ -16,8 +17,9 @@ from matplotlib.image import imread
 from rosbags.highlevel import AnyReader
 
 from tests.report.html_tables import PageContents
-from tests.report.synthetic_run import DEVIATION_TOPIC, write_run
+from tests.report.synthetic_run import DEVIATION_TOPIC, crawl_messages, write_run
 from worm_ros import report
+from worm_ros.bag import STORAGE_PLUGINS, WORM_TOPICS, DurableWriter, worm_typestore
 from worm_sim.gait import GaitConfig, Phase
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -260,6 +262,44 @@ def test_a_bag_without_any_readable_record_gives_a_report_from_the_summary(compl
     assert 'the bag is unreadable' in page.banner and '/worm/state: no messages' in page.banner
     assert page.images == []
     assert len(page.table('cycles')) == 1 + CYCLES + 1, 'the cycles of summary.json'
+
+
+def test_a_summary_of_the_wrong_shape_is_named_and_the_rest_is_shown(complete, tmp_path):
+    run_dir = tmp_path / 'run'
+    shutil.copytree(complete[0], run_dir)
+    summary = json.loads((run_dir / 'summary.json').read_text())
+    summary.update(settings=['not', 'an', 'object'], cycles=[1, 2], node_exit_codes=3)
+    (run_dir / 'summary.json').write_text(json.dumps(summary))
+    page = report_contents(run_dir)
+    for key, kind in (('settings', 'object'), ('cycles', 'array of objects'),
+                      ('node_exit_codes', 'object')):
+        assert f'summary.json: {key} is not a JSON {kind}: ignored' in page.banner
+    assert len(page.table('cycles')) == 1 + CYCLES + 1, 'the cycles of the bag'
+    (run_dir / 'summary.json').write_text('[1, 2]')
+    assert 'summary.json: not a JSON object: ignored' in report_contents(run_dir).banner
+    (run_dir / 'summary.json').write_text('{"cut short')
+    assert 'summary.json: unreadable' in report_contents(run_dir).banner
+
+
+def test_a_bag_still_being_recorded_is_reported_as_far_as_it_is_flushed(tmp_path):
+    typestore = worm_typestore()
+    writer = DurableWriter(tmp_path / 'live' / 'bag', STORAGE_PLUGINS['mcap'])
+    writer.open()
+    try:
+        state = writer.add_connection('/worm/state', WORM_TOPICS['worm/state'],
+                                      typestore=typestore)
+        written = 0
+        for topic, t_ns, msg in crawl_messages(typestore, 'flat', 1):
+            if topic == 'worm/state':
+                writer.write(state, t_ns, typestore.serialize_cdr(msg, state.msgtype))
+                written += 1
+        writer.flush()
+        run = report.load_run(tmp_path / 'live')
+    finally:
+        writer.close()
+    assert any('the recorder is still writing the bag' in m for m in run.missing)
+    assert not any('killed' in m for m in run.missing)
+    assert len(run.series['worm/state'].messages) == written
 
 
 def run_cli(*argv: str) -> subprocess.CompletedProcess:
