@@ -247,7 +247,7 @@ def test_a_summary_with_more_cycles_than_the_bag_and_a_killed_node_is_named(kill
         'interrupted': False, 'reason': 'completed',
         'node_exit_codes': {'worm_recorder': -9, 'worm_sim_node': 1},
         'nodes_killed': ['worm_recorder']}))
-    banner = report_contents(run_dir).banner
+    banner = '\n'.join(report.load_run(run_dir).missing)
     assert 'the bag holds 1 of the 3 cycle reports bringup received' in banner
     assert 'worm_recorder did not stop in time and was killed' in banner
     assert 'worm_sim_node exited with status 1' in banner
@@ -270,15 +270,16 @@ def test_a_summary_of_the_wrong_shape_is_named_and_the_rest_is_shown(complete, t
     summary = json.loads((run_dir / 'summary.json').read_text())
     summary.update(settings=['not', 'an', 'object'], cycles=[1, 2], node_exit_codes=3)
     (run_dir / 'summary.json').write_text(json.dumps(summary))
-    page = report_contents(run_dir)
+    run = report.load_run(run_dir)
     for key, kind in (('settings', 'object'), ('cycles', 'array of objects'),
                       ('node_exit_codes', 'object')):
-        assert f'summary.json: {key} is not a JSON {kind}: ignored' in page.banner
-    assert len(page.table('cycles')) == 1 + CYCLES + 1, 'the cycles of the bag'
+        assert f'summary.json: {key} is not a JSON {kind}: ignored' in run.missing
+    assert len(run.cycles()[0]) == CYCLES, 'the cycles of the bag'
+    assert report.render(run, tmp_path).count('<img class="plot"') == 2
     (run_dir / 'summary.json').write_text('[1, 2]')
-    assert 'summary.json: not a JSON object: ignored' in report_contents(run_dir).banner
+    assert 'summary.json: not a JSON object: ignored' in report.load_run(run_dir).missing
     (run_dir / 'summary.json').write_text('{"cut short')
-    assert 'summary.json: unreadable' in report_contents(run_dir).banner
+    assert any(m.startswith('summary.json: unreadable') for m in report.load_run(run_dir).missing)
 
 
 def test_a_bag_still_being_recorded_is_reported_as_far_as_it_is_flushed(tmp_path):
