@@ -224,7 +224,9 @@ def _check_completeness(run: Run) -> None:
     if topics.CYCLE in run.series and received > len(rows):
         run.missing.append(f'cycles: the bag holds {len(rows)} of the {received} cycle reports '
                            'bringup received')
-    if summary.get('interrupted') or (summary.get('reason') not in (None, 'completed')):
+    serving = run.settings.get('cycles') == 0  # --cycles 0 serves until a signal stops it
+    if (summary.get('reason') not in (None, 'completed')
+            and not (serving and summary.get('interrupted'))):
         run.missing.append(f'the run did not complete: {summary.get("reason")}')
     killed = summary.get('nodes_killed') or []
     for name in killed:
@@ -269,9 +271,11 @@ def _phase_legend(fig, spans) -> None:
 
 
 def _png(fig) -> bytes:
+    """The figure as PNG bytes; the figure is closed."""
+    import matplotlib.pyplot as plt
+
     out = BytesIO()
     fig.savefig(out, format='png', dpi=100)
-    import matplotlib.pyplot as plt
     plt.close(fig)
     return out.getvalue()
 
@@ -373,8 +377,10 @@ def _numeric_fields(message) -> list[str]:
 
 
 def shadow_comparison(run: Run) -> tuple[list[dict], str]:
-    """Rows (quantity, RMS, largest |deviation|, unit) of measured against predicted, and how
-    they were found; no rows when no shadow twin ran (the text says why)."""
+    """Rows of measured against predicted, and how they were found; no rows when no shadow
+    twin ran (the text says why). A row holds the ``quantity``, the ``rms`` and largest
+    (``max_abs``) deviation, its ``series`` (t s, deviation) and, when both sides are known,
+    ``compared`` (t s, measured, predicted)."""
     deviation = run.series.get(SHADOW_DEVIATION)
     if deviation is not None:
         rows = []
@@ -397,7 +403,8 @@ def shadow_comparison(run: Run) -> tuple[list[dict], str]:
     values = pump.values('pressure') - predicted
     return [{'quantity': 'pressure_pa (measured - predicted)',
              'rms': float(np.sqrt(np.mean(values ** 2))), 'max_abs': float(np.max(np.abs(values))),
-             'series': (pump.t_s, values)}], (
+             'series': (pump.t_s, values),
+             'compared': (pump.t_s, pump.values('pressure'), predicted)}], (
         f'The {backend} backend\'s pressure (/{topics.PUMP_STATUS}) against the shadow twin\'s '
         f'(/{topics.STATE}), the twin\'s taken at the measurement times.')
 
@@ -407,9 +414,18 @@ def shadow_plot(rows: list[dict]) -> bytes | None:
         return None
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(len(rows), 1, figsize=(11, 2.4 * len(rows) + 0.6), sharex=True,
+    compared = [row for row in rows if 'compared' in row]
+    count = len(rows) + len(compared)
+    fig, axes = plt.subplots(count, 1, figsize=(11, 2.4 * count + 0.6), sharex=True,
                              squeeze=False)
-    for ax, row in zip(axes[:, 0], rows):
+    for ax, row in zip(axes[:len(compared), 0], compared):
+        t_s, measured, predicted = row['compared']
+        ax.plot(t_s, measured * 1e-3, color='C0', label='measured')
+        ax.plot(t_s, predicted * 1e-3, color='C3', ls='--', label='predicted (shadow twin)')
+        ax.set_ylabel('pressure [kPa gauge]', fontsize=8)
+        ax.legend(loc='upper right', fontsize=8)
+        ax.grid(True, alpha=0.3)
+    for ax, row in zip(axes[len(compared):, 0], rows):
         ax.plot(*row['series'], color='C0')
         ax.axhline(0, color='k', lw=0.8)
         ax.set_ylabel(row['quantity'], fontsize=8)

@@ -254,6 +254,19 @@ def test_a_summary_with_more_cycles_than_the_bag_and_a_killed_node_is_named(kill
     assert 'summary.json' not in banner
 
 
+@pytest.mark.parametrize('cycles, named', [(2, True), (0, False)])
+def test_a_signal_is_named_unless_it_ended_a_serving_bringup(complete, tmp_path, cycles, named):
+    """``--cycles 0`` serves until a signal: then the signal is its normal end."""
+    run_dir = tmp_path / 'run'
+    shutil.copytree(complete[0], run_dir)
+    summary = json.loads((run_dir / 'summary.json').read_text())
+    summary['settings']['cycles'] = cycles
+    summary.update(interrupted=True, reason='SIGINT', signals=['SIGINT'])
+    (run_dir / 'summary.json').write_text(json.dumps(summary))
+    missing = report.load_run(run_dir).missing
+    assert ('the run did not complete: SIGINT' in missing) is named
+
+
 def test_a_bag_without_any_readable_record_gives_a_report_from_the_summary(complete, tmp_path):
     run_dir = tmp_path / 'run'
     shutil.copytree(complete[0], run_dir)
