@@ -207,8 +207,9 @@ def _checked_summary(summary, missing: list[str]) -> dict | None:
         value = summary.get(key)
         if value is not None and not (isinstance(value, kind) and (
                 key != 'cycles' or all(isinstance(row, dict) for row in value))):
-            missing.append(f'summary.json: {key} is not a JSON {"array" if kind is list else "object"}'
-                           f'{" of objects" if key == "cycles" else ""}: ignored')
+            shape = ('array' if kind is list else 'object') + (
+                ' of objects' if key == 'cycles' else '')
+            missing.append(f'summary.json: {key} is not a JSON {shape}: ignored')
             del summary[key]
     return summary
 

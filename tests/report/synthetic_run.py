@@ -22,7 +22,7 @@ from rosbags.typesys import get_types_from_msg
 
 from worm_ros.bag import STORAGE_PLUGINS, WORM_TOPICS, DurableWriter, worm_typestore
 from worm_ros import topics
-from worm_sim.gait import GaitConfig, GaitSequencer, Phase
+from worm_sim.gait import GaitConfig, GaitSequencer
 from worm_sim.twin import Twin
 from worm_sim.vocabulary import actuation
 

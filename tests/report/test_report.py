@@ -96,7 +96,8 @@ def test_the_cycle_table_is_what_the_twin_did_in_each_cycle(complete):
     start_ns = t_state[0]
     for row, end_ns in zip(rows, t_cycles):
         within = (t_state > start_ns) & (t_state <= end_ns)
-        at_start, at_end = np.flatnonzero(t_state == start_ns)[0], np.flatnonzero(t_state == end_ns)[0]
+        at_start = np.flatnonzero(t_state == start_ns)[0]
+        at_end = np.flatnonzero(t_state == end_ns)[0]
         expected = {
             'displacement_mm': (front[at_end] - front[at_start]) * 1e3,
             'elongation_mm': max(s.elongation for s, w in zip(states, within) if w) * 1e3,
