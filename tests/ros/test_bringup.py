@@ -16,6 +16,7 @@ from worm_msgs.action import Crawl
 from worm_msgs.msg import ActuatorCommand, CycleReport, GaitStatus, PumpStatus, ValveCommand
 
 from tests.children import alive, command_line, live_descendants, wait_gone
+from tests.report.html_tables import PageContents
 from tests.ros.crawl_checks import assert_anchoring_and_progress, assert_phase_sequence
 from worm_ros.bag import WORM_TOPICS
 from worm_ros.bringup import NodeProcesses, apply_discovery_range
@@ -44,7 +45,8 @@ def read_bag(path):
 
 
 def test_bringup_crawls_prints_the_table_and_records_the_bag(ros_domain, tmp_path):
-    done = subprocess.run(bringup(tmp_path, '--cycles', str(CYCLES), '--real-time-factor', '4'),
+    done = subprocess.run(bringup(tmp_path, '--cycles', str(CYCLES), '--real-time-factor', '4',
+                                  '--report'),
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     table = [line.split() for line in done.stdout.splitlines()
@@ -67,6 +69,14 @@ def test_bringup_crawls_prints_the_table_and_records_the_bag(ros_domain, tmp_pat
     assert_anchoring_and_progress(bag['/worm/state'], bag['/worm/gait'], CYCLES)
     assert [r.cycle for r in bag['/worm/cycle']] == list(range(1, CYCLES + 1))
     assert bag['/worm/pump_status'] and bag['/worm/actuator'] and bag['/worm/valve_command']
+
+    # --report: the run's report, its path printed last, with every cycle and no banner
+    report = (tmp_path / 'run' / 'report.html').resolve()
+    assert done.stdout.splitlines()[-1] == f'report: {report}'
+    page = PageContents(report.read_text())
+    assert page.banner == ''
+    assert [row[0] for row in page.table('cycles')[1:]] == [*map(str, range(1, CYCLES + 1)),
+                                                            'total']
 
 
 def test_two_robots_in_namespaces_crawl_at_once_each_on_its_own_clock(ros_domain, tmp_path):
