@@ -71,17 +71,19 @@ $(VENV)/.project-installed: $(PROJECT_SOURCES) $(VENV)/.worm-msgs-installed \
 	$(PY) -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation --config-settings editable_mode=compat -e .
 	touch $@
 
+# Crawls CYCLES cycles and prints the path of the run's report (runs/<run>/report.html).
 demo: env
-	$(VENV)/bin/worm_bringup --cycles $(CYCLES) --pressure-kpa $(PRESSURE_KPA) --real-time-factor 2
+	$(VENV)/bin/worm_bringup --cycles $(CYCLES) --pressure-kpa $(PRESSURE_KPA) --real-time-factor 2 \
+	  --report
 
 # The pump-driver firmware for the board (installs gcc-avr and friends when missing).
 firmware:
 	$(MAKE) -C firmware hex
 
 # Debian packages the Python tests need beyond the venv, installed when missing: iproute2 (the
-# two-host test's network namespaces) and MuJoCo's offscreen rendering on the CPU (EGL on
-# Mesa's llvmpipe, for the render tests).
-TEST_PKGS := iproute2 libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1
+# two-host test's network namespaces), MuJoCo's offscreen rendering on the CPU (EGL on Mesa's
+# llvmpipe, for the render tests) and chromium (the browser test of the run report, headless).
+TEST_PKGS := iproute2 libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 chromium
 $(BUILD)/.test-deps-installed: scripts/install-debian-packages.sh Makefile
 	sh scripts/install-debian-packages.sh "test deps" $(TEST_PKGS)
 	@mkdir -p $(BUILD) && touch $@
