@@ -15,6 +15,13 @@ on a twin that reports itself unstable, and on a phase that outlasts its timeout
 Nothing is commanded between goals, so after an e-stop and ``/worm/reset`` the pump stays off
 until a new goal is accepted. Goals above ``GOAL_PRESSURE_MARGIN`` of the controller's
 ``max_pressure_pa`` (read from ``/worm/pump_status``) are rejected.
+
+An INFLATE carries the goal's target pressure, at which the controller and the plant stop the
+pump themselves; INFLATING ends when the pressure reaches it or the status says it was reached.
+With ``sensorless_settle_time_s`` (real hardware, which measures only its pressure) ELONGATED
+and CONTRACTED last that long instead of waiting for the twin's elongation to settle. With
+``lockstep`` the gait is driven by ``/worm/state``: each state is answered once with the valve
+command stamped with its sim time, and nothing is published on the steady clock.
 """
 from __future__ import annotations
 

@@ -6,6 +6,12 @@ and, when the backend has link statistics, ``/diagnostics``. Services ``/worm/es
 ``/worm/reset`` (std_srvs/Trigger). The safety policy is ``worm_ros.safety``; the watchdog runs
 on the steady clock, so it still fires when sim time or the commanding node stops.
 
+An INFLATE's ``target_pressure`` is obeyed at the controller's own readings: from the first
+reading at the target the pump is off (HOLD) until a command without it (``worm_sim.cutoff``);
+the target is handed on to a plant that can cut at its own rate (the twin, a protocol 2 board).
+With ``lockstep`` the controller answers each twin state once, when it has the commander's
+command stamped with that state's sim time (see README, lockstep).
+
 Names are relative (``worm_ros.topics``): ``/worm/...`` at the root namespace.
 Only the node named by ``commander`` may write ``/worm/valve_command``: rclpy's message info
 carries no publisher identity, so the ROS graph is watched instead, and any other writer on the
