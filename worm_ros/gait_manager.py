@@ -254,7 +254,7 @@ class GaitManagerNode(Node):
         cycle report, feedback; end the goal on a fault or when done."""
         step = run.sequencer.update(t_s, pressure_pa, state.elongation, state.front_position,
                                     state.rear_position, target_reached,
-                                    state.pump_cut_pressure if state.pump_cut_at_target else 0.0)
+                                    state.pump_cut_pressure)
         if answer_stamp is None or not (step.done or step.fault):
             # The state that ends the crawl goes unanswered: the lockstep loop rests on it, so
             # a run ends on the same step however late bringup stops the nodes.

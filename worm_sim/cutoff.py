@@ -27,14 +27,20 @@ class TargetCutoff:
     def __init__(self) -> None:
         self.target_pa = 0.0
         self.reached = False
-        self.reached_at_pa = 0.0  # the reading that tripped the latch (0: not tripped here)
+        #: the reading that last tripped the latch, kept until the chamber vents (``vented``),
+        #: so that a reader who missed that sample still learns the inflation's peak
+        self.reached_at_pa = 0.0
 
     def command(self, target_pa: float) -> None:
         """A command arrived: ``target_pa`` > 0 for an INFLATE with a target, else 0. Renewing
         the same target keeps the latch; any other command re-arms it."""
         if target_pa != self.target_pa or target_pa <= 0.0:
-            self.reached, self.reached_at_pa = False, 0.0
+            self.reached = False
         self.target_pa = target_pa if target_pa > 0.0 else 0.0
+
+    def vented(self) -> None:
+        """The chamber is open to the atmosphere: the last inflation's cut is history."""
+        self.reached_at_pa = 0.0
 
     def trip(self) -> None:
         """The plant reports that it cut its pump at this target: latch as if read here."""

@@ -98,6 +98,8 @@ class Twin:
         dt_s = float(dt_s)
         cutoff = self.cutoff
         cutoff.command(check_target(pump_cutoff_pa) if duty > 0.0 else 0.0)
+        if valve == Valve.VENT:
+            cutoff.vented()
         watch = cutoff.target_pa > 0.0
         for _ in range(n):
             if watch and cutoff.observe(tier.p):

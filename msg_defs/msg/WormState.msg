@@ -20,9 +20,9 @@ bool stable               # false once the integration went unstable; see unstab
 string unstable_reason
 bool pump_cut_at_target   # the twin holds its pump off: its pressure reached the INFLATE target
                           # (ActuatorCommand.pump_cutoff_pressure), until a command without it
-float64 pump_cut_pressure # Pa gauge: while pump_cut_at_target, the pressure of the internal step
-                          # at which the pump stopped, this inflation's peak (0 otherwise); a
-                          # reader that skipped that state still learns the peak
+float64 pump_cut_pressure # Pa gauge: the pressure of the internal step at which the twin last cut
+                          # its pump, this inflation's peak, kept until the chamber vents (0: no
+                          # cut since); a reader that skipped that state still learns the peak
 bool actuator_timeout     # true while no /worm/actuator came within actuator_timeout (also
                           # before the first): the twin holds its pump off and vents
 string[] warnings         # validity ranges the run has left (e.g. a pressure the bellows model

@@ -11,13 +11,23 @@ def test_the_cutoff_latches_until_a_command_without_the_target():
     cutoff = TargetCutoff()
     cutoff.command(3000.0)
     assert [cutoff.observe(p) for p in (1000.0, 3010.0, 2500.0)] == [False, True, True]
-    assert cutoff.reached_at_pa == 3010.0  # the peak, kept while latched
     cutoff.command(3000.0)  # renewed: still latched
     assert cutoff.observe(2500.0)
     cutoff.command(0.0)
     assert not cutoff.observe(5000.0)
     cutoff.command(3000.0)
     assert not cutoff.observe(2500.0)
+
+
+def test_the_cut_pressure_is_told_until_the_chamber_vents():
+    cutoff = TargetCutoff()
+    cutoff.command(3000.0)
+    cutoff.observe(3010.0)
+    assert cutoff.reached_at_pa == 3010.0  # the inflation's peak
+    cutoff.command(0.0)  # a HOLD re-arms the cut-off, and the peak is still told
+    assert not cutoff.reached and cutoff.reached_at_pa == 3010.0
+    cutoff.vented()
+    assert cutoff.reached_at_pa == 0.0
 
 
 def test_a_changed_target_rearms():
