@@ -136,7 +136,7 @@ int main(void)
     UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
     wdt_enable(WDTO_250MS);
     sei();
-    app_init(&app, reset_cause(mcusr_at_boot), millis(), uart_tx, 0, 0);
+    app_init(&app, PROTO_VERSION, reset_cause(mcusr_at_boot), millis(), uart_tx, 0, 0);
     apply(&app.ctl);
     uint32_t last = millis();
     set_sleep_mode(SLEEP_MODE_IDLE);

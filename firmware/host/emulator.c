@@ -1,7 +1,10 @@
 /* Host build of the pump-driver firmware: the same application code (src/) served on a
  * pseudo-terminal, with a simulated pump, valve and chamber behind the hardware layer.
  *
- *   wormpump-emu --link PATH [options: see hostctl.h]
+ *   wormpump-emu --link PATH [--protocol N] [options: see hostctl.h]
+ *
+ * --protocol N makes it a board that speaks protocol versions 1..N only (default: the newest),
+ * e.g. 1 for a board from before pressure targets (docs/protocol.md, "Version 2").
  *
  * Emulates an Arduino-class board: opening the port resets the board (DTR), which spends
  * --boot-ms in its bootloader (outputs off) before the firmware starts; a stalled
@@ -31,6 +34,7 @@ struct board {
     double reset_at;   /* wall time of the last reset */
     double hung_at;
     uint8_t cause;
+    uint8_t proto; /* the newest protocol version it speaks (--protocol) */
     double boot_s;
 };
 
@@ -80,9 +84,9 @@ static void status(const struct board *b, double now)
     double duty;
     int vent;
     outputs(b, &duty, &vent);
-    printf("STATUS t=%u state=%u faults=%02X duty=%.3f vent=%d pressure=%.1f connected=%d running=%d\n",
-           (unsigned)board_ms(b, now), b->app.ctl.state, b->app.ctl.faults, duty, vent,
-           b->plant.pressure_pa, b->port.connected, b->running);
+    printf("STATUS t=%u state=%u faults=%02X duty=%.3f vent=%d pressure=%.1f peak=%.1f connected=%d "
+           "running=%d\n", (unsigned)board_ms(b, now), b->app.ctl.state, b->app.ctl.faults, duty, vent,
+           b->plant.pressure_pa, b->plant.peak_pa, b->port.connected, b->running);
     fflush(stdout);
 }
 
@@ -106,6 +110,7 @@ int main(int argc, char **argv)
     host_parse_args(argc, argv, 0, &opts, &b.plant);
     const char *link = opts.link;
     b.boot_s = opts.boot_s;
+    b.proto = opts.proto;
     signal(SIGPIPE, SIG_IGN);
     double now = host_now_s(), next_tick = now;
     plug(&b, link, now);
@@ -134,7 +139,7 @@ int main(int argc, char **argv)
         if (pty_poll_change(&b.port) > 0 && opts.reset_on_open && b.powered)
             reset(&b, RC_EXT, now);
         if (b.powered && !b.running && !b.hung && now - b.reset_at >= b.boot_s) {
-            app_init(&b.app, b.cause, (uint32_t)board_ms(&b, now), tx, on_exec, &b);
+            app_init(&b.app, b.proto, b.cause, (uint32_t)board_ms(&b, now), tx, on_exec, &b);
             b.running = 1;
         }
         if (b.hung && now - b.hung_at >= HW_WDT_S)

@@ -200,9 +200,9 @@ int main(int argc, char **argv)
             hang();
             break;
         case HC_STATUS:
-            printf("STATUS t=%u duty=%.3f vent=%d pressure=%.1f connected=%d running=%d\n",
+            printf("STATUS t=%u duty=%.3f vent=%d pressure=%.1f peak=%.1f connected=%d running=%d\n",
                    (unsigned)((now - h.reset_at) * 1000.0), pump_duty(), vent(), h.plant.pressure_pa,
-                   h.port.connected, h.running);
+                   h.plant.peak_pa, h.port.connected, h.running);
             fflush(stdout);
             break;
         default: break;

@@ -1,5 +1,6 @@
 #define _POSIX_C_SOURCE 200809L
 #include "hostctl.h"
+#include "proto.h"
 #include <fcntl.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -24,7 +25,7 @@ static enum hostctl_req parse(char *line, struct plant *pl)
     if (!strcmp(line, "sensor") && arg) {
         pl->sensor_override = strcmp(arg, "auto") ? atoi(arg) : -1;
     } else if (!strcmp(line, "pressure") && arg) {
-        pl->pressure_pa = atof(arg);
+        pl->pressure_pa = pl->peak_pa = atof(arg); /* and the peak starts again there */
     } else if (!strcmp(line, "leak") && arg) {
         pl->leak_tau_s = atof(arg);
     } else if (line[0]) {
@@ -71,7 +72,7 @@ static void usage(const char *prog, int need_hex, const char *why)
 {
     fprintf(stderr, "%s: %s\nusage: %s %s--link PATH [--boot-ms N] [--no-reset-on-open] "
             "[--pump-rate PA_PER_S] [--vent-tau S] [--leak-tau S]\n",
-            prog, why, prog, need_hex ? "--hex FILE " : "");
+            prog, why, prog, need_hex ? "--hex FILE " : "[--protocol N] ");
     exit(2);
 }
 
@@ -80,6 +81,7 @@ void host_parse_args(int argc, char **argv, int need_hex, struct host_opts *o, s
     o->link = o->hex = NULL;
     o->boot_s = 0.2;
     o->reset_on_open = 1;
+    o->proto = PROTO_VERSION;
     for (int i = 1; i < argc; i++) {
         const char *opt = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(opt, "--no-reset-on-open")) {
@@ -90,6 +92,12 @@ void host_parse_args(int argc, char **argv, int need_hex, struct host_opts *o, s
             usage(argv[0], need_hex, "missing option value");
         if (!strcmp(opt, "--link")) o->link = v;
         else if (need_hex && !strcmp(opt, "--hex")) o->hex = v;
+        else if (!need_hex && !strcmp(opt, "--protocol")) {
+            int n = atoi(v);
+            if (n < PROTO_VERSION_MIN || n > PROTO_VERSION || strspn(v, "0123456789") != strlen(v))
+                usage(argv[0], need_hex, "--protocol: not a protocol version this firmware speaks");
+            o->proto = (uint8_t)n;
+        }
         else if (!strcmp(opt, "--boot-ms")) o->boot_s = atof(v) / 1000.0;
         else if (!strcmp(opt, "--pump-rate")) pl->pump_rate_pa_s = atof(v);
         else if (!strcmp(opt, "--vent-tau")) pl->vent_tau_s = atof(v);

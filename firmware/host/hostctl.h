@@ -1,18 +1,20 @@
 /* Test-control commands read from stdin by the emulator and the simavr harness:
  *   unplug | replug | reset | hang | status | sensor <raw>|auto | pressure <pa> | leak <tau_s>
+ * ("pressure" also restarts the peak that STATUS reports from that pressure).
  * Replies and events go to stdout, one line each (READY, STATUS, EXEC, RESET, ...). */
 #ifndef HOSTCTL_H
 #define HOSTCTL_H
 #include "plant.h"
 
 /* Command-line options both boards take:
- *   --link PATH (required) [--hex FILE (harness)] [--boot-ms N] [--no-reset-on-open]
- *   [--pump-rate PA_PER_S] [--vent-tau S] [--leak-tau S]
+ *   --link PATH (required) [--hex FILE (harness)] [--protocol N (emulator)] [--boot-ms N]
+ *   [--no-reset-on-open] [--pump-rate PA_PER_S] [--vent-tau S] [--leak-tau S]
  * Plant options go into pl; errors print a usage line and exit with status 2. */
 struct host_opts {
     const char *link, *hex;
     double boot_s;
     int reset_on_open;
+    uint8_t proto; /* the newest protocol version the emulated board speaks */
 };
 void host_parse_args(int argc, char **argv, int need_hex, struct host_opts *o, struct plant *pl);
 

@@ -4,6 +4,7 @@
 void plant_init(struct plant *pl)
 {
     pl->pressure_pa = 0.0;
+    pl->peak_pa = 0.0;
     pl->pump_rate_pa_s = 4000.0;
     pl->stall_pa = 150000.0;
     pl->vent_tau_s = 0.15;
@@ -21,6 +22,8 @@ void plant_step(struct plant *pl, double dt_s, double duty, int vent)
         dp -= p / pl->leak_tau_s;
     p += dp * dt_s;
     pl->pressure_pa = p < 0.0 ? 0.0 : p;
+    if (pl->pressure_pa > pl->peak_pa)
+        pl->peak_pa = pl->pressure_pa;
 }
 
 static double ratio(const struct plant *pl)

@@ -6,6 +6,7 @@
 
 struct plant {
     double pressure_pa;   /* gauge */
+    double peak_pa;       /* the highest pressure_pa since start or the last "pressure" control */
     double pump_rate_pa_s; /* pressure rise rate at full duty, empty chamber */
     double stall_pa;      /* pump stall pressure (150 kPa for the 370-B) */
     double vent_tau_s;    /* time constant of venting through the open valve */

@@ -16,8 +16,8 @@ static void set_rate(struct app *a, uint16_t hz)
     a->next_tlm_ms = a->now;
 }
 
-void app_init(struct app *a, uint8_t reset_cause, uint32_t now, app_tx_fn tx, app_exec_fn on_exec,
-              void *ctx)
+void app_init(struct app *a, uint8_t proto_max, uint8_t reset_cause, uint32_t now, app_tx_fn tx,
+              app_exec_fn on_exec, void *ctx)
 {
     ctl_init(&a->ctl);
     fr_init(&a->fa);
@@ -25,6 +25,8 @@ void app_init(struct app *a, uint8_t reset_cause, uint32_t now, app_tx_fn tx, ap
     a->on_exec = on_exec;
     a->ctx = ctx;
     a->reset_cause = reset_cause < 4 ? reset_cause : RC_POR;
+    a->proto_max = proto_max < PROTO_VERSION_MIN || proto_max > PROTO_VERSION ? PROTO_VERSION : proto_max;
+    a->proto = PROTO_VERSION_MIN;
     a->last_seq = 0;
     a->last_ok = 0;
     a->now = now;
@@ -32,7 +34,7 @@ void app_init(struct app *a, uint8_t reset_cause, uint32_t now, app_tx_fn tx, ap
     struct line_out o;
     lo_begin(&o);
     lo_str(&o, "E BOOT");
-    lo_u32(&o, PROTO_VERSION);
+    lo_u32(&o, a->proto_max);
     lo_str(&o, FW_NAME);
     lo_str(&o, FW_VERSION);
     lo_str(&o, cause_names[a->reset_cause]);
@@ -51,11 +53,12 @@ static uint8_t arg(const struct tokens *t, uint8_t i, uint16_t lo, uint16_t hi, 
 struct verb {
     const char *name;
     uint8_t nargs;
+    uint8_t since; /* the protocol version that added it: UNKNOWN in an older session */
 };
-enum { V_HELLO, V_ARM, V_DISARM, V_SET, V_LIM, V_RATE, V_PING, V_ESTOP, V_CLEAR, V_COUNT };
+enum { V_HELLO, V_ARM, V_DISARM, V_SET, V_LIM, V_RATE, V_PING, V_ESTOP, V_CLEAR, V_INFLATE, V_COUNT };
 static const struct verb verbs[V_COUNT] = {
-    {"HELLO", 1}, {"ARM", 1}, {"DISARM", 0}, {"SET", 2}, {"LIM", 3},
-    {"RATE", 1},  {"PING", 0}, {"ESTOP", 0}, {"CLEAR", 0},
+    {"HELLO", 1, 1}, {"ARM", 1, 1},  {"DISARM", 0, 1}, {"SET", 2, 1},   {"LIM", 3, 1},
+    {"RATE", 1, 1},  {"PING", 0, 1}, {"ESTOP", 0, 1},  {"CLEAR", 0, 1}, {"INFLATE", 2, PROTO_TARGETS},
 };
 
 static uint8_t streq(const char *x, const char *y)
@@ -71,7 +74,7 @@ static uint8_t execute(struct app *a, const struct tokens *t, struct line_out *o
     uint8_t v = 0;
     while (v < V_COUNT && !streq(t->tok[1], verbs[v].name))
         v++;
-    if (v == V_COUNT)
+    if (v == V_COUNT || verbs[v].since > a->proto)
         return PROTO_E_UNKNOWN;
     if (t->n != 2 + verbs[v].nargs)
         return PROTO_E_SYNTAX;
@@ -81,13 +84,14 @@ static uint8_t execute(struct app *a, const struct tokens *t, struct line_out *o
     case V_HELLO:
         if ((e = parse_u16(t->tok[2], 65535u, &x)) != PROTO_OK)
             return e;
-        if (x != PROTO_VERSION)
+        if (x < PROTO_VERSION_MIN || x > a->proto_max)
             return PROTO_E_VERSION;
         /* A new session starts as after boot, but latched faults stay latched. */
+        a->proto = (uint8_t)x;
         ctl_disarm(&a->ctl);
         ctl_default(&a->ctl); /* cannot fail: disarmed now */
         set_rate(a, TLM_DEFAULT_HZ);
-        lo_u32(o, PROTO_VERSION);
+        lo_u32(o, x);
         lo_str(o, FW_NAME);
         lo_str(o, FW_VERSION);
         lo_str(o, cause_names[a->reset_cause]);
@@ -116,6 +120,10 @@ static uint8_t execute(struct app *a, const struct tokens *t, struct line_out *o
             return e;
         set_rate(a, x);
         return PROTO_OK;
+    case V_INFLATE:
+        if ((e = arg(t, 2, 1, DUTY_FULL, &x)) != PROTO_OK || (e = arg(t, 3, 1, LIM_PRESSURE_MAX, &y)) != PROTO_OK)
+            return e;
+        return ctl_inflate(&a->ctl, a->now, x, y);
     case V_PING:
         return PROTO_OK;
     case V_ESTOP:
@@ -211,13 +219,18 @@ static void telemetry(struct app *a)
     lo_u32(&o, c->state);
     lo_hex8(&o, c->faults);
     lo_u32(&o, a->last_seq);
+    if (a->proto >= PROTO_TARGETS)
+        lo_u32(&o, c->target_pa);
     send(a, &o);
 }
 
 void app_tick(struct app *a, uint32_t now, uint16_t adc_raw)
 {
     a->now = now;
+    uint8_t to_target = a->ctl.target_pa && a->ctl.duty;
     uint8_t fresh = ctl_tick(&a->ctl, now, adc_raw);
+    /* The pump stopped at INFLATE's target in this tick (not by a fault). */
+    uint8_t cut = to_target && !a->ctl.duty && a->ctl.state == CS_ARMED;
     /* One event per newly latched bit, lowest bit first, each with the whole flag set. */
     for (uint8_t bit = 0; bit < FAULT_BIT_COUNT; bit++) {
         if (!(fresh & (1u << bit)))
@@ -229,8 +242,10 @@ void app_tick(struct app *a, uint32_t now, uint16_t adc_raw)
         lo_str(&o, fault_names[bit]);
         send(a, &o);
     }
-    if (a->tlm_period_ms && (int32_t)(now - a->next_tlm_ms) >= 0) {
-        telemetry(a);
+    uint8_t due = a->tlm_period_ms && (int32_t)(now - a->next_tlm_ms) >= 0;
+    if (due || (cut && a->tlm_period_ms))
+        telemetry(a); /* a cut-off is told at once, out of period; the period runs on */
+    if (due) {
         a->next_tlm_ms += a->tlm_period_ms;
         if ((int32_t)(now - a->next_tlm_ms) >= 0)
             a->next_tlm_ms = now + a->tlm_period_ms; /* fell behind: do not burst */

@@ -7,7 +7,7 @@
 #include "proto.h"
 
 #define FW_NAME "wormpump"
-#define FW_VERSION "1.0.0"
+#define FW_VERSION "1.1.0"
 #define TLM_DEFAULT_HZ 50u
 #define TLM_MAX_HZ 200u
 
@@ -24,6 +24,8 @@ struct app {
     app_exec_fn on_exec;
     void *ctx;
     uint8_t reset_cause;
+    uint8_t proto_max; /* the newest version it accepts: PROTO_VERSION, less to emulate an old board */
+    uint8_t proto;     /* the version of the current session: 1 until a HELLO says otherwise */
     uint16_t last_seq; /* 0 = none since boot or HELLO */
     uint8_t last_ok;
     struct line_out last_reply;
@@ -32,8 +34,10 @@ struct app {
     uint32_t now;
 };
 
-void app_init(struct app *a, uint8_t reset_cause, uint32_t now, app_tx_fn tx, app_exec_fn on_exec,
-              void *ctx);
+/* proto_max: the newest protocol version to speak, PROTO_VERSION_MIN..PROTO_VERSION (a board
+ * firmware passes PROTO_VERSION; the emulator less, to stand in for an older board). */
+void app_init(struct app *a, uint8_t proto_max, uint8_t reset_cause, uint32_t now, app_tx_fn tx,
+              app_exec_fn on_exec, void *ctx);
 void app_rx(struct app *a, uint8_t c, uint32_t now); /* one received byte at time now */
 void app_tick(struct app *a, uint32_t now, uint16_t adc_raw);
 #endif

@@ -8,6 +8,14 @@ static void go_safe(struct control *c)
 {
     c->duty = 0;
     c->valve = VALVE_VENT;
+    c->target_pa = 0;
+}
+
+/* INFLATE's cut-off on the filtered pressure (the one the limits and telemetry use). */
+static void cut_at_target(struct control *c)
+{
+    if (c->target_pa && c->duty && c->have_pressure && c->pressure_pa >= (int32_t)c->target_pa)
+        c->duty = 0; /* the valve stays closed: hold */
 }
 
 void ctl_init(struct control *c)
@@ -54,6 +62,19 @@ uint8_t ctl_set(struct control *c, uint32_t now, uint16_t duty, uint8_t valve)
         c->pump_on_since_ms = now;
     c->duty = duty;
     c->valve = valve;
+    c->target_pa = 0;
+    return PROTO_OK;
+}
+
+uint8_t ctl_inflate(struct control *c, uint32_t now, uint16_t duty, uint16_t target_pa)
+{
+    if (duty == 0 || target_pa == 0 || target_pa > c->lim.max_pressure_pa)
+        return PROTO_E_RANGE;
+    uint8_t e = ctl_set(c, now, duty, VALVE_CLOSED);
+    if (e != PROTO_OK)
+        return e;
+    c->target_pa = target_pa;
+    cut_at_target(c);
     return PROTO_OK;
 }
 
@@ -127,6 +148,7 @@ uint8_t ctl_tick(struct control *c, uint32_t now, uint16_t adc_raw)
         fresh |= latch(c, F_OVERPRESSURE);
     /* Signed differences: a feed stamped just after this tick's time is not a timeout. */
     if (c->state == CS_ARMED) {
+        cut_at_target(c);
         if ((int32_t)(now - c->last_feed_ms) > (int32_t)c->arm_timeout_ms)
             fresh |= latch(c, F_LINK);
         else if (c->duty > 0 && (int32_t)(now - c->pump_on_since_ms) > (int32_t)c->lim.max_on_ms)

@@ -45,6 +45,7 @@ struct control {
     uint16_t arm_timeout_ms;
     uint32_t last_feed_ms;
     uint32_t pump_on_since_ms;
+    uint16_t target_pa; /* INFLATE's target in force, Pa (0: none): the pump stops there */
     int32_t pressure_pa; /* filtered */
     uint8_t have_pressure;
     uint8_t sensor_bad;
@@ -56,6 +57,10 @@ uint8_t ctl_default(struct control *c);
 uint8_t ctl_arm(struct control *c, uint32_t now, uint16_t timeout_ms); /* proto_err */
 void ctl_disarm(struct control *c);
 uint8_t ctl_set(struct control *c, uint32_t now, uint16_t duty, uint8_t valve);
+/* SET with the valve closed and a target (protocol version 2): the pump stops, the valve stays
+ * closed, in the first tick whose filtered pressure is at or above target_pa (at once if it
+ * already is). duty 1..the LIM duty, target 1..the LIM pressure, else PROTO_E_RANGE. */
+uint8_t ctl_inflate(struct control *c, uint32_t now, uint16_t duty, uint16_t target_pa);
 uint8_t ctl_limits(struct control *c, const struct limits *l);
 void ctl_estop(struct control *c);
 uint8_t ctl_clear(struct control *c);

@@ -4,7 +4,9 @@
 #define PROTO_H
 #include <stdint.h>
 
-#define PROTO_VERSION 1
+#define PROTO_VERSION 2     /* the newest version this firmware speaks (BOOT, HELLO) */
+#define PROTO_VERSION_MIN 1 /* the oldest it still speaks */
+#define PROTO_TARGETS 2     /* the version that added INFLATE and the telemetry's target field */
 #define PROTO_MAX_LINE 80 /* '$' through the last CRC digit; line end not counted */
 #define PROTO_MAX_TOKENS 8
 

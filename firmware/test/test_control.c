@@ -148,6 +148,97 @@ static void test_clear_after_overpressure_waits_for_the_rearm_level(void)
     CHECK(ctl_clear(&c) == PROTO_OK && c.faults == 0);
 }
 
+/* The raw ADC reading of a chamber at pressure_pa, rounded as a 10-bit converter does. */
+static uint16_t raw_of(double pressure_pa)
+{
+    return (uint16_t)((SENSOR_OFFSET_RATIO + SENSOR_RATIO_PER_PA * pressure_pa) * SENSOR_RAW_FULL + 0.5);
+}
+
+/* INFLATE pumps with the valve closed until the board's own (filtered) reading reaches the
+ * target, and in that tick stops the pump and keeps the valve closed: hold, still armed.
+ * The chamber rises 4 Pa per tick (full duty of the emulated pump) to 3 kPa and beyond. */
+static void test_inflate_stops_the_pump_in_the_tick_the_reading_reaches_the_target(void)
+{
+    struct control c;
+    ctl_init(&c);
+    CHECK(ctl_arm(&c, 0, 5000) == PROTO_OK);
+    CHECK(ctl_inflate(&c, 0, 800, 3000) == PROTO_OK);
+    CHECK(c.duty == 800 && c.valve == VALVE_CLOSED && c.target_pa == 3000);
+    uint32_t t = 1, cut_at = 0;
+    for (; t < 2000 && !cut_at; t++) {
+        int32_t before = c.pressure_pa;
+        CHECK(ctl_tick(&c, t, raw_of(4.0 * t)) == 0);
+        if (c.pressure_pa >= 3000)
+            cut_at = t;
+        else
+            CHECK(c.duty == 800 && c.valve == VALVE_CLOSED);
+        CHECK(before < 3000); /* it ran until the tick the reading got there, not beyond */
+    }
+    CHECK(cut_at > 0);
+    CHECK(c.state == CS_ARMED && c.duty == 0 && c.valve == VALVE_CLOSED && c.target_pa == 3000);
+    /* The true pressure at the cut: within half an ADC count (27 Pa) and the filter's lag of
+     * three ticks (12 Pa) of the target. */
+    CHECK(4.0 * cut_at - 3000.0 < 27.0 + 12.0 && 3000.0 - 4.0 * cut_at < 27.0);
+    /* It stays off: a leak taking the reading back below the target does not restart it. */
+    for (uint32_t k = 0; k < 200; k++, t++)
+        CHECK(ctl_tick(&c, t, raw_of(2500.0)) == 0);
+    CHECK(c.state == CS_ARMED && c.duty == 0 && c.valve == VALVE_CLOSED);
+    /* A new INFLATE above the reading pumps again; one at or below it stops at once. */
+    CHECK(ctl_inflate(&c, t, 800, 3000) == PROTO_OK && c.duty == 800);
+    CHECK(ctl_inflate(&c, t, 800, 2000) == PROTO_OK && c.duty == 0 && c.valve == VALVE_CLOSED);
+    /* SET replaces INFLATE: no target, the pump runs as commanded past any pressure. */
+    CHECK(ctl_set(&c, t, 800, VALVE_CLOSED) == PROTO_OK && c.target_pa == 0);
+    for (uint32_t k = 0; k < 100; k++, t++)
+        CHECK(ctl_tick(&c, t, raw_of(3000.0 + 40.0 * k)) == 0);
+    CHECK(c.duty == 800);
+}
+
+static void test_inflate_arguments_and_state(void)
+{
+    struct control c;
+    ctl_init(&c);
+    struct limits l = {8000, 5000, 700};
+    CHECK(ctl_limits(&c, &l) == PROTO_OK);
+    CHECK(ctl_inflate(&c, 0, 500, 3000) == PROTO_E_STATE); /* disarmed */
+    CHECK(ctl_inflate(&c, 0, 701, 3000) == PROTO_E_RANGE); /* range errors win over state */
+    CHECK(ctl_arm(&c, 0, 500) == PROTO_OK);
+    CHECK(ctl_inflate(&c, 0, 0, 3000) == PROTO_E_RANGE);    /* no pump: nothing to stop */
+    CHECK(ctl_inflate(&c, 0, 701, 3000) == PROTO_E_RANGE);  /* above the LIM duty */
+    CHECK(ctl_inflate(&c, 0, 500, 0) == PROTO_E_RANGE);     /* no target */
+    CHECK(ctl_inflate(&c, 0, 500, 8001) == PROTO_E_RANGE);  /* above the LIM pressure */
+    CHECK(safe(&c) && c.target_pa == 0);                   /* refused: nothing moved */
+    CHECK(ctl_inflate(&c, 0, 700, 8000) == PROTO_OK && c.target_pa == 8000);
+    ctl_disarm(&c);
+    CHECK(safe(&c) && c.target_pa == 0);
+}
+
+/* The board's own limits are the same under INFLATE as under SET. */
+static void test_inflate_keeps_the_limits(void)
+{
+    struct control c;
+    /* on-time: a target not reached in time is an ONTIME fault, as a SET pump would be */
+    pump_running_with_1s_limit(&c);
+    CHECK(ctl_inflate(&c, 0, 600, 10000) == PROTO_OK);
+    ctl_feed(&c, 900);
+    CHECK(ctl_tick(&c, 1000, raw_of(2000.0)) == 0 && c.duty == 600);
+    CHECK(ctl_tick(&c, 1001, raw_of(2000.0)) == F_ONTIME);
+    CHECK(c.state == CS_FAULT && safe(&c) && c.target_pa == 0);
+    /* link watchdog */
+    ctl_init(&c);
+    CHECK(ctl_arm(&c, 0, 100) == PROTO_OK);
+    CHECK(ctl_inflate(&c, 0, 800, 3000) == PROTO_OK);
+    CHECK(ctl_tick(&c, 100, ZERO_PA) == 0 && c.duty == 800);
+    CHECK(ctl_tick(&c, 101, ZERO_PA) == F_LINK && safe(&c));
+    /* over-pressure: a reading above the LIM pressure faults even with the target at the limit */
+    ctl_init(&c);
+    struct limits l = {5000, 5000, 1000};
+    CHECK(ctl_limits(&c, &l) == PROTO_OK);
+    CHECK(ctl_arm(&c, 0, 500) == PROTO_OK);
+    CHECK(ctl_inflate(&c, 0, 1000, 5000) == PROTO_OK);
+    CHECK(ctl_tick(&c, 1, raw_of(5200.0)) == F_OVERPRESSURE);
+    CHECK(c.state == CS_FAULT && safe(&c) && c.target_pa == 0);
+}
+
 int main(void)
 {
     test_adc_to_pa_is_the_documented_transfer_function();
@@ -160,5 +251,8 @@ int main(void)
     test_limits_and_duty_cap();
     test_overpressure_armed_and_sensor_glitch();
     test_estop_latches_until_clear();
+    test_inflate_stops_the_pump_in_the_tick_the_reading_reaches_the_target();
+    test_inflate_arguments_and_state();
+    test_inflate_keeps_the_limits();
     return check_report("test_control");
 }

@@ -109,12 +109,12 @@ int main(int argc, char **argv)
             CHECK_STR(proto_err_name(fr_check(arg, (uint8_t)strlen(arg), &body, &blen)), expect);
         } else if (!strcmp(line, "session")) {
             char cause[8];
-            unsigned now;
-            CHECK(sscanf(arg, "%7s %u", cause, &now) == 2);
+            unsigned now, proto = PROTO_VERSION;
+            CHECK(sscanf(arg, "%7s %u %u", cause, &now, &proto) >= 2);
             uint8_t rc = 0;
             while (rc < 4 && strcmp((const char *[]){"POR", "EXT", "BOR", "WDT"}[rc], cause)) rc++;
             nout = nexec = 0;
-            app_init(&a, rc, now, tx, on_exec, NULL);
+            app_init(&a, (uint8_t)proto, rc, now, tx, on_exec, NULL);
             cur_now = now;
             in_session = 1;
         } else if (!strcmp(line, "tick")) {
