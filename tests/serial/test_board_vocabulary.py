@@ -99,5 +99,10 @@ def test_protocol_version_line_length_error_codes_and_verbs_agree():
     by_value = sorted(errors.items(), key=lambda kv: kv[1])
     assert [name.removeprefix('PROTO_E_') for name, v in by_value if v] == list(codec.ERROR_CODES)
     assert c_strings('proto.c', 'err_names')[1:] == list(codec.ERROR_CODES)
-    verbs = re.findall(r'\{"([A-Z]+)",\s*\d+\}', c_source('app.c'))
-    assert verbs == [v.value for v in codec.Verb]
+    assert (proto['PROTO_VERSION_MIN'], proto['PROTO_TARGETS']) == (codec.PROTO_VERSION_MIN,
+                                                                     codec.PROTO_TARGETS)
+    # {"NAME", nargs, since}: the version that added it, a number or a proto.h name
+    verbs = re.findall(r'\{"([A-Z]+)",\s*\d+,\s*(\w+)\}', c_source('app.c'))
+    assert [name for name, _ in verbs] == [v.value for v in codec.Verb]
+    since = {name: int(v) if v.isdigit() else proto[v] for name, v in verbs}
+    assert since == {v.value: v.since for v in codec.Verb}

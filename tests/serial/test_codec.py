@@ -1,6 +1,8 @@
 """The host codec against the vectors the firmware's C codec is tested with."""
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from worm_ros.pump_link import codec
@@ -12,9 +14,10 @@ RECORDS = list(records())
 def describe(msg: codec.Message) -> str:
     """The canonical text the vectors use for a decoded board line."""
     if isinstance(msg, codec.Telemetry):
+        target = '' if msg.target_pa is None else f' target_pa={msg.target_pa}'
         return (f'telemetry uptime_ms={msg.uptime_ms} pressure_pa={msg.pressure_pa} '
                 f'duty={msg.duty} valve={msg.valve} state={int(msg.state)} '
-                f'faults={int(msg.faults):02X} last_seq={msg.last_seq}')
+                f'faults={int(msg.faults):02X} last_seq={msg.last_seq}{target}')
     if isinstance(msg, codec.Boot):
         return (f'event BOOT proto={msg.proto} fw={msg.fw_name} version={msg.fw_version} '
                 f'cause={msg.reset_cause}')
@@ -38,6 +41,31 @@ def test_vectors_cover_every_kind():
     kinds = {r[1] for r in RECORDS}
     assert {'crc', 'frame', 'check', 'in', 'raw', 'out'} <= kinds
     assert len(RECORDS) > 50
+
+
+def test_vectors_cover_both_protocol_versions():
+    """Version-1 sessions (seven telemetry fields) and version-2 ones (the target field), the
+    HELLO of each version answered, INFLATE sent, and a board that speaks only version 1."""
+    telemetry = [codec.decode_line(r[2].encode()) for r in RECORDS
+                 if r[1] == 'out' and r[2].startswith('$T ')]
+    assert {t.target_pa is None for t in telemetry} == {True, False}
+    assert any(t.target_pa and t.duty == 0 for t in telemetry)  # stopped at its target
+    sent = [r[2] for r in RECORDS if r[1] == 'in']
+    for version in range(codec.PROTO_VERSION_MIN, codec.PROTO_VERSION + 1):
+        assert any(f' HELLO {version}*' in line for line in sent)
+    assert any(' INFLATE ' in line for line in sent)
+    assert any(r[1] == 'session' and r[2].split()[2:] == [str(codec.PROTO_VERSION_MIN)]
+               for r in RECORDS)
+
+
+def test_version_2_telemetry_is_version_1_telemetry_and_a_target():
+    old = codec.decode_body('T 20 4 500 0 1 00 4')
+    new = codec.decode_body('T 20 4 500 0 1 00 4 3000')
+    assert old.target_pa is None and new.target_pa == 3000
+    assert dataclasses.replace(new, target_pa=None) == old
+    assert codec.decode_body('T 20 4 500 0 1 00 4 3000 77').target_pa == 3000  # a later field
+    with pytest.raises(codec.ProtocolError):
+        codec.decode_body('T 20 4 500 0 1 00 4 x')
 
 
 @pytest.mark.parametrize('record', of_kind('crc'))

@@ -50,19 +50,22 @@ class Rig:
         return parse(self.sent[-1])
 
     def reply(self, dt: float = 0.001, body: str = 'OK') -> list[tuple[int, Verb, tuple]]:
-        """The board answers the last frame sent."""
-        seq, verb, _ = self.last()
+        """The board answers the last frame sent; a HELLO, when ``body`` is 'OK', with the
+        version it was offered."""
+        seq, verb, args = self.last()
         self.last_answered = 0 if verb is Verb.HELLO and body.startswith('OK') else seq
         if verb is Verb.HELLO and body == 'OK':
-            body = 'OK 1 wormpump 1.0.0 POR'
+            body = f'OK {args[0]} wormpump 1.1.0 POR'
         return self.step(dt, f'{seq} {body}')
 
     def telemetry(self, dt: float = 0.001, state: State = State.DISARMED, faults: BoardFault = BoardFault(0),
                   duty: int = 0, valve: int = Valve.VENT, pressure_pa: int = 0,
-                  uptime_ms: int | None = None) -> list[tuple[int, Verb, tuple]]:
+                  uptime_ms: int | None = None, target_pa: int = 0) -> list[tuple[int, Verb, tuple]]:
+        """A telemetry line; in a version-2 session with the target field, as a board sends it."""
         self.uptime_ms = self.uptime_ms + 20 if uptime_ms is None else uptime_ms
+        target = f' {target_pa}' if (self.session.proto or 1) >= codec.PROTO_TARGETS else ''
         return self.step(dt, f'T {self.uptime_ms} {pressure_pa} {duty} {valve} {int(state)} '
-                             f'{int(faults):02X} {self.last_answered}')
+                             f'{int(faults):02X} {self.last_answered}{target}')
 
     def ready(self, armed: bool = True) -> None:
         """Connect, handshake, and (if armed) arm with the pump off and the valve vented."""
@@ -368,3 +371,83 @@ def test_a_setting_the_board_would_refuse_is_refused_by_name(field, value):
     with pytest.raises(ValueError, match=field):
         SessionConfig(**{field: value})
     assert SessionConfig(**{field: getattr(SessionConfig(), field)})  # the default is fine
+
+
+# ---- protocol version 2: pressure targets cut off on the board ------------------------------
+
+def test_a_version_2_board_is_sent_the_target_and_its_cut_off_is_not_undone():
+    rig = Rig()
+    assert not rig.session.cuts_at_target  # before the handshake
+    rig.ready()
+    assert rig.session.proto == codec.PROTO_VERSION and rig.session.cuts_at_target
+    rig.session.set_wish(duty=800, valve=Valve.CLOSED, target_pa=3000.4)
+    assert rig.step() == [(rig.last_answered + 1, Verb.INFLATE, (800, 3000))]
+    assert rig.reply() == []
+    assert rig.telemetry(state=State.ARMED, duty=800, valve=Valve.CLOSED, target_pa=3000) == []
+    assert not rig.session.stopped_at_target
+    # the board stopped the pump at the target: the host must not start it again
+    assert rig.telemetry(state=State.ARMED, duty=0, valve=Valve.CLOSED, target_pa=3000,
+                         pressure_pa=3002) == []
+    assert rig.session.stopped_at_target
+    assert [v for _, v, _ in rig.step(CONFIG.heartbeat_s)] == [Verb.PING]
+    assert rig.reply() == []
+    # the owner's own cut-off (HOLD) drops the target: SET, which the board has then
+    rig.session.set_wish(duty=0, valve=Valve.CLOSED, target_pa=0)
+    assert not rig.session.stopped_at_target
+    assert rig.step() == [(rig.last_answered + 1, Verb.SET, (0, Valve.CLOSED))]
+    assert rig.reply() == []
+    assert rig.telemetry(state=State.ARMED, duty=0, valve=Valve.CLOSED, target_pa=0) == []
+
+
+def test_a_target_needs_the_pump_on_the_valve_closed_and_stays_within_the_boards_limit():
+    rig = Rig()
+    rig.ready()
+    rig.session.set_wish(duty=800, valve=Valve.VENT, target_pa=3000)
+    assert rig.step()[0][1:] == (Verb.SET, (800, Valve.VENT))
+    rig.reply()
+    rig.session.set_wish(duty=0, valve=Valve.CLOSED)
+    assert rig.step()[0][1:] == (Verb.SET, (0, Valve.CLOSED))
+    rig.reply()
+    rig.session.set_wish(duty=800, target_pa=1e6)  # the board vents at its limit anyway
+    assert rig.step()[0][1:] == (Verb.INFLATE, (800, CONFIG.max_pressure_pa))
+    for bad in (-1.0, float('nan')):
+        with pytest.raises(ValueError, match='target_pa'):
+            rig.session.set_wish(target_pa=bad)
+
+
+def test_an_old_board_refusing_version_2_gets_version_1_and_never_a_target():
+    rig = Rig()
+    rig.session.set_wish(armed=True, duty=800, valve=Valve.CLOSED, target_pa=3000)
+    rig.session.connected()
+    assert rig.step() == [(FIRST_SEQ, Verb.HELLO, (2,))]
+    assert rig.reply(body='ERR VERSION') == [(FIRST_SEQ + 1, Verb.HELLO, (1,))]
+    assert rig.session.counts['protocol_fallbacks'] == 1
+    warning = [e for e in rig.events if isinstance(e, LogRecord) and e.key == 'hello']
+    assert warning and 'the host does' in warning[0].message
+    assert rig.reply()[0][1] is Verb.LIM
+    assert not rig.session.cuts_at_target and rig.session.proto == 1
+    assert rig.reply()[0][1] is Verb.RATE
+    assert rig.reply() == []
+    assert rig.telemetry()[0][1:] == (Verb.ARM, (500,))
+    # no INFLATE: the pump as commanded, the host cuts it off
+    assert rig.reply()[0][1:] == (Verb.SET, (800, Valve.CLOSED))
+    assert rig.reply() == []
+    assert rig.telemetry(state=State.ARMED, duty=800, valve=Valve.CLOSED) == []
+    assert rig.telemetry(state=State.ARMED, duty=0, valve=Valve.CLOSED) != []  # SET again
+    assert not rig.session.stopped_at_target
+    assert Verb.INFLATE not in {parse(f)[1] for f in rig.sent}
+    assert rig.session.stats()['protocol'] == 1
+
+
+def test_a_new_board_or_a_reconnect_is_offered_version_2_again():
+    rig = Rig()
+    rig.session.connected()
+    rig.step()
+    rig.reply(body='ERR VERSION')
+    rig.reply()
+    assert rig.session.proto == 1
+    assert rig.step(0.001, 'E BOOT 2 wormpump 1.1.0 EXT') == [(rig.last()[0], Verb.HELLO, (2,))]
+    assert rig.session.proto is None and not rig.session.cuts_at_target
+    rig.session.disconnected()
+    rig.session.connected()
+    assert rig.step()[0][1:] == (Verb.HELLO, (2,))

@@ -1,6 +1,9 @@
 """The pump-driver board over USB serial (docs/protocol.md), through ``worm_ros.pump_link``.
 
-The node's configure opens the port and waits for the handshake (``connect``); its activate
+The node's configure opens the port and waits for the handshake (``connect``), which offers
+protocol version 2 and falls back to 1 for an older board; with version 2 a pressure target
+given to ``apply`` is sent with the pump command (``INFLATE``) and the board stops the pump
+there itself, at its 1 kHz control rate (``plant_cuts_at_target``). Its activate
 arms the board, its deactivate disarms it. Until armed the board holds the safe state by
 itself and its link watchdog does not run, so a host slow to start (five processes importing
 numpy, scipy and MuJoCo on a busy machine) does not trip it: ``worm_bringup`` activates the
@@ -136,7 +139,13 @@ class SerialBackend(PumpBackend):
         self._link.safe_stop()  # pump off, vent, disarmed
 
     def apply(self, pump_duty: float, valve: int, target_pressure_pa: float = 0.0) -> None:
-        self._link.set_output(pump_duty, valve)
+        self._link.set_output(pump_duty, valve, target_pressure_pa)
+
+    @property
+    def plant_cuts_at_target(self) -> bool:
+        """True while the board negotiated protocol version 2 and so stops the pump at the
+        target by itself; an older board leaves the cut-off to the node."""
+        return self._link.cuts_at_target
 
     def reading(self) -> BackendReading:
         tlm, stamp_s = self._link.latest()
@@ -152,7 +161,8 @@ class SerialBackend(PumpBackend):
             age = time.monotonic() - stamp_s
             text = '; '.join(filter(None, [text, f'board link down (last telemetry {age:.1f} s ago)']))
         return BackendReading(float(tlm.pressure_pa), tlm.duty / 1000.0, tlm.valve, link_ok,
-                              fault, text, stamp_s)
+                              fault, text, stamp_s,
+                              target_reached=link_ok and self._link.stopped_at_target)
 
     def estop(self) -> None:
         self._link.estop()
@@ -192,7 +202,8 @@ class SerialBackend(PumpBackend):
         values = {'port': self._link.config.port,
                   'board_state': board[0].name if board else 'unknown',
                   'firmware': f'{boot.fw_name} {boot.fw_version} (reset {boot.reset_cause})'
-                  if boot else 'unknown'}
+                  if boot else 'unknown',
+                  'pressure_cutoff': 'board' if self.plant_cuts_at_target else 'host'}
         values.update({k: f'{v:.3f}' if isinstance(v, float) else str(v)
                        for k, v in stats.items()})
         return BackendDiagnostics(int.from_bytes(level), message, values)

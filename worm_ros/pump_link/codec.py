@@ -10,7 +10,10 @@ import enum
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-PROTO_VERSION = 1
+PROTO_VERSION = 2  # the newest version this host speaks, offered first in HELLO
+PROTO_VERSION_MIN = 1  # the oldest, offered to a board that refuses the newer ones
+#: The version that added ``INFLATE`` and the telemetry's target field (firmware/src/proto.h).
+PROTO_TARGETS = 2
 MAX_LINE = 80  # '$' through the last CRC digit
 SEQ_MAX = 65535
 
@@ -43,7 +46,7 @@ class BoardFault(enum.IntFlag):
 
 
 class Verb(enum.Enum):
-    """The commands of protocol version 1; the value is the word on the wire."""
+    """The commands of the protocol; the value is the word on the wire."""
     HELLO = 'HELLO'
     ARM = 'ARM'
     DISARM = 'DISARM'
@@ -53,6 +56,12 @@ class Verb(enum.Enum):
     PING = 'PING'
     ESTOP = 'ESTOP'
     CLEAR = 'CLEAR'
+    INFLATE = 'INFLATE'
+
+    @property
+    def since(self) -> int:
+        """The protocol version that added this command (a board answers UNKNOWN before)."""
+        return PROTO_TARGETS if self is Verb.INFLATE else PROTO_VERSION_MIN
 
 
 ERROR_CODES = ('CRC', 'SYNTAX', 'UNKNOWN', 'RANGE', 'STATE', 'VERSION')
@@ -161,6 +170,9 @@ class Telemetry:
     state: State
     faults: BoardFault
     last_seq: int
+    #: Pa: the target of the INFLATE in force, 0 for none (version 2); None in a version-1
+    #: session, whose telemetry has no such field. duty 0 with a target: stopped there.
+    target_pa: int | None = None
 
 
 @dataclass(frozen=True)
@@ -208,8 +220,9 @@ def decode_body(body: str) -> Message:
             if len(fields) < 7:  # later versions may append fields
                 raise ProtocolError('SYNTAX', 'short telemetry')
             up, p, duty, valve, state = (_int(f) for f in fields[:5])
+            target_pa = _int(fields[7]) if len(fields) > 7 else None
             return Telemetry(up, p, duty, valve, State(state), BoardFault(int(fields[5], 16)),
-                             _int(fields[6]))
+                             _int(fields[6]), target_pa)
         if kind == 'E':
             name, *args = fields or ['']
             if name == 'BOOT' and len(args) >= 4:

@@ -23,7 +23,7 @@ from worm_sim.vocabulary import Valve
 from worm_ros.pump_link import codec
 from worm_ros.pump_link.codec import BoardFault, State
 from worm_ros.pump_link.session import (Level, LinkSession, LogRecord, Phase, SessionConfig,
-                                        fault_names)
+                                        fault_names, target_on_wire)
 
 __all__ = ['LinkConfig', 'PumpLink', 'RateLimitedLog', 'WRITE_TIMEOUT_S', 'fault_names']
 
@@ -105,14 +105,17 @@ class PumpLink:
     def arm(self) -> None:
         self._wish(lambda s: s.set_wish(armed=True))
 
-    def set_output(self, duty: float, valve: int) -> None:
-        """Pump duty in [0, 1], valve ``worm_sim.vocabulary.Valve``."""
+    def set_output(self, duty: float, valve: int, target_pa: float = 0.0) -> None:
+        """Pump duty in [0, 1], valve ``worm_sim.vocabulary.Valve``, and the pressure (Pa
+        gauge) at which a version-2 board stops the pump itself, 0 for none
+        (``LinkSession.set_wish``)."""
         permille = max(0, min(codec.DUTY_FULL, round(duty * codec.DUTY_FULL)))
+        wish = (permille, int(valve), target_on_wire(target_pa))
         with self._lock:
             s = self._session
-            unchanged = (s.want_duty, s.want_valve) == (permille, int(valve))
+            unchanged = (s.want_duty, s.want_valve, s.want_target_pa) == wish
         if not unchanged:
-            self._wish(lambda s: s.set_wish(duty=permille, valve=valve))
+            self._wish(lambda s: s.set_wish(duty=permille, valve=valve, target_pa=target_pa))
 
     def estop(self) -> None:
         """Latch an e-stop on the board (pump off, vent) until ``clear``."""
@@ -150,6 +153,19 @@ class PumpLink:
     @property
     def ready(self) -> bool:
         return self._session.phase is Phase.READY
+
+    @property
+    def cuts_at_target(self) -> bool:
+        """True while the board stops the pump at a pressure target itself (protocol 2)."""
+        with self._lock:
+            return self._session.cuts_at_target
+
+    @property
+    def stopped_at_target(self) -> bool:
+        """True when the board's latest telemetry shows it stopped the pump at the wanted
+        target (``LinkSession.stopped_at_target``)."""
+        with self._lock:
+            return self._session.stopped_at_target
 
     @property
     def board_state(self) -> tuple[State, BoardFault] | None:

@@ -5,12 +5,13 @@ frames to write and the events that happened; it never touches a port, a thread 
 so it is tested with a fake clock (tests/serial/test_session.py). ``PumpLink`` (link.py) is the
 transport that drives it. Not thread-safe: its owner serialises the calls.
 
-What it does: handshakes (``HELLO``, then ``LIM`` and ``RATE``), keeps one command in flight,
+What it does: handshakes (``HELLO`` with the newest protocol version, the older one to a board
+that refuses it with ``ERR VERSION``, then ``LIM`` and ``RATE``), keeps one command in flight,
 retransmits it with the same seq when no reply comes (at once on ``$? ERR CRC``), restarts the
 handshake after three lost commands in a row or a board reset (``BOOT``, or uptime going
 backwards other than its 32-bit wrap), clears a LINK-only fault by itself and otherwise drives
-the board towards the owner's wishes: ``ESTOP``, ``CLEAR``, ``ARM``, ``DISARM``, ``SET`` on a
-change, ``PING`` as heartbeat.
+the board towards the owner's wishes: ``ESTOP``, ``CLEAR``, ``ARM``, ``DISARM``, ``SET`` or
+(a pressure target with a version-2 board) ``INFLATE`` on a change, ``PING`` as heartbeat.
 """
 from __future__ import annotations
 
@@ -131,12 +132,13 @@ class BoardModel:
     faults: BoardFault = BoardFault(0)
     duty: int = 0
     valve: int = Valve.VENT
+    target_pa: int = 0  # INFLATE's target in force (version 2); duty 0 with one: stopped there
 
 
 COUNTERS = ('frames_rx', 'frames_tx', 'crc_errors', 'syntax_errors', 'garbage_bytes', 'resyncs',
             'overlong', 'board_crc_errors', 'board_errors', 'retransmits', 'lost_commands',
             'stray_replies', 'connect_failures', 'reconnects', 'handshakes', 'board_resets',
-            'link_faults_cleared', 'telemetry')
+            'link_faults_cleared', 'telemetry', 'protocol_fallbacks')
 
 
 class LatencyWindow:
@@ -167,6 +169,16 @@ def uptime_went_back(previous_ms: int, now_ms: int) -> bool:
     return forward_ms > UPTIME_WRAP_WINDOW_MS
 
 
+def target_on_wire(target_pa: float) -> int:
+    """A pressure target (Pa gauge, 0 = none) as ``INFLATE`` carries it: whole Pa, at least 1,
+    at most the board's highest limit; ValueError for a negative or NaN target."""
+    if not target_pa >= 0.0:
+        raise ValueError(f'target_pa: must be >= 0 Pa (0 = none), got {target_pa!r}')
+    if target_pa == 0.0:
+        return 0
+    return max(1, round(min(target_pa, codec.LIM_PRESSURE_PA_RANGE[1])))
+
+
 def fault_names(faults: BoardFault) -> str:
     """``OVERPRESSURE|ESTOP``; a bit no ``BoardFault`` names is given by its value (``0x40``)."""
     return flag_names(faults, BoardFault)
@@ -180,6 +192,7 @@ class LinkSession:
         # the owner's wishes
         self.want_armed = False
         self.want_duty, self.want_valve = 0, Valve.VENT
+        self.want_target_pa = 0
         self.estop_pending = False
         self.clear_pending = False
         # what is known of the board
@@ -189,6 +202,8 @@ class LinkSession:
         self.telemetry: codec.Telemetry | None = None
         self.telemetry_s: float | None = None
         self.boot: codec.Boot | None = None
+        self.proto: int | None = None  # the version of the current session, once HELLO is answered
+        self._offer = codec.PROTO_VERSION  # the version the next HELLO offers
         # statistics
         self.counts = dict.fromkeys(COUNTERS, 0)
         self.rtt, self.cmd_to_telemetry = LatencyWindow(), LatencyWindow()
@@ -211,14 +226,22 @@ class LinkSession:
     # ---- the owner's wishes ---------------------------------------------------------------
 
     def set_wish(self, armed: bool | None = None, duty: int | None = None,
-                 valve: int | None = None) -> None:
-        """Armed or not; pump duty in permille; valve ``worm_sim.vocabulary.Valve``."""
+                 valve: int | None = None, target_pa: float | None = None) -> None:
+        """Armed or not; pump duty in permille; valve ``worm_sim.vocabulary.Valve``; the
+        pressure (Pa gauge) at which the board is to stop the pump by itself, 0 for none.
+
+        A target counts only with the pump on and the valve closed, and only with a board that
+        speaks version 2 (``cuts_at_target``): it is sent as ``INFLATE``, else the outputs as
+        ``SET`` and the owner's own cut-off stops the pump. A target above the board's limit
+        (``max_pressure_pa``) is sent as that limit, where the board vents anyway."""
         if armed is not None:
             self.want_armed = armed
         if duty is not None:
             self.want_duty = max(0, min(codec.DUTY_FULL, int(duty)))
         if valve is not None:
             self.want_valve = int(valve)
+        if target_pa is not None:
+            self.want_target_pa = target_on_wire(target_pa)
 
     def request_estop(self) -> None:
         self.estop_pending, self.clear_pending = True, False
@@ -264,6 +287,22 @@ class LinkSession:
             return max(0.0, min(due, self.config.heartbeat_s))
         return self.config.heartbeat_s / 2
 
+    @property
+    def cuts_at_target(self) -> bool:
+        """True while the board of this session stops the pump at a pressure target itself
+        (a version-2 session); False for an older board and before the handshake."""
+        return (self.proto is not None and self.proto >= codec.PROTO_TARGETS
+                and self.phase in (Phase.SETUP, Phase.READY))
+
+    @property
+    def stopped_at_target(self) -> bool:
+        """True when the latest telemetry shows the board stopped the pump (valve closed,
+        armed) at the very target of the ``INFLATE`` the owner wants now."""
+        verb, args = self._wanted_output()
+        tlm = self.telemetry
+        return (verb is Verb.INFLATE and tlm is not None and tlm.state == State.ARMED
+                and tlm.valve == Valve.CLOSED and tlm.duty == 0 and tlm.target_pa == args[1])
+
     def link_ok(self, now: float) -> bool:
         fresh = self.telemetry_s is not None and now - self.telemetry_s <= self.config.stale_s
         return self.phase is Phase.READY and fresh
@@ -273,6 +312,7 @@ class LinkSession:
         out.update(self.rtt.summary('rtt'))
         out.update(self.cmd_to_telemetry.summary('cmd_to_telemetry'))
         out['tx_gap_max_s'] = self.tx_gap_max_s
+        out['protocol'] = self.proto or 0  # 0: no session
         times, uptimes_ms = self._tlm_times, self._tlm_uptimes_ms
         if len(times) > 1 and times[-1] > times[0]:
             out['telemetry_hz'] = (len(times) - 1) / (times[-1] - times[0])
@@ -334,7 +374,8 @@ class LinkSession:
             self.cmd_to_telemetry.add(now - sent)
         current = self._inflight is None and tlm.last_seq == self._last_answered
         if self.phase in (Phase.SETUP, Phase.READY) and current:
-            self.board = BoardModel(tlm.state, tlm.faults, tlm.duty, tlm.valve)
+            self.board = BoardModel(tlm.state, tlm.faults, tlm.duty, tlm.valve,
+                                    tlm.target_pa or 0)
             self.board_known = True
         out.events.append(tlm)
 
@@ -364,7 +405,10 @@ class LinkSession:
     def _apply_ok(self, cmd: _Inflight) -> None:
         """Update the board model for an accepted command."""
         board = self.board
+        if cmd.verb in (Verb.HELLO, Verb.ARM, Verb.SET, Verb.DISARM, Verb.ESTOP, Verb.CLEAR):
+            board.target_pa = 0  # each sets the outputs anew, without a target
         if cmd.verb is Verb.HELLO:
+            self.proto = cmd.args[0]
             self.phase = Phase.SETUP
             self._setup = [(Verb.LIM, (self.config.max_pressure_pa, self.config.max_on_ms,
                                        self.config.max_duty)),
@@ -374,6 +418,8 @@ class LinkSession:
             board.state, board.duty, board.valve = State.ARMED, 0, Valve.VENT
         elif cmd.verb is Verb.SET:
             board.duty, board.valve = cmd.args
+        elif cmd.verb is Verb.INFLATE:
+            (board.duty, board.target_pa), board.valve = cmd.args, Valve.CLOSED
         elif cmd.verb is Verb.DISARM:
             if board.state is State.ARMED:
                 board.state = State.DISARMED
@@ -389,7 +435,14 @@ class LinkSession:
             self.board_known = True
 
     def _refused(self, cmd: _Inflight, reply: codec.Reply, out: Output) -> None:
-        if cmd.verb is Verb.HELLO:
+        offered = cmd.args[0] if cmd.verb is Verb.HELLO else None
+        if reply.error == 'VERSION' and offered is not None and offered > codec.PROTO_VERSION_MIN:
+            self._offer = offered - 1
+            self.counts['protocol_fallbacks'] += 1
+            self._log(out, 'hello', Level.WARNING, f'pump link: board refused protocol {offered}; '
+                      f'offering {self._offer}' + (': it cannot stop the pump at a pressure '
+                      'target itself, the host does' if self._offer < codec.PROTO_TARGETS else ''))
+        elif cmd.verb is Verb.HELLO:
             self._log(out, 'hello', Level.ERROR, f'pump link: board refused HELLO ({reply.error}); '
                       f'it speaks protocol {self.boot.proto if self.boot else "?"}')
         elif cmd.verb is Verb.CLEAR:
@@ -409,7 +462,7 @@ class LinkSession:
         self._seq = codec.next_seq(self._seq)
         cmd = _Inflight(self._seq, verb, args, codec.encode_command(self._seq, verb, *args), now)
         self._inflight = cmd
-        if verb is Verb.SET:
+        if verb in (Verb.SET, Verb.INFLATE):
             self._set_sent[cmd.seq] = now
             if len(self._set_sent) > 64:
                 self._set_sent.pop(next(iter(self._set_sent)))
@@ -443,6 +496,7 @@ class LinkSession:
 
     def _restart_handshake(self) -> None:
         self.phase = Phase.HELLO
+        self.proto, self._offer = None, codec.PROTO_VERSION  # the board may have been replaced
         self.board_known = False
         self._inflight = None
         self._last_answered = None
@@ -464,7 +518,7 @@ class LinkSession:
 
     def _next_command(self, now: float, out: Output) -> tuple[Verb, tuple[int, ...]] | None:
         if self.phase is Phase.HELLO:
-            return Verb.HELLO, (codec.PROTO_VERSION,)
+            return Verb.HELLO, (self._offer,)
         if self.phase is Phase.SETUP:
             if self._setup:
                 return self._setup.pop(0)
@@ -494,9 +548,26 @@ class LinkSession:
             return (Verb.ARM, (self.config.arm_timeout_ms,)) if self.want_armed else None
         if not self.want_armed:
             return Verb.DISARM, ()
-        if (board.duty, board.valve) != (self.want_duty, self.want_valve):
-            return Verb.SET, (self.want_duty, self.want_valve)
+        wanted = self._wanted_output()
+        if not self._board_has(*wanted):
+            return wanted
         return (Verb.PING, ()) if heartbeat_due else None
+
+    def _wanted_output(self) -> tuple[Verb, tuple[int, ...]]:
+        """The command that sets the outputs the owner wants (see ``set_wish``)."""
+        duty, valve, target_pa = self.want_duty, self.want_valve, self.want_target_pa
+        if target_pa and duty and valve == Valve.CLOSED and self.cuts_at_target:
+            return Verb.INFLATE, (duty, min(target_pa, self.config.max_pressure_pa))
+        return Verb.SET, (duty, valve)
+
+    def _board_has(self, verb: Verb, args: tuple[int, ...]) -> bool:
+        """Whether the board's outputs are already those of the command ``verb args``."""
+        board = self.board
+        if verb is Verb.INFLATE:  # pumping towards the target, or stopped there by the board
+            duty, target_pa = args
+            return (board.valve == Valve.CLOSED and board.target_pa == target_pa
+                    and board.duty in (duty, 0))
+        return (board.duty, board.valve, board.target_pa) == (*args, 0)
 
     @staticmethod
     def _log(out: Output, key: str, level: Level, message: str) -> None:
