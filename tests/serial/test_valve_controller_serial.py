@@ -70,8 +70,8 @@ class Controller:
         self.ros.wait_for(lambda: self.status and predicate(self.last()), timeout_s, what)
         return self.last()
 
-    def send(self, action: int) -> None:
-        self.commands.publish(ValveCommand(action=action))
+    def send(self, action: int, target_pressure_pa: float = 0.0) -> None:
+        self.commands.publish(ValveCommand(action=action, target_pressure=target_pressure_pa))
 
     def call(self, name: str) -> Trigger.Response:
         client = self.ros.probe.create_client(Trigger, name)
@@ -285,3 +285,41 @@ def test_bad_serial_parameters_are_refused_by_name(ros, tmp_path, name, value, m
     with pytest.raises(ParameterError, match=message):
         ros.add(ValveControllerNode, parameter_overrides=serial_params(
             tmp_path / 'no-board', **{name: value}))
+
+
+def test_an_inflate_target_is_cut_off_by_the_board_within_1_percent(ros, make_board):
+    """Protocol version 2: the controller hands INFLATE's target to the board, which stops the
+    pump at its own reading; the controller reports that the plant cut, and holds."""
+    board = make_board('emu')
+    c = Controller(ros, board.link)
+    target_pa = 3000.0
+    board.control('pressure 0')  # the peak counts from here
+    c.send(ValveCommand.INFLATE, target_pa)
+    reached = c.wait(lambda s: s.target_reached, 'the target reached')
+    assert reached.plant_cuts_at_target and reached.target_pressure == target_pa
+    board.wait_status(pins(board, 0.0, 0))  # hold: pump off, valve closed
+    peak_pa = board.status()['peak']
+    assert abs(peak_pa - target_pa) <= 0.01 * target_pa, peak_pa
+    executed = [e.split(' ', 1)[1] for e in board.executed()]
+    assert 'INFLATE 800 3000' in executed and 'SET 800 0' not in executed, executed
+    c.ros.wait_for(lambda: c.diagnostics, TIMEOUT_S, '/diagnostics')
+    assert c.value('pressure_cutoff') == 'board' and c.value('protocol') == '2'
+
+
+def test_an_old_board_still_works_with_the_controller_cutting_off(ros, make_board):
+    """A board from before version 2 (the emulator's --protocol 1): the link falls back to
+    version 1, the board pumps as told, and the controller stops it at its own reading."""
+    board = make_board('emu', '--protocol', '1')
+    c = Controller(ros, board.link)
+    target_pa = 3000.0
+    board.control('pressure 0')
+    c.send(ValveCommand.INFLATE, target_pa)
+    reached = c.wait(lambda s: s.target_reached, 'the target reached')
+    assert not reached.plant_cuts_at_target and reached.pressure >= target_pa
+    board.wait_status(pins(board, 0.0, 0))  # the controller's HOLD
+    assert board.status()['peak'] >= target_pa
+    executed = [e.split(' ', 1)[1] for e in board.executed()]
+    assert executed.index('SET 800 0') < executed.index('SET 0 0'), executed
+    assert not any(e.startswith(('INFLATE', 'HELLO 2')) for e in executed), executed
+    c.ros.wait_for(lambda: c.diagnostics, TIMEOUT_S, '/diagnostics')
+    assert c.value('pressure_cutoff') == 'host' and c.value('protocol') == '1'
