@@ -12,6 +12,7 @@ from worm_msgs.msg import GaitStatus
 
 from tests.ros.test_bringup import read_bag
 from tests.serial.board import ROOT
+from worm_ros.pump_link import codec
 from worm_sim import load_scene
 from worm_sim.runner import learned_settle_time_s
 
@@ -35,14 +36,18 @@ def test_five_cycles_over_the_serial_backend(ros_domain, make_board, tmp_path):
     assert summary['settings']['backend'] == 'serial'
     cycles = summary['cycles']
     assert [c['cycle'] for c in cycles] == [1, 2, 3, 4, 5]
-    # The gait decides on the board's pressure (3 kPa target); the twin shadows the commands.
-    assert all(2.8 < c['peak_pressure_kpa'] < 4.0 for c in cycles), cycles
+    # The gait decides on the board's pressure (3 kPa target), which the board itself stops the
+    # pump at: its reading peaks within a count of its 10-bit converter (54 Pa) above the
+    # target (docs/protocol.md, "Version 2"); the twin shadows the commands.
+    assert all(3.0 <= c['peak_pressure_kpa'] < 3.0 + 0.06 for c in cycles), cycles
     assert all(c['displacement_mm'] > 1.0 for c in cycles), cycles
     executed = [e.split(' ', 1)[1] for e in board.executed()]
-    duties = [int(e.split(' ')[1]) for e in executed if e.startswith('SET ')]
-    inflations = sum(1 for a, b in zip([0, *duties], duties) if a == 0 and b > 0)
-    assert inflations == 5, duties
-    assert 'ARM 500' in executed and executed.count('HELLO 1') >= 1
+    outputs = [e for e in executed if e.startswith(('SET ', 'INFLATE '))]
+    duties = [int(e.split(' ')[1]) for e in outputs]
+    starts = [e for e, a, b in zip(outputs, [0, *duties], duties) if a == 0 and b > 0]
+    assert len(starts) == 5 and all(e.startswith('INFLATE ') and e.endswith(' 3000')
+                                    for e in starts), outputs
+    assert 'ARM 500' in executed and executed.count(f'HELLO {codec.PROTO_VERSION}') >= 1
 
     # Real hardware runs on wall time, and its gait waits on measured pressure and a settle
     # time (learned from the twin unless given), not on the twin's elongation, which settles
