@@ -11,10 +11,12 @@ static void go_safe(struct control *c)
     c->target_pa = 0;
 }
 
-/* INFLATE's cut-off on the filtered pressure (the one the limits and telemetry use). */
+/* INFLATE's cut-off on the filtered pressure (the one the limits and telemetry use), once it
+ * is within half an ADC count of the target: the nearest reading to it. */
 static void cut_at_target(struct control *c)
 {
-    if (c->target_pa && c->duty && c->have_pressure && c->pressure_pa >= (int32_t)c->target_pa)
+    if (c->target_pa && c->duty && c->have_pressure &&
+        c->pressure_pa >= (int32_t)c->target_pa - SENSOR_HALF_COUNT_PA)
         c->duty = 0; /* the valve stays closed: hold */
 }
 

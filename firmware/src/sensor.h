@@ -12,6 +12,10 @@
  * short to ground or to supply): it is implausible. */
 #define SENSOR_RAW_MIN 20
 #define SENSOR_RAW_MAX 1003
+/* Half of one ADC count of pressure, Pa: 10^6 / 1023 / 18 / 2 = 27.2, truncated. Readings
+ * closer than a count cannot be told apart: one within half a count of a target is as near
+ * to it as this sensor reads (INFLATE's cut-off, control.c). */
+#define SENSOR_HALF_COUNT_PA 27
 
 static inline int32_t sensor_raw_to_pa(uint16_t raw)
 {

@@ -154,9 +154,9 @@ static uint16_t raw_of(double pressure_pa)
     return (uint16_t)((SENSOR_OFFSET_RATIO + SENSOR_RATIO_PER_PA * pressure_pa) * SENSOR_RAW_FULL + 0.5);
 }
 
-/* INFLATE pumps with the valve closed until the board's own (filtered) reading reaches the
- * target, and in that tick stops the pump and keeps the valve closed: hold, still armed.
- * The chamber rises 4 Pa per tick (full duty of the emulated pump) to 3 kPa and beyond. */
+/* INFLATE pumps with the valve closed until the board's own (filtered) reading is within half
+ * an ADC count of the target, and in that tick stops the pump and keeps the valve closed:
+ * hold, still armed. The chamber rises 4 Pa per tick (the emulated pump at full duty). */
 static void test_inflate_stops_the_pump_in_the_tick_the_reading_reaches_the_target(void)
 {
     struct control c;
@@ -164,21 +164,23 @@ static void test_inflate_stops_the_pump_in_the_tick_the_reading_reaches_the_targ
     CHECK(ctl_arm(&c, 0, 5000) == PROTO_OK);
     CHECK(ctl_inflate(&c, 0, 800, 3000) == PROTO_OK);
     CHECK(c.duty == 800 && c.valve == VALVE_CLOSED && c.target_pa == 3000);
+    const int32_t near_pa = 3000 - 27; /* docs/protocol.md: half a count, not the header's symbol */
     uint32_t t = 1, cut_at = 0;
     for (; t < 2000 && !cut_at; t++) {
         int32_t before = c.pressure_pa;
         CHECK(ctl_tick(&c, t, raw_of(4.0 * t)) == 0);
-        if (c.pressure_pa >= 3000)
+        if (c.pressure_pa >= near_pa)
             cut_at = t;
         else
             CHECK(c.duty == 800 && c.valve == VALVE_CLOSED);
-        CHECK(before < 3000); /* it ran until the tick the reading got there, not beyond */
+        CHECK(before < near_pa); /* it ran until the tick the reading got there, not beyond */
     }
     CHECK(cut_at > 0);
     CHECK(c.state == CS_ARMED && c.duty == 0 && c.valve == VALVE_CLOSED && c.target_pa == 3000);
-    /* The true pressure at the cut: within half an ADC count (27 Pa) and the filter's lag of
-     * three ticks (12 Pa) of the target. */
-    CHECK(4.0 * cut_at - 3000.0 < 27.0 + 12.0 && 3000.0 - 4.0 * cut_at < 27.0);
+    CHECK(c.pressure_pa < 3000 + 27); /* the reading at the cut: within half a count */
+    /* The true pressure at the cut: within a count below (a reading half a count low, of a
+     * pressure half a count below it) and the rise of four ticks above. */
+    CHECK(4.0 * cut_at >= 3000.0 - 2 * 27.2 && 4.0 * cut_at <= 3000.0 + 16.0);
     /* It stays off: a leak taking the reading back below the target does not restart it. */
     for (uint32_t k = 0; k < 200; k++, t++)
         CHECK(ctl_tick(&c, t, raw_of(2500.0)) == 0);

@@ -37,9 +37,9 @@ def test_five_cycles_over_the_serial_backend(ros_domain, make_board, tmp_path):
     cycles = summary['cycles']
     assert [c['cycle'] for c in cycles] == [1, 2, 3, 4, 5]
     # The gait decides on the board's pressure (3 kPa target), which the board itself stops the
-    # pump at: its reading peaks within a count of its 10-bit converter (54 Pa) above the
-    # target (docs/protocol.md, "Version 2"); the twin shadows the commands.
-    assert all(3.0 <= c['peak_pressure_kpa'] < 3.0 + 0.06 for c in cycles), cycles
+    # pump at, once its reading is within half a count of its 10-bit converter (27 Pa) of the
+    # target (docs/protocol.md, "Version 2"): inside 1 %. The twin shadows the commands.
+    assert all(abs(c['peak_pressure_kpa'] - 3.0) <= 0.01 * 3.0 for c in cycles), cycles
     assert all(c['displacement_mm'] > 1.0 for c in cycles), cycles
     executed = [e.split(' ', 1)[1] for e in board.executed()]
     outputs = [e for e in executed if e.startswith(('SET ', 'INFLATE '))]

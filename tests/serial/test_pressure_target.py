@@ -27,16 +27,19 @@ SIMAVR_MV_PA = ADC_COUNT_PA * 1023 / 5000
 
 def cutoff_window_pa(kind: str, duty: float) -> tuple[float, float]:
     """(below, above): how far the chamber's peak may lie below and above the target when the
-    board cuts at its reading of it (docs/protocol.md, "Version 2"). The reading is off by
-    the converter's quantisation: the emulator rounds (half a count either way); the AVR's
-    converter truncates, as simavr models it (up to a count, and a millivolt, low). Above
-    that, four 1 ms ticks of the rise (the filter ``p += (P - p) / 4`` trails a ramp by three,
-    the pump runs out the tick of the cut) and the filter's truncation (3 Pa); either way the
-    board's integer conversion of a count (1 Pa)."""
-    rise_pa = 4 * duty * PUMP_RATE_PA_S * 1e-3 + 3.0 + 1.0
+    board cuts once its reading is within half a count of it (docs/protocol.md, "Version 2").
+
+    The reading is off by the converter's quantisation: the emulator rounds (half a count
+    either way), so a reading half a count below the target may be of a pressure a whole
+    count below it; the AVR's converter truncates, as simavr models it (the reading up to a
+    count and a millivolt low), so the pressure is at least the reading. Above: the filter's
+    truncation (3 Pa), and four 1 ms ticks of the rise (the filter ``p += (P - p) / 4``
+    trails a ramp by three, the pump runs out the tick of the cut); either way the board's
+    integer conversion of a count (1 Pa)."""
+    rise_pa = 3.0 + 4 * duty * PUMP_RATE_PA_S * 1e-3 + 1.0
     if kind == 'emu':
-        return ADC_COUNT_PA / 2 + 1.0, ADC_COUNT_PA / 2 + rise_pa
-    return 0.0, ADC_COUNT_PA + SIMAVR_MV_PA + rise_pa
+        return ADC_COUNT_PA + 1.0, rise_pa
+    return ADC_COUNT_PA / 2 + 1.0, ADC_COUNT_PA / 2 + SIMAVR_MV_PA + rise_pa
 
 
 def stopped_at(target_pa: int):
@@ -48,8 +51,8 @@ def stopped_at(target_pa: int):
 @pytest.mark.parametrize('target_pa, duty', [(3000, 0.8), (8000, 1.0)])
 def test_the_board_stops_the_pump_at_the_target(board_kind, make_board, make_link, target_pa,
                                                 duty):
-    """Within 1 % of it on the emulated board; on the .hex in simavr within its converter's
-    window, which at 3 kPa is wider than 1 % (a count is 1.8 % of 3 kPa)."""
+    """Within 1 % of it on the emulated board, the chamber and the board's reading; on the
+    .hex in simavr within its converter's window."""
     # A leaky chamber: after the cut the pressure falls, and the board must not pump again.
     board = make_board(board_kind, '--leak-tau', '20')
     log = TelemetryLog()
@@ -67,8 +70,10 @@ def test_the_board_stops_the_pump_at_the_target(board_kind, make_board, make_lin
     assert target_pa - below <= peak_pa <= target_pa + above, peak_pa
     if board_kind == 'emu':
         assert abs(peak_pa - target_pa) <= PEAK_TOLERANCE * target_pa, peak_pa
-    # The line of the cut shows the reading at the target (what the gait waits for) ...
-    assert log.lines[cut].pressure_pa >= target_pa
+        read_peak_pa = max(t.pressure_pa for t in log.lines)  # what the host (the gait) sees
+        assert abs(read_peak_pa - target_pa) <= PEAK_TOLERANCE * target_pa, read_peak_pa
+    # The line of the cut shows the reading within half a count of the target ...
+    assert abs(log.lines[cut].pressure_pa - target_pa) <= ADC_COUNT_PA / 2
     # ... and the board pumped towards it before, at the duty asked for.
     assert any(t.duty == round(duty * codec.DUTY_FULL) and t.target_pa == target_pa
                for t in log.lines[:cut])
