@@ -25,7 +25,8 @@ void app_init(struct app *a, uint8_t proto_max, uint8_t reset_cause, uint32_t no
     a->on_exec = on_exec;
     a->ctx = ctx;
     a->reset_cause = reset_cause < 4 ? reset_cause : RC_POR;
-    a->proto_max = proto_max < PROTO_VERSION_MIN || proto_max > PROTO_VERSION ? PROTO_VERSION : proto_max;
+    a->proto_max =
+        proto_max < PROTO_VERSION_MIN || proto_max > PROTO_VERSION ? PROTO_VERSION : proto_max;
     a->proto = PROTO_VERSION_MIN;
     a->last_seq = 0;
     a->last_ok = 0;
@@ -55,10 +56,12 @@ struct verb {
     uint8_t nargs;
     uint8_t since; /* the protocol version that added it: UNKNOWN in an older session */
 };
-enum { V_HELLO, V_ARM, V_DISARM, V_SET, V_LIM, V_RATE, V_PING, V_ESTOP, V_CLEAR, V_INFLATE, V_COUNT };
+enum { V_HELLO, V_ARM, V_DISARM, V_SET, V_LIM, V_RATE, V_PING, V_ESTOP, V_CLEAR, V_INFLATE,
+       V_COUNT };
 static const struct verb verbs[V_COUNT] = {
     {"HELLO", 1, 1}, {"ARM", 1, 1},  {"DISARM", 0, 1}, {"SET", 2, 1},   {"LIM", 3, 1},
-    {"RATE", 1, 1},  {"PING", 0, 1}, {"ESTOP", 0, 1},  {"CLEAR", 0, 1}, {"INFLATE", 2, PROTO_TARGETS},
+    {"RATE", 1, 1},  {"PING", 0, 1}, {"ESTOP", 0, 1},  {"CLEAR", 0, 1},
+    {"INFLATE", 2, PROTO_TARGETS},
 };
 
 static uint8_t streq(const char *x, const char *y)
@@ -121,7 +124,8 @@ static uint8_t execute(struct app *a, const struct tokens *t, struct line_out *o
         set_rate(a, x);
         return PROTO_OK;
     case V_INFLATE:
-        if ((e = arg(t, 2, 1, DUTY_FULL, &x)) != PROTO_OK || (e = arg(t, 3, 1, LIM_PRESSURE_MAX, &y)) != PROTO_OK)
+        if ((e = arg(t, 2, 1, DUTY_FULL, &x)) != PROTO_OK ||
+            (e = arg(t, 3, 1, LIM_PRESSURE_MAX, &y)) != PROTO_OK)
             return e;
         return ctl_inflate(&a->ctl, a->now, x, y);
     case V_PING:

@@ -59,7 +59,8 @@ void ctl_disarm(struct control *c);
 uint8_t ctl_set(struct control *c, uint32_t now, uint16_t duty, uint8_t valve);
 /* SET with the valve closed and a target (protocol version 2): the pump stops, the valve stays
  * closed, in the first tick whose filtered pressure is within half an ADC count of target_pa
- * or above it (at once if it already is). duty 1..the LIM duty, target 1..the LIM pressure, else PROTO_E_RANGE. */
+ * or above it (at once if it already is). PROTO_E_RANGE unless duty is 1..the LIM duty and
+ * target_pa 1..the LIM pressure. */
 uint8_t ctl_inflate(struct control *c, uint32_t now, uint16_t duty, uint16_t target_pa);
 uint8_t ctl_limits(struct control *c, const struct limits *l);
 void ctl_estop(struct control *c);

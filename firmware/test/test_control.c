@@ -151,7 +151,8 @@ static void test_clear_after_overpressure_waits_for_the_rearm_level(void)
 /* The raw ADC reading of a chamber at pressure_pa, rounded as a 10-bit converter does. */
 static uint16_t raw_of(double pressure_pa)
 {
-    return (uint16_t)((SENSOR_OFFSET_RATIO + SENSOR_RATIO_PER_PA * pressure_pa) * SENSOR_RAW_FULL + 0.5);
+    double ratio = SENSOR_OFFSET_RATIO + SENSOR_RATIO_PER_PA * pressure_pa;
+    return (uint16_t)(ratio * SENSOR_RAW_FULL + 0.5);
 }
 
 /* INFLATE pumps with the valve closed until the board's own (filtered) reading is within half

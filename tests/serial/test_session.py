@@ -58,9 +58,10 @@ class Rig:
             body = f'OK {args[0]} wormpump 1.1.0 POR'
         return self.step(dt, f'{seq} {body}')
 
-    def telemetry(self, dt: float = 0.001, state: State = State.DISARMED, faults: BoardFault = BoardFault(0),
-                  duty: int = 0, valve: int = Valve.VENT, pressure_pa: int = 0,
-                  uptime_ms: int | None = None, target_pa: int = 0) -> list[tuple[int, Verb, tuple]]:
+    def telemetry(self, dt: float = 0.001, state: State = State.DISARMED,
+                  faults: BoardFault = BoardFault(0), duty: int = 0, valve: int = Valve.VENT,
+                  pressure_pa: int = 0, uptime_ms: int | None = None,
+                  target_pa: int = 0) -> list[tuple[int, Verb, tuple]]:
         """A telemetry line; in a version-2 session with the target field, as a board sends it."""
         self.uptime_ms = self.uptime_ms + 20 if uptime_ms is None else uptime_ms
         target = f' {target_pa}' if (self.session.proto or 1) >= codec.PROTO_TARGETS else ''

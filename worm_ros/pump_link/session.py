@@ -233,7 +233,7 @@ class LinkSession:
         A target counts only with the pump on and the valve closed, and only with a board that
         speaks version 2 (``cuts_at_target``): it is sent as ``INFLATE``, else the outputs as
         ``SET`` and the owner's own cut-off stops the pump. A target above the board's limit
-        (``max_pressure_pa``) is sent as that limit, where the board vents anyway."""
+        (``max_pressure_pa``, which the board refuses a target above) is sent as that limit."""
         if armed is not None:
             self.want_armed = armed
         if duty is not None:
