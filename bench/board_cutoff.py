@@ -8,7 +8,7 @@ For each board, target and duty it arms the board, sends the target with the pum
 emulated chamber (its true pressure) minus the target, with the window docs/protocol.md
 derives for it, and the peak of the board's own reading (its telemetry, what the host and
 the gait see) minus the target. It prints numbers; the bounds are asserted by
-tests/serial/test_pressure_target.py.
+tests/serial/test_board_cutoff.py.
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ import tempfile
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
 from tests.serial.board import WAIT_S, Board  # noqa: E402  (the tests' board launcher)
-from tests.serial.test_pressure_target import cutoff_window_pa  # noqa: E402
+from tests.serial.test_board_cutoff import cutoff_window_pa  # noqa: E402
 from worm_ros.pump_link import LinkConfig, PumpLink, State, codec  # noqa: E402
 from worm_sim.vocabulary import Valve  # noqa: E402
 
