@@ -252,9 +252,12 @@ class GaitManagerNode(Node):
                  target_reached: bool, answer_stamp=None) -> None:
         """Run the sequencer on one sample of feedback and act on its step: command, result,
         cycle report, feedback; end the goal on a fault or when done."""
+        # The twin's cut pressure is the plant's peak only where the twin is the plant; beside
+        # a board it is a shadow's prediction, and the board's readings are the measurement.
+        twin_is_plant = self._status is None or self._status.backend == 'sim'
         step = run.sequencer.update(t_s, pressure_pa, state.elongation, state.front_position,
                                     state.rear_position, target_reached,
-                                    state.pump_cut_pressure)
+                                    state.pump_cut_pressure if twin_is_plant else 0.0)
         if answer_stamp is None or not (step.done or step.fault):
             # The state that ends the crawl goes unanswered: the lockstep loop rests on it, so
             # a run ends on the same step however late bringup stops the nodes.
