@@ -1,0 +1,459 @@
+"""Calibration: fit scene parameters so the twin, fed a bag's recorded commands, reproduces
+the bag's measurements (``python -m worm_sim calibrate``).
+
+The bag's ``/worm/actuator`` commands are replayed from rest through the twin (:mod:`worm_sim.
+batch.replay`) and the predicted traces are compared with what the bag measured (see
+:mod:`worm_sim.recording`). Residual groups, each divided by its noise level so the cost is a
+chi-square:
+
+* ``pressure``: the chamber pressure at every ``/worm/pump_status`` [Pa];
+* ``elongation`` and ``front_displacement`` (the front's travel since the first state) at every
+  ``/worm/state``, and ``cycle_displacement`` per ``/worm/cycle`` [m], when the bag's states
+  are measurements.
+
+Parameters are fitted as ``theta = x / x_scale`` (``x_scale`` the starting value) with
+``scipy.optimize.least_squares`` (trust-region reflective, within each parameter's valid
+range). The Jacobian is forward differences of relative step :data:`FD_STEP`, its columns one
+batch of perturbed designs in the compiled kernel (the Python tiers for a scene it does not
+model).
+
+Identifiability is decided before the fit from the Fisher information ``J^T J`` at the start:
+the standard error a parameter would have with the declared noise levels (the residual's own
+RMS when larger). The parameter with the largest relative standard error above
+``max_relative_error`` is set aside, reported with the parameter it is most correlated with,
+and the rest is tested again, so a null-space direction of ``J`` loses exactly one of its
+parameters; set-aside parameters keep their scene values and are not written to the overlay.
+After the fit: standard errors from ``(J^T J)^-1`` with each group's noise taken as the larger
+of its declared level and its residual RMS, and the correlations.
+
+Assumptions: the bag starts with the robot at rest (gauge 0, rest length) at its first
+command; measurement errors are independent between samples; a command holds until the next.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .params import SceneError
+from .recording import Recording
+from .scene import Scene, build_scene
+
+#: what a pressure-only bag identifies, and what positions add
+PRESSURE_KEYS = ("pneumatics.pump_free_flow_m3_s", "pneumatics.orifice_diameter_m",
+                 "pneumatics.chamber_volume_m3", "pneumatics.leak_m3_per_s_pa")
+POSITION_KEYS = ("bellows.compliance_m_per_pa", "friction.mu_static_casing",
+                 "friction.mu_kinetic_casing")
+#: default pressure noise [Pa]: one count of a 10-bit ADC on a 50 kPa sensor (the board's
+#: MPX5050 class), as a uniform quantisation error, 50e3 / 1024 / sqrt(12)
+PRESSURE_NOISE_PA = 50e3 / 1024 / math.sqrt(12.0)
+#: default position noise [m]: a camera tracker's 0.1 mm (assumption)
+POSITION_NOISE_M = 1e-4
+#: relative standard error above which a parameter is not identifiable from the bag
+MAX_RELATIVE_ERROR = 0.1
+#: relative step of the forward-difference Jacobian: above the tiers' accuracy-guard jitter
+#: (their step sequence changes with the parameters at a relative pressure error of ~2e-4)
+FD_STEP = 1e-2
+
+
+@dataclass(frozen=True)
+class Residuals:
+    """Residual groups: name -> (measured, noise [unit], unit)."""
+
+    groups: tuple[str, ...]
+    units: tuple[str, ...]
+    noise: tuple[float, ...]
+
+
+@dataclass
+class CalibrationResult:
+    """What :func:`calibrate` found. Values SI, keyed by scene key (``section.key``)."""
+
+    keys: list[str]                       # asked for
+    fitted: dict[str, float]
+    start: dict[str, float]
+    standard_errors: dict[str, float]
+    correlations: dict[str, dict[str, float]]
+    unidentifiable: dict[str, str]        # key -> why
+    rms_before: dict[str, float]          # per residual group, in its unit
+    rms_after: dict[str, float]
+    units: dict[str, str]
+    engine: str                           # "kernel" or "python"
+    evaluations: int
+    success: bool
+    message: str
+    notes: list[str] = field(default_factory=list)
+    traces: dict = field(default_factory=dict)   # time and pressure traces for the plot
+
+    def overlay(self) -> dict[str, float]:
+        """The scene overlay: the fitted parameters only."""
+        return dict(self.fitted)
+
+    def to_dict(self) -> dict:
+        return {"keys": self.keys, "fitted": self.fitted, "start": self.start,
+                "standard_errors": self.standard_errors,
+                "relative_standard_errors": {k: self.standard_errors[k] / abs(v) if v else math.inf
+                                             for k, v in self.fitted.items()},
+                "correlations": self.correlations, "unidentifiable": self.unidentifiable,
+                "rms_before": self.rms_before, "rms_after": self.rms_after, "units": self.units,
+                "engine": self.engine, "evaluations": self.evaluations, "success": self.success,
+                "message": self.message, "notes": self.notes}
+
+
+def default_keys(recording: Recording) -> tuple[str, ...]:
+    """The parameters a bag can identify by default: the pneumatics from pressure, and the
+    compliance and the casing friction when it has positions."""
+    return PRESSURE_KEYS + (POSITION_KEYS if recording.has_positions else ())
+
+
+# -- the replay timeline -----------------------------------------------------------------------
+@dataclass(frozen=True)
+class Timeline:
+    """The bag's commands and sample times merged into one replay trace."""
+
+    trace: object                 # worm_sim.batch.replay.Trace
+    index: dict                   # sample name -> indices into the trace's samples
+
+
+def timeline(recording: Recording) -> Timeline:
+    """The replay trace of ``recording``: segments between consecutive command and sample
+    times, each under the command in force at its start; samples at every measurement time."""
+    from .batch.replay import Trace
+
+    sample_sets = {"pressure": recording.pressure_time_s}
+    if recording.has_positions:
+        sample_sets["state"] = recording.state_time_s
+        if recording.cycle_end_time_s.size:
+            sample_sets["cycle_start"] = recording.cycle_end_time_s - recording.cycle_duration_s
+            sample_sets["cycle_end"] = recording.cycle_end_time_s
+    sampled = np.unique(np.concatenate(list(sample_sets.values())))
+    times = np.unique(np.concatenate([[0.0], recording.command_time_s, sampled]))
+    held = np.searchsorted(recording.command_time_s, times, side="right") - 1
+    previous = np.concatenate([[0], held[:-1]])
+    trace = Trace(dt_s=np.diff(times, prepend=0.0), pump_duty=recording.pump_duty[previous],
+                  valve=recording.valve[previous], sample=np.isin(times, sampled))
+    return Timeline(trace, {name: np.searchsorted(sampled, t) for name, t in sample_sets.items()})
+
+
+# -- the model's predictions -------------------------------------------------------------------
+class _Model:
+    """Residuals of parameter vectors, through the kernel or the Python twin."""
+
+    def __init__(self, scene: Scene, recording: Recording, keys: list[str], tier: str,
+                 noise: dict, engine: str) -> None:
+        from .batch.replay import replay_rows, replay_twin
+
+        self.scene, self.recording, self.keys, self.tier = scene, recording, keys, tier
+        self.line = timeline(recording)
+        self.start = np.array([_scene_value(scene, k) for k in keys])
+        self.scale = np.array([abs(v) if v else _param(k).default or 1.0
+                               for k, v in zip(keys, self.start)], dtype=float)
+        self.engine = _choose_engine(scene, keys, tier, engine)
+        self._replay_rows, self._replay_twin = replay_rows, replay_twin
+        if self.engine == "kernel":
+            from .batch.designs import design_batch
+            from .batch.kernel import COLUMNS
+
+            self.base_row = design_batch(scene).rows[0].copy()
+            self.columns = [COLUMNS.index(k) for k in keys]
+        self.rest = scene.robot["rest_length_m"]
+        self.groups = self._groups(noise)
+        self.evaluations = 0
+
+    def _groups(self, noise: dict) -> dict:
+        """name -> (measured array, noise level, unit)."""
+        r = self.recording
+        groups = {"pressure": (r.pressure_pa, noise["pressure"], "Pa")}
+        if r.has_positions:
+            groups["elongation"] = (r.elongation_m, noise["position"], "m")
+            groups["front_displacement"] = (r.front_position_m - r.front_position_m[0],
+                                            noise["position"], "m")
+            if r.cycle_end_time_s.size:
+                groups["cycle_displacement"] = (r.cycle_displacement_m, noise["position"], "m")
+        return groups
+
+    def values(self, theta: np.ndarray) -> np.ndarray:
+        return self.scale * theta
+
+    def predict(self, thetas: np.ndarray) -> list[dict]:
+        """Predicted traces of each parameter vector (row of ``thetas``)."""
+        self.evaluations += len(thetas)
+        if self.engine == "kernel":
+            rows = np.repeat(self.base_row[None, :], len(thetas), axis=0)
+            rows[:, self.columns] = thetas * self.scale
+            samples, stable = self._replay_rows(rows, self.line.trace, self.tier)
+        else:
+            runs = [self._replay_twin(self.scene_at(theta), self.line.trace, self.tier)
+                    for theta in thetas]
+            samples = np.array([s for s, _ in runs])
+            stable = np.array([ok for _, ok in runs])
+        return [self._traces(s) if ok else None for s, ok in zip(samples, stable)]
+
+    def scene_at(self, theta: np.ndarray) -> Scene:
+        return with_values(self.scene, dict(zip(self.keys, self.values(theta))))
+
+    def _traces(self, samples: np.ndarray) -> dict:
+        ix = self.line.index
+        p, xf, xr = samples[:, 0], samples[:, 1], samples[:, 2]
+        out = {"pressure": p[ix["pressure"]]}
+        if "state" in ix:
+            state = ix["state"]
+            out["elongation"] = xf[state] - xr[state] - self.rest
+            out["front_displacement"] = xf[state] - xf[state[0]]
+            if "cycle_end" in ix:
+                out["cycle_displacement"] = xf[ix["cycle_end"]] - xf[ix["cycle_start"]]
+        return out
+
+    def residual(self, traces: dict | None, noise: dict | None = None) -> np.ndarray:
+        """Stacked residuals, each group over its noise (``noise``: per-group overrides)."""
+        if traces is None:
+            raise SceneError("calibrate: the twin went unstable replaying the bag at parameters "
+                             "the fit tried; narrow --params or start from a closer --scene")
+        parts = []
+        for name, (measured, sigma, _) in self.groups.items():
+            sigma = (noise or {}).get(name, sigma)
+            parts.append((traces[name] - measured) / sigma)
+        return np.concatenate(parts)
+
+    def rms(self, traces: dict) -> dict:
+        return {name: float(np.sqrt(np.mean((traces[name] - measured) ** 2)))
+                for name, (measured, _, _) in self.groups.items()}
+
+
+def _param(key: str):
+    from . import gait, robot
+    from .effects import effect_params
+
+    section, _, name = key.partition(".")
+    group = {"robot": robot.PARAMS, "gait": gait.PARAMS}.get(section) or effect_params(section)
+    return group.by_name[name]
+
+
+def _scene_value(scene: Scene, key: str):
+    section, _, name = key.partition(".")
+    if section in ("robot", "gait"):
+        return getattr(scene, section)[name]
+    return scene.effects[section][name]
+
+
+def check_keys(scene: Scene, keys) -> list[str]:
+    """The fit's keys, each a numeric parameter of an effect the scene lists; SceneError naming
+    a bad one."""
+    from .effects import REGISTRY
+
+    out = []
+    for key in keys:
+        section, _, name = key.partition(".")
+        if not name:
+            raise SceneError(f"--params {key!r}: expected section.key")
+        if section not in ("robot", "gait") and section not in REGISTRY:
+            raise SceneError(f"--params {key}: unknown section {section!r}")
+        if section not in ("robot", "gait") and section not in scene.effects:
+            raise SceneError(f"--params {key}: the scene {scene.name!r} has no {section} effect "
+                             f"(it has {', '.join(scene.effects)})")
+        group_values = getattr(scene, section) if section in ("robot", "gait") else scene.effects[section]
+        if name not in group_values:
+            raise SceneError(f"--params {key}: unknown parameter (known: {', '.join(sorted(group_values))})")
+        if _param(key).kind is not float:
+            raise SceneError(f"--params {key}: only real-valued parameters can be fitted "
+                             f"({_param(key).kind.__name__})")
+        if key in out:
+            raise SceneError(f"--params {key}: given twice")
+        out.append(key)
+    if not out:
+        raise SceneError("--params: no parameter to fit")
+    if scene.robot["reduced_model"]:
+        from .batch.designs import REDUCED_COLUMNS
+
+        clash = [k for k in out if k in REDUCED_COLUMNS]
+        if clash:
+            raise SceneError(f"--params {clash[0]}: the scene's reduced model "
+                             f"({scene.robot['reduced_model']}) sets it")
+    return out
+
+
+def _choose_engine(scene: Scene, keys, tier: str, engine: str) -> str:
+    if engine not in ("auto", "kernel", "python"):
+        raise ValueError(f"engine: expected auto, kernel or python, got {engine!r}")
+    if engine == "python":
+        return "python"
+    from .batch.designs import check_supported
+    from .batch.kernel import COLUMNS, TIERS
+
+    try:
+        check_supported(scene)
+        supported = tier in TIERS and all(k in COLUMNS for k in keys)
+        if supported and scene.robot["reduced_model"]:
+            from .batch.designs import design_batch
+            design_batch(scene)                     # refuses a nonlinear bellow curve by name
+    except SceneError:
+        supported = False
+    if engine == "kernel" and not supported:
+        raise SceneError(f"engine kernel: the batch kernel cannot replay scene {scene.name!r} "
+                         f"on tier {tier} with {', '.join(keys)}")
+    return "kernel" if supported else "python"
+
+
+def with_values(scene: Scene, values: dict) -> Scene:
+    """``scene`` with parameters ``values`` ({section.key: value}) set and validated."""
+    data = scene.to_dict()
+    data["description"] = scene.description
+    return build_scene(data, {k: float(v) for k, v in values.items()}, scene.base_dir, scene.name)
+
+
+# -- the fit -----------------------------------------------------------------------------------
+def _jacobian(model: _Model, theta: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+              noise: dict | None = None) -> tuple[np.ndarray, dict]:
+    """(J, traces at theta): forward differences, every column in one batch."""
+    n = theta.size
+    steps = np.where(theta + FD_STEP * np.abs(theta) <= hi, 1.0, -1.0) * FD_STEP * np.maximum(np.abs(theta), 1e-12)
+    thetas = np.repeat(theta[None, :], n + 1, axis=0)
+    thetas[1:][np.arange(n), np.arange(n)] += steps
+    traces = model.predict(thetas)
+    base = model.residual(traces[0], noise)
+    jac = np.column_stack([(model.residual(traces[j + 1], noise) - base) / steps[j]
+                           for j in range(n)])
+    return jac, traces[0]
+
+
+def _standard_errors(jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(relative standard errors in theta, correlation matrix) from a weighted Jacobian."""
+    u, sv, vt = np.linalg.svd(jac, full_matrices=False)
+    tiny = sv <= sv.max() * 1e-10 if sv.size and sv.max() > 0 else np.ones_like(sv, dtype=bool)
+    inv = np.where(tiny, 0.0, 1.0 / np.where(tiny, 1.0, sv) ** 2)
+    cov = (vt.T * inv) @ vt
+    se = np.sqrt(np.diag(cov))
+    null = np.abs(vt[tiny]).max(axis=0) > 1e-6 if tiny.any() else np.zeros(sv.size, dtype=bool)
+    se = np.where(null | (np.linalg.norm(jac, axis=0) == 0.0), np.inf, se)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.sqrt(np.outer(np.diag(cov), np.diag(cov)))
+    return se, np.nan_to_num(corr, nan=0.0)
+
+
+def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
+              pressure_noise_pa: float = PRESSURE_NOISE_PA,
+              position_noise_m: float = POSITION_NOISE_M,
+              max_relative_error: float = MAX_RELATIVE_ERROR, engine: str = "auto",
+              max_evaluations: int = 60) -> CalibrationResult:
+    """Fit ``keys`` (default :func:`default_keys`) of ``scene`` to ``recording``; see the module doc."""
+    from scipy.optimize import least_squares
+
+    for name, value in (("pressure_noise_pa", pressure_noise_pa), ("position_noise_m", position_noise_m),
+                        ("max_relative_error", max_relative_error)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise SceneError(f"{name}: must be a positive number, got {value!r}")
+    keys = check_keys(scene, list(keys) if keys else list(default_keys(recording)))
+    notes = [recording.positions_note] if recording.positions_note else []
+    ask_positions = [k for k in keys if k in POSITION_KEYS]
+    model = _Model(scene, recording, keys, tier,
+                   {"pressure": pressure_noise_pa, "position": position_noise_m}, engine)
+    param = {k: _param(k) for k in keys}
+    lo = np.array([(param[k].lo if param[k].lo is not None else -np.inf) for k in keys]) / model.scale
+    lo = np.where([param[k].lo_open for k in keys], np.maximum(lo, 1e-6), lo)
+    hi = np.array([(param[k].hi if param[k].hi is not None else np.inf) for k in keys]) / model.scale
+    theta0 = model.start / model.scale
+    units = {k: param[k].unit for k in keys} | {g: u for g, (_, _, u) in model.groups.items()}
+
+    # identifiability at the start: set aside the worst-determined parameter until all are good
+    # (with the declared noise: the start's misfit is the parameters' error, not noise)
+    jac0, traces0 = _jacobian(model, theta0, lo, hi)
+    noise0 = {name: sigma for name, (_, sigma, _) in model.groups.items()}
+    active = list(range(len(keys)))
+    unidentifiable: dict[str, str] = {}
+    while active:
+        se, corr = _standard_errors(jac0[:, active])
+        worst = int(np.argmax(se))
+        if se[worst] <= max_relative_error:
+            break
+        key = keys[active[worst]]
+        others = [j for j in range(len(active)) if j != worst]
+        mate = max(others, key=lambda j: abs(corr[worst, j])) if others else None
+        partner = keys[active[mate]] if others else None
+        if np.linalg.norm(jac0[:, active[worst]]) == 0.0:
+            why = "the bag's traces do not depend on it"
+        elif not np.isfinite(se[worst]):
+            why = "in the null space of the Jacobian" + (f" (with {partner})" if partner else "")
+        else:
+            why = (f"relative standard error {se[worst]:.3g} > {max_relative_error:g} with the "
+                   f"noise of {_noise_text(noise0, units)}")
+            if partner:
+                why += f"; correlation {corr[worst, mate]:+.3f} with {partner}"
+        if key in ask_positions and not recording.has_positions:
+            why += " (the bag has no positions)"
+        unidentifiable[key] = why
+        active.pop(worst)
+
+    rms_before = model.rms(traces0)
+    fitted_theta = theta0.copy()
+    result_msg, success = "no identifiable parameter: nothing fitted", False
+    jac_final = np.zeros((jac0.shape[0], 0))
+    traces_after = traces0
+    if active:
+        sub = _SubModel(model, theta0, active, lo, hi)
+        sol = least_squares(sub.fun, theta0[active], jac=sub.jac, bounds=(lo[active], hi[active]),
+                            method="trf", x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12,
+                            max_nfev=max_evaluations)
+        fitted_theta[active] = sol.x
+        success, result_msg = bool(sol.success), str(sol.message)
+        jac_full, traces_after = _jacobian(model, fitted_theta, lo, hi)
+        noise1 = _noise(model, traces_after)
+        jac_final = jac_full[:, active] * _reweight(model, noise1)[:, None]
+    rms_after = model.rms(traces_after)
+    se, corr = _standard_errors(jac_final) if active else (np.zeros(0), np.zeros((0, 0)))
+    values = model.values(fitted_theta)
+    fitted = {keys[j]: float(values[j]) for j in active}
+    fitted_scene = with_values(scene, fitted)          # the overlay must make a valid scene
+    del fitted_scene
+    return CalibrationResult(
+        keys=keys, fitted=fitted, start={k: float(v) for k, v in zip(keys, model.start)},
+        standard_errors={keys[j]: float(se[i] * model.scale[j]) for i, j in enumerate(active)},
+        correlations={keys[j]: {keys[m]: float(corr[i, n]) for n, m in enumerate(active)}
+                      for i, j in enumerate(active)},
+        unidentifiable=unidentifiable, rms_before=rms_before, rms_after=rms_after, units=units,
+        engine=model.engine, evaluations=model.evaluations, success=success, message=result_msg,
+        notes=notes,
+        traces={"time_s": recording.pressure_time_s, "measured_pa": recording.pressure_pa,
+                "before_pa": traces0["pressure"], "after_pa": traces_after["pressure"]})
+
+
+def _noise(model: _Model, traces: dict) -> dict:
+    """Each group's noise: its declared level, or its residual RMS when larger."""
+    rms = model.rms(traces)
+    return {name: max(sigma, rms[name]) for name, (_, sigma, _) in model.groups.items()}
+
+
+def _reweight(model: _Model, noise: dict) -> np.ndarray:
+    """Per-residual factor turning the declared-noise weights into ``noise`` weights."""
+    return np.concatenate([np.full(measured.size, sigma / noise[name])
+                           for name, (measured, sigma, _) in model.groups.items()])
+
+
+def _noise_text(noise: dict, units: dict) -> str:
+    return ", ".join(f"{name} {value:.3g} {units[name]}" for name, value in noise.items())
+
+
+class _SubModel:
+    """The fit's view: only the active parameters vary; one batch gives fun and jac."""
+
+    def __init__(self, model: _Model, theta0, active, lo, hi) -> None:
+        self.model, self.theta0, self.active, self.lo, self.hi = model, theta0, active, lo, hi
+        self._cache: dict[bytes, tuple] = {}
+
+    def _full(self, x):
+        theta = self.theta0.copy()
+        theta[self.active] = x
+        return theta
+
+    def fun(self, x):
+        key = np.asarray(x, dtype=float).tobytes()
+        if key not in self._cache:
+            self._cache[key] = self.model.residual(self.model.predict(self._full(x)[None, :])[0])
+        return self._cache[key]
+
+    def jac(self, x):
+        """The active columns of the full batch (which also gives the residual at ``x``)."""
+        jac, traces = _jacobian(self.model, self._full(x), self.lo, self.hi)
+        self._cache = {np.asarray(x, dtype=float).tobytes(): self.model.residual(traces)}
+        return jac[:, self.active]
