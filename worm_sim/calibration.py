@@ -24,7 +24,9 @@ RMS when larger). The parameter with the largest relative standard error above
 and the rest is tested again, so a null-space direction of ``J`` loses exactly one of its
 parameters; set-aside parameters keep their scene values and are not written to the overlay.
 After the fit: standard errors from ``(J^T J)^-1`` with each group's noise taken as the larger
-of its declared level and its residual RMS, and the correlations.
+of its declared level and its residual RMS, and the correlations; a parameter whose relative
+standard error there still exceeds ``max_relative_error`` is set aside the same way and the rest
+refitted.
 
 Assumptions: the bag starts with the robot at rest (gauge 0, rest length) at its first
 command; measurement errors are independent between samples; a command holds until the next.
@@ -34,12 +36,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from .params import SceneError
 from .recording import Recording
 from .scene import Scene, build_scene
+from .vocabulary import Valve
 
 #: what a pressure-only bag identifies, and what positions add
 PRESSURE_KEYS = ("pneumatics.pump_free_flow_m3_s", "pneumatics.orifice_diameter_m",
@@ -53,9 +57,18 @@ PRESSURE_NOISE_PA = 50e3 / 1024 / math.sqrt(12.0)
 POSITION_NOISE_M = 1e-4
 #: relative standard error above which a parameter is not identifiable from the bag
 MAX_RELATIVE_ERROR = 0.1
+#: least-squares runs, each from the last one's solution while it lowers the cost by 0.1 %: the
+#: twin's residuals have kinks (an end that sticks or slips a step earlier), where a trust
+#: region shrinks to nothing before the minimum
+RESTARTS = 4
+#: the bag's delay from a command's stamp to its effect on the plant (the command's transport,
+#: the twin's or the board's tick, the valve's response): fitted unless given, not a scene key
+DELAY_KEY = "command_delay_s"
+#: the delay's scale [s] in the fit (about a control period) and its largest value [s]
+DELAY_SCALE_S, MAX_DELAY_S = 0.01, 0.5
 #: relative step of the forward-difference Jacobian: above the tiers' accuracy-guard jitter
 #: (their step sequence changes with the parameters at a relative pressure error of ~2e-4)
-FD_STEP = 1e-2
+FD_STEP = 0.1
 
 
 @dataclass(frozen=True)
@@ -88,14 +101,14 @@ class CalibrationResult:
     traces: dict = field(default_factory=dict)   # time and pressure traces for the plot
 
     def overlay(self) -> dict[str, float]:
-        """The scene overlay: the fitted parameters only."""
-        return dict(self.fitted)
+        """The scene overlay: the fitted scene parameters (not the bag's command delay)."""
+        return {k: v for k, v in self.fitted.items() if k != DELAY_KEY}
 
     def to_dict(self) -> dict:
         return {"keys": self.keys, "fitted": self.fitted, "start": self.start,
                 "standard_errors": self.standard_errors,
-                "relative_standard_errors": {k: self.standard_errors[k] / abs(v) if v else math.inf
-                                             for k, v in self.fitted.items()},
+                "relative_standard_errors": {k: se / abs(self.fitted[k]) if self.fitted[k] else math.inf
+                                             for k, se in self.standard_errors.items()},
                 "correlations": self.correlations, "unidentifiable": self.unidentifiable,
                 "rms_before": self.rms_before, "rms_after": self.rms_after, "units": self.units,
                 "engine": self.engine, "evaluations": self.evaluations, "success": self.success,
@@ -117,9 +130,11 @@ class Timeline:
     index: dict                   # sample name -> indices into the trace's samples
 
 
-def timeline(recording: Recording) -> Timeline:
-    """The replay trace of ``recording``: segments between consecutive command and sample
-    times, each under the command in force at its start; samples at every measurement time."""
+def timeline(recording: Recording, delay_s: float = 0.0) -> Timeline:
+    """The replay trace of ``recording`` with every command taking effect ``delay_s`` [s] after
+    its stamp: segments between consecutive command and sample times, each under the command in
+    force at its start (before the first: pump off, venting, the state every backend starts
+    in); samples at every measurement time."""
     from .batch.replay import Trace
 
     sample_sets = {"pressure": recording.pressure_time_s}
@@ -129,11 +144,14 @@ def timeline(recording: Recording) -> Timeline:
             sample_sets["cycle_start"] = recording.cycle_end_time_s - recording.cycle_duration_s
             sample_sets["cycle_end"] = recording.cycle_end_time_s
     sampled = np.unique(np.concatenate(list(sample_sets.values())))
-    times = np.unique(np.concatenate([[0.0], recording.command_time_s, sampled]))
-    held = np.searchsorted(recording.command_time_s, times, side="right") - 1
-    previous = np.concatenate([[0], held[:-1]])
-    trace = Trace(dt_s=np.diff(times, prepend=0.0), pump_duty=recording.pump_duty[previous],
-                  valve=recording.valve[previous], sample=np.isin(times, sampled))
+    effective = recording.command_time_s + delay_s
+    times = np.unique(np.concatenate([[0.0], effective, sampled]))
+    held = np.searchsorted(effective, times, side="right") - 1
+    previous = np.concatenate([[-1], held[:-1]])
+    duty = np.where(previous >= 0, recording.pump_duty[np.maximum(previous, 0)], 0.0)
+    valve = np.where(previous >= 0, recording.valve[np.maximum(previous, 0)], int(Valve.VENT))
+    trace = Trace(dt_s=np.diff(times, prepend=0.0), pump_duty=duty, valve=valve,
+                  sample=np.isin(times, sampled))
     return Timeline(trace, {name: np.searchsorted(sampled, t) for name, t in sample_sets.items()})
 
 
@@ -142,22 +160,25 @@ class _Model:
     """Residuals of parameter vectors, through the kernel or the Python twin."""
 
     def __init__(self, scene: Scene, recording: Recording, keys: list[str], tier: str,
-                 noise: dict, engine: str) -> None:
+                 noise: dict, engine: str, delay_s: float) -> None:
         from .batch.replay import replay_rows, replay_twin
 
         self.scene, self.recording, self.keys, self.tier = scene, recording, keys, tier
-        self.line = timeline(recording)
-        self.start = np.array([_scene_value(scene, k) for k in keys])
-        self.scale = np.array([abs(v) if v else _param(k).default or 1.0
+        self.scene_keys = [k for k in keys if k != DELAY_KEY]
+        self.fixed_delay_s = delay_s
+        self._lines: dict[float, Timeline] = {}
+        self.start = np.array([delay_s if k == DELAY_KEY else _scene_value(scene, k) for k in keys])
+        self.scale = np.array([DELAY_SCALE_S if k == DELAY_KEY else
+                               (abs(v) if v else _param(k).default or 1.0)
                                for k, v in zip(keys, self.start)], dtype=float)
-        self.engine = _choose_engine(scene, keys, tier, engine)
+        self.engine = _choose_engine(scene, self.scene_keys, tier, engine)
         self._replay_rows, self._replay_twin = replay_rows, replay_twin
         if self.engine == "kernel":
             from .batch.designs import design_batch
             from .batch.kernel import COLUMNS
 
             self.base_row = design_batch(scene).rows[0].copy()
-            self.columns = [COLUMNS.index(k) for k in keys]
+            self.columns = [COLUMNS.index(k) for k in self.scene_keys]
         self.rest = scene.robot["rest_length_m"]
         self.groups = self._groups(noise)
         self.evaluations = 0
@@ -177,25 +198,41 @@ class _Model:
     def values(self, theta: np.ndarray) -> np.ndarray:
         return self.scale * theta
 
+    def line(self, delay_s: float) -> Timeline:
+        if delay_s not in self._lines:
+            self._lines[delay_s] = timeline(self.recording, delay_s)
+        return self._lines[delay_s]
+
+    def split(self, theta: np.ndarray) -> tuple[dict, float]:
+        """({scene key: value}, command delay [s]) of one parameter vector."""
+        values = dict(zip(self.keys, self.values(theta)))
+        delay = values.pop(DELAY_KEY, self.fixed_delay_s)
+        return values, float(delay)
+
     def predict(self, thetas: np.ndarray) -> list[dict]:
-        """Predicted traces of each parameter vector (row of ``thetas``)."""
+        """Predicted traces of each parameter vector (row of ``thetas``); the designs of one
+        delay replay in one batch."""
         self.evaluations += len(thetas)
-        if self.engine == "kernel":
-            rows = np.repeat(self.base_row[None, :], len(thetas), axis=0)
-            rows[:, self.columns] = thetas * self.scale
-            samples, stable = self._replay_rows(rows, self.line.trace, self.tier)
-        else:
-            runs = [self._replay_twin(self.scene_at(theta), self.line.trace, self.tier)
-                    for theta in thetas]
-            samples = np.array([s for s, _ in runs])
-            stable = np.array([ok for _, ok in runs])
-        return [self._traces(s) if ok else None for s, ok in zip(samples, stable)]
+        split = [self.split(theta) for theta in thetas]
+        out: list = [None] * len(thetas)
+        for delay in dict.fromkeys(d for _, d in split):
+            members = [i for i, (_, d) in enumerate(split) if d == delay]
+            line = self.line(delay)
+            if self.engine == "kernel":
+                rows = np.repeat(self.base_row[None, :], len(members), axis=0)
+                rows[:, self.columns] = [[split[i][0][k] for k in self.scene_keys] for i in members]
+                samples, stable = self._replay_rows(rows, line.trace, self.tier)
+            else:
+                runs = [self._replay_twin(with_values(self.scene, split[i][0]), line.trace, self.tier)
+                        for i in members]
+                samples = [s for s, _ in runs]
+                stable = [ok for _, ok in runs]
+            for i, sample, ok in zip(members, samples, stable):
+                out[i] = self._traces(sample, line) if ok else None
+        return out
 
-    def scene_at(self, theta: np.ndarray) -> Scene:
-        return with_values(self.scene, dict(zip(self.keys, self.values(theta))))
-
-    def _traces(self, samples: np.ndarray) -> dict:
-        ix = self.line.index
+    def _traces(self, samples: np.ndarray, line: Timeline) -> dict:
+        ix = line.index
         p, xf, xr = samples[:, 0], samples[:, 1], samples[:, 2]
         out = {"pressure": p[ix["pressure"]]}
         if "state" in ix:
@@ -308,7 +345,8 @@ def _jacobian(model: _Model, theta: np.ndarray, lo: np.ndarray, hi: np.ndarray,
               noise: dict | None = None) -> tuple[np.ndarray, dict]:
     """(J, traces at theta): forward differences, every column in one batch."""
     n = theta.size
-    steps = np.where(theta + FD_STEP * np.abs(theta) <= hi, 1.0, -1.0) * FD_STEP * np.maximum(np.abs(theta), 1e-12)
+    size = FD_STEP * np.maximum(np.abs(theta), 1.0)       # the delay starts at 0
+    steps = np.where(theta + size <= hi, size, -size)
     thetas = np.repeat(theta[None, :], n + 1, axis=0)
     thetas[1:][np.arange(n), np.arange(n)] += steps
     traces = model.predict(thetas)
@@ -333,6 +371,7 @@ def _standard_errors(jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
+              command_delay_s: float | None = None,
               pressure_noise_pa: float = PRESSURE_NOISE_PA,
               position_noise_m: float = POSITION_NOISE_M,
               max_relative_error: float = MAX_RELATIVE_ERROR, engine: str = "auto",
@@ -344,17 +383,27 @@ def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
                         ("max_relative_error", max_relative_error)):
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
             raise SceneError(f"{name}: must be a positive number, got {value!r}")
+    if command_delay_s is not None and not (isinstance(command_delay_s, (int, float))
+                                            and 0.0 <= command_delay_s <= MAX_DELAY_S):
+        raise SceneError(f"command_delay_s: must be in [0, {MAX_DELAY_S:g}] s, got {command_delay_s!r}")
     keys = check_keys(scene, list(keys) if keys else list(default_keys(recording)))
+    if command_delay_s is None:
+        keys.append(DELAY_KEY)
     notes = [recording.positions_note] if recording.positions_note else []
     ask_positions = [k for k in keys if k in POSITION_KEYS]
     model = _Model(scene, recording, keys, tier,
-                   {"pressure": pressure_noise_pa, "position": position_noise_m}, engine)
-    param = {k: _param(k) for k in keys}
-    lo = np.array([(param[k].lo if param[k].lo is not None else -np.inf) for k in keys]) / model.scale
-    lo = np.where([param[k].lo_open for k in keys], np.maximum(lo, 1e-6), lo)
-    hi = np.array([(param[k].hi if param[k].hi is not None else np.inf) for k in keys]) / model.scale
+                   {"pressure": pressure_noise_pa, "position": position_noise_m}, engine,
+                   command_delay_s or 0.0)
+    param = {k: _param(k) for k in model.scene_keys}
+    bounds = [(0.0, MAX_DELAY_S) if k == DELAY_KEY else
+              (param[k].lo if param[k].lo is not None else -np.inf,
+               param[k].hi if param[k].hi is not None else np.inf) for k in keys]
+    lo = np.array([b[0] for b in bounds]) / model.scale
+    lo = np.where([k != DELAY_KEY and param[k].lo_open for k in keys], np.maximum(lo, 1e-6), lo)
+    hi = np.array([b[1] for b in bounds]) / model.scale
     theta0 = model.start / model.scale
-    units = {k: param[k].unit for k in keys} | {g: u for g, (_, _, u) in model.groups.items()}
+    units = ({k: param[k].unit for k in model.scene_keys} | {DELAY_KEY: "s"}
+             | {g: u for g, (_, _, u) in model.groups.items()})
 
     # identifiability at the start: set aside the worst-determined parameter until all are good
     # (with the declared noise: the start's misfit is the parameters' error, not noise)
@@ -390,22 +439,55 @@ def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
     result_msg, success = "no identifiable parameter: nothing fitted", False
     jac_final = np.zeros((jac0.shape[0], 0))
     traces_after = traces0
-    if active:
+    while active:
+        fitted_theta = theta0.copy()
         sub = _SubModel(model, theta0, active, lo, hi)
-        sol = least_squares(sub.fun, theta0[active], jac=sub.jac, bounds=(lo[active], hi[active]),
-                            method="trf", x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12,
-                            max_nfev=max_evaluations)
-        fitted_theta[active] = sol.x
+        x, cost = theta0[active], math.inf
+        for _ in range(RESTARTS):         # a fresh trust region past the kinks of stick-slip
+            sol = least_squares(sub.fun, x, jac=sub.jac, bounds=(lo[active], hi[active]),
+                                method="trf", x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12,
+                                max_nfev=max_evaluations)
+            if not sol.cost < cost * (1.0 - 1e-3):
+                break
+            x, cost = sol.x, sol.cost
+        fitted_theta[active] = x
         success, result_msg = bool(sol.success), str(sol.message)
         jac_full, traces_after = _jacobian(model, fitted_theta, lo, hi)
         noise1 = _noise(model, traces_after)
         jac_final = jac_full[:, active] * _reweight(model, noise1)[:, None]
+        se, corr = _standard_errors(jac_final)
+        # relative to the fitted value (the delay: in units of DELAY_SCALE_S, it may be 0)
+        se = se / np.array([1.0 if keys[j] == DELAY_KEY else max(abs(fitted_theta[j]), 1e-12)
+                            for j in active])
+        worst = int(np.argmax(se))
+        if se[worst] <= max_relative_error:
+            break
+        # at the fit, a parameter is no better determined than this: set aside, refit the rest
+        others = [j for j in range(len(active)) if j != worst]
+        mate = max(others, key=lambda j: abs(corr[worst, j])) if others else None
+        why = (f"relative standard error {se[worst]:.3g} > {max_relative_error:g} at the fit "
+               f"(noise {_noise_text(noise1, units)})")
+        if mate is not None:
+            why += f"; correlation {corr[worst, mate]:+.3f} with {keys[active[mate]]}"
+        unidentifiable[keys[active[worst]]] = why
+        active.pop(worst)
+        fitted_theta, traces_after = theta0.copy(), traces0
+        jac_final = np.zeros((jac0.shape[0], 0))
     rms_after = model.rms(traces_after)
     se, corr = _standard_errors(jac_final) if active else (np.zeros(0), np.zeros((0, 0)))
     values = model.values(fitted_theta)
     fitted = {keys[j]: float(values[j]) for j in active}
-    fitted_scene = with_values(scene, fitted)          # the overlay must make a valid scene
-    del fitted_scene
+    for surface in ("pad", "casing"):            # mu_kinetic <= mu_static: the other follows
+        kinetic, static = f"friction.mu_kinetic_{surface}", f"friction.mu_static_{surface}"
+        if "friction" not in scene.effects or (kinetic in fitted) == (static in fitted):
+            continue
+        mu_k = fitted.get(kinetic, scene.effects["friction"][f"mu_kinetic_{surface}"])
+        mu_s = fitted.get(static, scene.effects["friction"][f"mu_static_{surface}"])
+        if mu_k > mu_s:
+            other, value = (static, mu_k) if kinetic in fitted else (kinetic, mu_s)
+            fitted[other] = value
+            notes.append(f"{other} set to {value:.6g} (not fitted) so that mu_kinetic <= mu_static")
+    with_values(scene, {k: v for k, v in fitted.items() if k != DELAY_KEY})   # a valid scene
     return CalibrationResult(
         keys=keys, fitted=fitted, start={k: float(v) for k, v in zip(keys, model.start)},
         standard_errors={keys[j]: float(se[i] * model.scale[j]) for i, j in enumerate(active)},
@@ -457,3 +539,80 @@ class _SubModel:
         jac, traces = _jacobian(self.model, self._full(x), self.lo, self.hi)
         self._cache = {np.asarray(x, dtype=float).tobytes(): self.model.residual(traces)}
         return jac[:, self.active]
+
+
+# -- outputs -----------------------------------------------------------------------------------
+def write_outputs(result: CalibrationResult, out: Path, recording: Recording, scene: Scene) -> dict:
+    """Write the overlay ``out`` (YAML of ``section.key: value``), ``out``.json (the report)
+    and ``out``.png (measured against predicted pressure, before and after); returns the paths."""
+    import json
+
+    import yaml
+
+    from .params import output_dir
+
+    output_dir("--out", out.parent)
+    files = {"overlay": out, "report": out.with_suffix(".json"), "plot": out.with_suffix(".png")}
+    header = (f"# scene overlay from python -m worm_sim calibrate --bag {recording.path} --scene "
+              f"{scene.name}\n# load with --set @{out.name}, scene_overrides ['@{out.name}'] or "
+              "worm_sim.scene.load_overlay\n")
+    body = yaml.safe_dump(result.overlay(), default_flow_style=False, sort_keys=False) if result.fitted else "{}\n"
+    files["overlay"].write_text(header + body, encoding="utf-8")
+    report = result.to_dict() | {"bag": str(recording.path), "scene": scene.name,
+                                 "backend": recording.backend}
+    files["report"].write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    plot_pressure(result, files["plot"])
+    return files
+
+
+def plot_pressure(result: CalibrationResult, path: Path) -> None:
+    """Measured against predicted pressure with the starting and the fitted parameters, and the
+    two residuals, as a PNG at ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tr = result.traces
+    t = tr["time_s"]
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True,
+                                      gridspec_kw={"height_ratios": (2, 1)})
+    top.plot(t, tr["measured_pa"] * 1e-3, "k.", ms=2.5, label="measured")
+    top.plot(t, tr["before_pa"] * 1e-3, "-", color="tab:red", lw=1.2,
+             label=f"twin before (RMS {result.rms_before['pressure']:.3g} Pa)")
+    top.plot(t, tr["after_pa"] * 1e-3, "-", color="tab:blue", lw=1.2,
+             label=f"twin calibrated (RMS {result.rms_after['pressure']:.3g} Pa)")
+    top.set_ylabel("gauge pressure [kPa]")
+    top.legend(loc="upper right", fontsize=8)
+    top.set_title("calibration: the bag's commands replayed through the twin")
+    bottom.plot(t, tr["before_pa"] - tr["measured_pa"], "-", color="tab:red", lw=1.0, label="before")
+    bottom.plot(t, tr["after_pa"] - tr["measured_pa"], "-", color="tab:blue", lw=1.0, label="after")
+    bottom.set_ylabel("predicted - measured [Pa]")
+    bottom.set_xlabel("time from the first command [s]")
+    bottom.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def format_result(result: CalibrationResult, files: dict) -> str:
+    """The human-readable summary of ``calibrate``."""
+    lines = [f"{'parameter':34s} {'start':>11s} {'fitted':>11s} {'std err':>9s}  unit"]
+    for key in result.keys:
+        if key in result.fitted:
+            value, se = result.fitted[key], result.standard_errors.get(key, math.nan)
+            rel = f"{100 * se / abs(value):8.2f}%" if key != DELAY_KEY and value else f"{se:9.3g}"
+            lines.append(f"{key:34s} {result.start[key]:11.4g} {value:11.4g} {rel}  {result.units[key]}")
+        else:
+            lines.append(f"{key:34s} {result.start[key]:11.4g} {'-':>11s} {'-':>9s}  "
+                         f"{result.units[key]}  not identifiable: {result.unidentifiable[key]}")
+    for name in result.rms_before:
+        lines.append(f"RMS {name:30s} {result.rms_before[name]:11.4g} -> {result.rms_after[name]:.4g} "
+                     f"{result.units[name]}")
+    strong = sorted({tuple(sorted((a, b))): c for a, row in result.correlations.items()
+                     for b, c in row.items() if a != b and abs(c) > 0.9}.items())
+    lines += [f"correlation {a} ~ {b}: {c:+.3f}" for (a, b), c in strong]
+    lines += [f"note: {n}" for n in result.notes]
+    lines.append(f"fit: {result.message} ({result.evaluations} twin runs, {result.engine}); "
+                 f"wrote {', '.join(str(p) for p in files.values())}")
+    return "\n".join(lines)

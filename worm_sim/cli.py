@@ -1,9 +1,10 @@
-"""Command line: ``python -m worm_sim {model,poisson,run,sweep,bench,params,fea} ... [--json]``.
+"""Command line: ``python -m worm_sim {model,poisson,run,sweep,calibrate,bench,params,fea} ... [--json]``.
 
 Every command prints a human-readable summary, or one JSON object with ``--json``. Exit
 status: 0 done; 1 a run went unstable or its gait faulted (``sweep``: a design went unstable;
 designs whose gait faults are results, counted in its summary); 2 bad input (a scene, a ``--set``
-value or an argument), with a message naming the key and the value. Results outside an
+value, an argument, or a bag ``calibrate`` cannot use), with a message naming the key and the
+value (for a bag: the missing topic or the time range). Results outside an
 effect's validity range carry ``warnings`` (and ``warning:`` lines in the text).
 """
 
@@ -86,6 +87,27 @@ def _parser() -> argparse.ArgumentParser:
                    help="folder of the reduced models of the grid's design.* inputs, one FE "
                         "solve per distinct design (default: OUT/reduced_models)")
     p.add_argument("--quiet", action="store_true", help="no progress bar (it is off when stderr is not a TTY)")
+    p.add_argument("--json", action="store_true")
+    p = sub.add_parser("calibrate", help="fit scene parameters to a bag recorded by worm_recorder")
+    p.add_argument("--bag", required=True, help="rosbag2 folder (MCAP or sqlite3) of worm_recorder")
+    p.add_argument("--out", required=True, metavar="FILE.yaml",
+                   help="scene overlay to write (section.key: value); FILE.json (errors, "
+                        "correlations, RMS) and FILE.png (pressure before/after) beside it")
+    p.add_argument("--params", default=None, metavar="KEY,KEY,...",
+                   help="parameters to fit (default: what the bag identifies: the pneumatics "
+                        "from pressure, compliance and casing friction from positions)")
+    _scene_args(p, "flat")
+    p.add_argument("--tier", default="L2", choices=("L0", "L1", "L2", "L3"))
+    p.add_argument("--command-delay-s", type=_arg(float, "s", lo=0.0, hi=0.5), default=None,
+                   help="delay from a command's stamp to its effect [s] (default: fitted)")
+    p.add_argument("--pressure-noise-pa", type=_arg(float, "Pa", lo=0.0, lo_open=True),
+                   default=None, help="pressure measurement noise [Pa] (default: one count of "
+                                      "the board's 10-bit ADC on 50 kPa, 14.1 Pa)")
+    p.add_argument("--position-noise-m", type=_arg(float, "m", lo=0.0, lo_open=True),
+                   default=None, help="position measurement noise [m] (default 1e-4)")
+    p.add_argument("--max-relative-error", type=_arg(float, "1", lo=0.0, lo_open=True),
+                   default=None, help="a parameter whose relative standard error would exceed "
+                                      "this is reported unidentifiable, not fitted (default 0.1)")
     p.add_argument("--json", action="store_true")
     p = sub.add_parser("bench", help="accuracy against cost of every tier and step size")
     p.add_argument("--out", default="results", help="folder for bench.csv and bench.png")
@@ -196,6 +218,25 @@ def _sweep(args) -> tuple[dict, str]:
     return summary, format_summary(summary)
 
 
+def _calibrate(args) -> tuple[dict, str]:
+    from .calibration import calibrate, format_result, write_outputs
+    from .recording import read_bag
+
+    out = Path(args.out)
+    if out.suffix not in (".yaml", ".yml"):
+        raise SceneError(f"--out {args.out!r}: the overlay is YAML, name it FILE.yaml")
+    scene = load_scene(args.scene, parse_overrides(args.overrides))
+    recording = read_bag(args.bag)
+    keys = [k.strip() for k in args.params.split(",") if k.strip()] if args.params else None
+    options = {name: getattr(args, name) for name in ("command_delay_s", "pressure_noise_pa",
+                                                     "position_noise_m", "max_relative_error")
+               if getattr(args, name) is not None}
+    result = calibrate(scene, recording, keys, args.tier, **options)
+    files = write_outputs(result, out, recording, scene)
+    report = result.to_dict() | {"files": {k: str(v) for k, v in files.items()}}
+    return report, format_result(result, files)
+
+
 def _bench(args) -> tuple[dict, str]:
     if args.batch:
         from .batch.bench import format_batch_bench, run_batch_bench
@@ -225,5 +266,5 @@ def _params(args) -> tuple[dict, str]:
     return {"params": rows, "validated_ranges": ranges}, text
 
 
-_COMMANDS = {"model": _model, "poisson": _poisson, "run": _run, "sweep": _sweep, "bench": _bench,
-             "params": _params}
+_COMMANDS = {"model": _model, "poisson": _poisson, "run": _run, "sweep": _sweep,
+             "calibrate": _calibrate, "bench": _bench, "params": _params}

@@ -11,7 +11,9 @@ A scene file (``config/scenes/<name>.yaml``) looks like::
       pneumatics: {model: dynamic}
 
 Overrides (``--set key=value``) are ``section.key`` strings. Setting a key of an effect the
-scene does not list adds that effect with defaults for its other keys.
+scene does not list adds that effect with defaults for its other keys. An overlay file (YAML of
+``section.key: value``, as ``python -m worm_sim calibrate`` writes) is a set of overrides:
+``--set @FILE.yaml``, ``scene_overrides: ['@FILE.yaml']``, or :func:`load_overlay`.
 """
 
 from __future__ import annotations
@@ -64,13 +66,39 @@ def find_scene(name_or_path: str) -> Path:
                      f"{', '.join(str(d) for d in dirs + list(SCENE_DIRS))})")
 
 
+def load_overlay(path: str | Path) -> dict:
+    """The overrides of an overlay file: a YAML mapping of ``section.key: value``. SceneError
+    naming the file and the entry if it is not one (the values are checked by the scene)."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError(f"overlay {path}: cannot read: {exc}") from None
+    except yaml.YAMLError as exc:
+        raise SceneError(f"overlay {path}: not valid YAML: {exc}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise SceneError(f"overlay {path}: expected a mapping of section.key: value, got {data!r}")
+    for key, value in data.items():
+        if not isinstance(key, str) or "." not in key:
+            raise SceneError(f"overlay {path}: {key!r}: expected section.key")
+        if isinstance(value, (dict, list)) or value is None:
+            raise SceneError(f"overlay {path}: {key}: expected a value, got {value!r}")
+    return dict(data)
+
+
 def parse_overrides(pairs) -> dict:
-    """``["a.b=1", ...]`` -> ``{"a.b": "1"}``; a malformed pair raises SceneError."""
+    """``["a.b=1", "@overlay.yaml", ...]`` -> ``{"a.b": "1", ...}``, in order (a later entry
+    wins); a malformed pair or overlay raises SceneError."""
     out = {}
     for pair in pairs or ():
+        if pair.startswith("@"):
+            out.update(load_overlay(pair[1:]))
+            continue
         key, sep, value = pair.partition("=")
         if not sep or "." not in key:
-            raise SceneError(f"--set {pair!r}: expected section.key=value")
+            raise SceneError(f"--set {pair!r}: expected section.key=value or @overlay.yaml")
         out[key.strip()] = value.strip()
     return out
 

@@ -30,9 +30,11 @@ def _stamp(store, t_s: float):
 
 def twin_bag(path: Path, scene, cycles: int = 2, control_dt_s: float = 0.01, backend: str = "sim",
              topics=(ACTUATOR, PUMP_STATUS, STATE, CYCLE), namespace: str = "",
-             tail_s: float = 0.5) -> Path:
+             tail_s: float = 0.5, hold_s: float = 0.0, gait: bool = True) -> Path:
     """Write the bag of ``cycles`` gait cycles of ``scene`` (then ``tail_s`` of venting) to
-    folder ``path``; only ``topics`` are recorded. Returns ``path``."""
+    folder ``path``; only ``topics`` are recorded. ``hold_s`` > 0 starts with a leak-down test:
+    inflate to the gait's target, hold the air that long, vent to the gait's vent pressure.
+    ``gait`` False: only the venting tail (a bag with no INFLATE). Returns ``path``."""
     store = worm_typestore()
     T = store.types
     twin = Twin(scene, "L2")
@@ -71,7 +73,16 @@ def twin_bag(path: Path, scene, cycles: int = 2, control_dt_s: float = 0.01, bac
         return twin.step(control_dt_s, duty, valve)
 
     try:
-        while not step.done:
+        if hold_s > 0:
+            while twin.state.pressure_pa < cfg.target_pressure_pa:
+                tick(cfg.inflate_duty, 0)
+            for _ in range(round(hold_s / control_dt_s)):
+                tick(0.0, 0)
+            while twin.state.pressure_pa > cfg.vent_pressure_pa:
+                tick(0.0, 1)
+            s = twin.state
+            step = seq.start(s.time_s, s.front_position_m, s.rear_position_m)
+        while gait and not step.done:
             s = tick(*actuation(step.action, cfg.inflate_duty))
             step = seq.update(s.time_s, s.pressure_pa, s.elongation_m, s.front_position_m,
                               s.rear_position_m)
