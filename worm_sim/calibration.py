@@ -11,15 +11,16 @@ chi-square:
   ``/worm/state``, and ``cycle_displacement`` per ``/worm/cycle`` [m], when the bag's states
   are measurements.
 
-Parameters are fitted as ``theta = x / x_scale`` (``x_scale`` the starting value) with
+Parameters are fitted as ``theta = x / x_scale`` (``x_scale`` the starting value; the
+command delay in units of :data:`DELAY_SCALE_S`) with
 ``scipy.optimize.least_squares`` (trust-region reflective, within each parameter's valid
 range). The Jacobian is forward differences of relative step :data:`FD_STEP`, its columns one
 batch of perturbed designs in the compiled kernel (the Python tiers for a scene it does not
 model).
 
 Identifiability is decided before the fit from the Fisher information ``J^T J`` at the start:
-the standard error a parameter would have with the declared noise levels (the residual's own
-RMS when larger). The parameter with the largest relative standard error above
+the standard error a parameter would have with the declared noise levels (the start's misfit is
+the parameters' error, not noise). The parameter with the largest relative standard error above
 ``max_relative_error`` is set aside, reported with the parameter it is most correlated with,
 and the rest is tested again, so a null-space direction of ``J`` loses exactly one of its
 parameters; set-aside parameters keep their scene values and are not written to the overlay.
@@ -66,18 +67,10 @@ RESTARTS = 4
 DELAY_KEY = "command_delay_s"
 #: the delay's scale [s] in the fit (about a control period) and its largest value [s]
 DELAY_SCALE_S, MAX_DELAY_S = 0.01, 0.5
-#: relative step of the forward-difference Jacobian: above the tiers' accuracy-guard jitter
-#: (their step sequence changes with the parameters at a relative pressure error of ~2e-4)
+#: relative step of the forward-difference Jacobian: a secant over the twin's small-scale kinks
+#: (a stick-slip transition or an accuracy-guard step moves with the parameters, which changes
+#: the pressure by a few Pa at 1 % steps; at 10 % the response is smooth)
 FD_STEP = 0.1
-
-
-@dataclass(frozen=True)
-class Residuals:
-    """Residual groups: name -> (measured, noise [unit], unit)."""
-
-    groups: tuple[str, ...]
-    units: tuple[str, ...]
-    noise: tuple[float, ...]
 
 
 @dataclass
@@ -243,14 +236,13 @@ class _Model:
                 out["cycle_displacement"] = xf[ix["cycle_end"]] - xf[ix["cycle_start"]]
         return out
 
-    def residual(self, traces: dict | None, noise: dict | None = None) -> np.ndarray:
-        """Stacked residuals, each group over its noise (``noise``: per-group overrides)."""
+    def residual(self, traces: dict | None) -> np.ndarray:
+        """Stacked residuals, each group over its declared noise."""
         if traces is None:
             raise SceneError("calibrate: the twin went unstable replaying the bag at parameters "
                              "the fit tried; narrow --params or start from a closer --scene")
         parts = []
         for name, (measured, sigma, _) in self.groups.items():
-            sigma = (noise or {}).get(name, sigma)
             parts.append((traces[name] - measured) / sigma)
         return np.concatenate(parts)
 
@@ -341,8 +333,7 @@ def with_values(scene: Scene, values: dict) -> Scene:
 
 
 # -- the fit -----------------------------------------------------------------------------------
-def _jacobian(model: _Model, theta: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-              noise: dict | None = None) -> tuple[np.ndarray, dict]:
+def _jacobian(model: _Model, theta: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, dict]:
     """(J, traces at theta): forward differences, every column in one batch."""
     n = theta.size
     size = FD_STEP * np.maximum(np.abs(theta), 1.0)       # the delay starts at 0
@@ -350,8 +341,8 @@ def _jacobian(model: _Model, theta: np.ndarray, lo: np.ndarray, hi: np.ndarray,
     thetas = np.repeat(theta[None, :], n + 1, axis=0)
     thetas[1:][np.arange(n), np.arange(n)] += steps
     traces = model.predict(thetas)
-    base = model.residual(traces[0], noise)
-    jac = np.column_stack([(model.residual(traces[j + 1], noise) - base) / steps[j]
+    base = model.residual(traces[0])
+    jac = np.column_stack([(model.residual(traces[j + 1]) - base) / steps[j]
                            for j in range(n)])
     return jac, traces[0]
 
@@ -407,7 +398,7 @@ def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
 
     # identifiability at the start: set aside the worst-determined parameter until all are good
     # (with the declared noise: the start's misfit is the parameters' error, not noise)
-    jac0, traces0 = _jacobian(model, theta0, lo, hi)
+    jac0, traces0 = _jacobian(model, theta0, hi)
     noise0 = {name: sigma for name, (_, sigma, _) in model.groups.items()}
     active = list(range(len(keys)))
     unidentifiable: dict[str, str] = {}
@@ -441,7 +432,7 @@ def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
     traces_after = traces0
     while active:
         fitted_theta = theta0.copy()
-        sub = _SubModel(model, theta0, active, lo, hi)
+        sub = _SubModel(model, theta0, active, hi)
         x, cost = theta0[active], math.inf
         for _ in range(RESTARTS):         # a fresh trust region past the kinks of stick-slip
             sol = least_squares(sub.fun, x, jac=sub.jac, bounds=(lo[active], hi[active]),
@@ -452,7 +443,7 @@ def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
             x, cost = sol.x, sol.cost
         fitted_theta[active] = x
         success, result_msg = bool(sol.success), str(sol.message)
-        jac_full, traces_after = _jacobian(model, fitted_theta, lo, hi)
+        jac_full, traces_after = _jacobian(model, fitted_theta, hi)
         noise1 = _noise(model, traces_after)
         jac_final = jac_full[:, active] * _reweight(model, noise1)[:, None]
         se, corr = _standard_errors(jac_final)
@@ -519,8 +510,8 @@ def _noise_text(noise: dict, units: dict) -> str:
 class _SubModel:
     """The fit's view: only the active parameters vary; one batch gives fun and jac."""
 
-    def __init__(self, model: _Model, theta0, active, lo, hi) -> None:
-        self.model, self.theta0, self.active, self.lo, self.hi = model, theta0, active, lo, hi
+    def __init__(self, model: _Model, theta0, active, hi) -> None:
+        self.model, self.theta0, self.active, self.hi = model, theta0, active, hi
         self._cache: dict[bytes, tuple] = {}
 
     def _full(self, x):
@@ -536,7 +527,7 @@ class _SubModel:
 
     def jac(self, x):
         """The active columns of the full batch (which also gives the residual at ``x``)."""
-        jac, traces = _jacobian(self.model, self._full(x), self.lo, self.hi)
+        jac, traces = _jacobian(self.model, self._full(x), self.hi)
         self._cache = {np.asarray(x, dtype=float).tobytes(): self.model.residual(traces)}
         return jac[:, self.active]
 
