@@ -1,0 +1,137 @@
+"""The shadow twin: the twin fed the robot's own commands, compared with its measured pressure.
+
+:class:`Shadow` steps a :class:`~worm_sim.twin.Twin` through the pump and valve commands the
+robot received (``command``), each taking effect ``command_delay_s`` after its stamp (the delay
+``calibrate`` fits), and at every measured pressure (``measure``) reports the measured minus
+the predicted pressure, its RMS over the last ``window_s`` seconds, and the prediction horizon
+(how long the shadow has run open loop: it is never corrected by a measurement). The RMS sets
+the level, as ``diagnostic_msgs/DiagnosticStatus`` counts them: OK below ``warn_rms_pa``,
+WARN from it, ERROR from ``error_rms_pa``. A leak, a blocked vent or a failing pump moves the
+pressure away from the model's and raises the level; a calibrated scene (an overlay from
+``python -m worm_sim calibrate``) lowers the deviation of a healthy robot.
+
+Times are the commands' and measurements' stamps [s] (any origin, increasing); no ROS here
+(the node is ``worm_ros.shadow_node``).
+"""
+
+from __future__ import annotations
+
+import collections
+import enum
+import math
+from dataclasses import dataclass
+
+from .scene import Scene
+from .twin import Twin
+from .vocabulary import Valve
+
+#: default thresholds on the RMS deviation [Pa]: WARN ten times the board's sensor noise
+#: (14 Pa, one ADC count), ERROR at a tenth of the paper's 3 kPa working pressure
+WARN_RMS_PA = 150.0
+ERROR_RMS_PA = 300.0
+#: default RMS window [s]: about two crawl cycles
+WINDOW_S = 2.0
+
+
+class Level(enum.IntEnum):
+    """The diagnostic level (the values of ``diagnostic_msgs/DiagnosticStatus``)."""
+
+    OK = 0
+    WARN = 1
+    ERROR = 2
+
+
+@dataclass(frozen=True)
+class ShadowReading:
+    """One comparison, SI units: pressures gauge [Pa], times [s]."""
+
+    time_s: float
+    measured_pa: float
+    predicted_pa: float
+    deviation_pa: float        # measured - predicted
+    rms_pa: float              # RMS deviation over the window
+    horizon_s: float           # open-loop prediction time: since the first command
+    level: Level
+    message: str
+
+
+def _positive(name: str, value: float) -> float:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ValueError(f"{name}: must be a positive number, got {value!r}")
+    return float(value)
+
+
+class Shadow:
+    """``Shadow(scene, tier, window_s, warn_rms_pa, error_rms_pa, command_delay_s)``; see the
+    module doc."""
+
+    def __init__(self, scene: Scene | str, tier: str = "L2", window_s: float = WINDOW_S,
+                 warn_rms_pa: float = WARN_RMS_PA, error_rms_pa: float = ERROR_RMS_PA,
+                 command_delay_s: float = 0.0) -> None:
+        self.window_s = _positive("window_s", window_s)
+        self.warn_rms_pa = _positive("warn_rms_pa", warn_rms_pa)
+        self.error_rms_pa = _positive("error_rms_pa", error_rms_pa)
+        if self.error_rms_pa < self.warn_rms_pa:
+            raise ValueError(f"error_rms_pa: {error_rms_pa} Pa must not be below warn_rms_pa "
+                             f"= {warn_rms_pa} Pa")
+        if not (isinstance(command_delay_s, (int, float)) and 0.0 <= command_delay_s < math.inf):
+            raise ValueError(f"command_delay_s: must be a number of seconds >= 0, got {command_delay_s!r}")
+        self.delay_s = float(command_delay_s)
+        self.twin = Twin(scene, tier=tier)
+        self._start_s: float | None = None      # stamp of the first command: the twin's t = 0
+        self._held = (0.0, int(Valve.VENT))     # in force before any command: pump off, venting
+        self._pending: collections.deque = collections.deque()
+        self._squares: collections.deque = collections.deque()
+        self._sum = 0.0
+
+    def command(self, time_s: float, pump_duty: float, valve: int) -> None:
+        """A command the robot received at ``time_s`` [s]: ``pump_duty`` in [0, 1], ``valve``."""
+        if not 0.0 <= pump_duty <= 1.0 or valve not in (Valve.CLOSED, Valve.VENT):
+            raise ValueError(f"command: pump_duty {pump_duty!r} must be in [0, 1] and valve "
+                             f"{valve!r} 0 or 1")
+        if self._start_s is None:
+            self._start_s = float(time_s)
+        self._pending.append((float(time_s) + self.delay_s, float(pump_duty), int(valve)))
+
+    @property
+    def time_s(self) -> float:
+        """The stamp the twin has reached [s] (None before the first command)."""
+        return None if self._start_s is None else self._start_s + self.twin.state.time_s
+
+    def _advance_to(self, time_s: float) -> None:
+        while self._pending and self._pending[0][0] <= time_s:
+            effective, duty, valve = self._pending.popleft()
+            self._step_to(effective)
+            self._held = (duty, valve)
+        self._step_to(time_s)
+
+    def _step_to(self, time_s: float) -> None:
+        dt = time_s - self.time_s
+        if dt > 0.0:
+            self.twin.step(dt, *self._held)
+
+    def measure(self, time_s: float, pressure_pa: float) -> ShadowReading | None:
+        """Compare the pressure measured at ``time_s`` [s] with the shadow's; None before the
+        first command (the shadow has nothing to predict from)."""
+        if self._start_s is None or time_s < self._start_s:
+            return None
+        self._advance_to(float(time_s))
+        state = self.twin.state
+        deviation = float(pressure_pa) - state.pressure_pa
+        self._squares.append((float(time_s), deviation * deviation))
+        self._sum += deviation * deviation
+        while self._squares[0][0] < time_s - self.window_s:
+            self._sum -= self._squares.popleft()[1]
+        rms = math.sqrt(max(self._sum, 0.0) / len(self._squares))
+        if not state.stable:
+            level, message = Level.ERROR, f"shadow twin unstable: {state.unstable_reason}"
+        elif rms >= self.error_rms_pa:
+            level = Level.ERROR
+            message = f"pressure deviation RMS {rms:.0f} Pa >= error threshold {self.error_rms_pa:g} Pa"
+        elif rms >= self.warn_rms_pa:
+            level = Level.WARN
+            message = f"pressure deviation RMS {rms:.0f} Pa >= warn threshold {self.warn_rms_pa:g} Pa"
+        else:
+            level, message = Level.OK, f"pressure deviation RMS {rms:.0f} Pa"
+        return ShadowReading(float(time_s), float(pressure_pa), state.pressure_pa, deviation, rms,
+                             float(time_s) - self._start_s, level, message)
