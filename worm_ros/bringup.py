@@ -49,21 +49,23 @@ from rclpy.validate_namespace import validate_namespace
 from rosbags.rosbag2.errors import ReaderError
 from rosgraph_msgs.msg import Clock as ClockMsg
 from worm_msgs.action import Crawl
-from worm_msgs.msg import CycleReport
+from worm_msgs.msg import CycleReport, WormState
 
+from worm_sim import load_scene
 from worm_sim.gait import CycleRecord, cycle_in_display_units
+from worm_sim.runner import learned_settle_time_s
 from worm_sim.tiers import TIERS
 from worm_ros import topics
 from worm_ros.backends import BACKEND_NAMES
 from worm_ros.bag import STORAGE_PLUGINS, WORM_TOPICS, BagInUseError
 from worm_ros.bag_repair import BagRepairError, repair, repair_runs
-from worm_ros.config import default_params_file
-from worm_ros.qos import REPORT_QOS
+from worm_ros.config import default_params_file, scene_reference
+from worm_ros.qos import LOCKSTEP_CONTROL_QOS, REPORT_QOS
 from worm_ros.real_time import RealTimeFactorMeter
 from worm_ros.safety import (DEFAULT_MAX_GOAL_PRESSURE_PA, DEFAULT_MAX_PRESSURE_PA,
                              check_goal_pressure_margin)
-from worm_ros.runtime import (DISCOVERY_RANGE_ENV, STOP_SIGNALS, SUPERVISOR_PID_ENV,
-                              limit_discovery)
+from worm_ros.runtime import (DISCOVERY_RANGE_ENV, STACK_DUMP_SIGNAL, STOP_SIGNALS,
+                              SUPERVISOR_PID_ENV, limit_discovery)
 
 #: Node groups in the order they are stopped: vent first (the valve controller vents on exit),
 #: close the bag last.
@@ -74,6 +76,8 @@ STOP_STAGES = (('worm_valve_controller',), ('worm_gait_manager', 'worm_sim_node'
 STAGE_GRACE_S = 1.5
 #: s left to each later stage after a second stop signal; a third kills them at once.
 ESCALATED_GRACE_S = 0.5
+#: s a node that outlived its grace is given to print its stacks before it is killed.
+STACK_DUMP_WAIT_S = 0.1
 SPIN_PERIOD_S = 0.1
 DISCOVERY_RANGES = ('localhost', 'subnet')
 TABLE_HEADER = (f'{"cycle":>5}  {"elongation mm":>13}  {"displacement mm":>15}  '
@@ -107,7 +111,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument('--pressure-kpa', type=float, default=3.0,
                         help='inflation target, kPa gauge (default 3)')
     parser.add_argument('--real-time-factor', type=float, default=1.0,
-                        help='sim seconds per wall second (default 1)')
+                        help='sim seconds per wall second (default 1; with --lockstep at most '
+                             'this, and 0 for as fast as the messages go)')
+    parser.add_argument('--lockstep', action='store_true',
+                        help='deterministic: the twin advances one step only once the valve '
+                             'controller has answered its state, with the gait manager\'s '
+                             'command for it (sim backend only)')
     parser.add_argument('--scene', default='flat', help='twin scene name or path')
     parser.add_argument('--tier', default='L2', choices=tuple(TIERS))
     parser.add_argument('--backend', default='sim', choices=BACKEND_NAMES)
@@ -132,8 +141,15 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         parser.error('--cycles: must be >= 0')
     if not args.pressure_kpa > 0:
         parser.error('--pressure-kpa: must be > 0')
-    if not args.real_time_factor > 0:
-        parser.error('--real-time-factor: must be > 0')
+    if not (args.real_time_factor > 0 or (args.lockstep and args.real_time_factor == 0)):
+        parser.error('--real-time-factor: must be > 0 (0, as fast as the messages go, only '
+                     'with --lockstep)')
+    if args.backend == 'serial' and args.lockstep:
+        parser.error('--lockstep: the board runs on wall time and cannot wait for the twin; '
+                     'lockstep needs --backend sim')
+    if args.backend == 'serial' and args.real_time_factor != 1.0:
+        parser.error(f'--real-time-factor {args.real_time_factor:g}: real hardware runs on '
+                     'wall time; with --backend serial the twin follows at 1')
     args.namespace = '/' + args.namespace.strip('/')
     try:
         validate_namespace(args.namespace)
@@ -240,11 +256,24 @@ class NodeProcesses:
             for name in stage:
                 process = self.processes[name]
                 if process.poll() is None:
-                    emit(f'worm_bringup: {name} did not stop in time, killing it', sys.stderr)
+                    emit(f'worm_bringup: {name} did not stop in time, killing it; its threads '
+                         'were at:', sys.stderr)
+                    dump_stacks(process)
                     process.kill()
                     process.wait()
                     self.killed.append(name)
         return {name: process.returncode for name, process in self.processes.items()}
+
+
+def dump_stacks(process: subprocess.Popen) -> None:
+    """Have a node print every thread's Python stack to the shared stderr (``kill -USR1``),
+    and give it ``STACK_DUMP_WAIT_S`` to do so: the dump is written from the signal handler,
+    so even a node stuck in a lock answers."""
+    process.send_signal(STACK_DUMP_SIGNAL)
+    try:
+        process.wait(timeout=STACK_DUMP_WAIT_S)
+    except subprocess.TimeoutExpired:
+        pass
 
 
 def namespace_remaps(namespace: str) -> list[str]:
@@ -257,16 +286,23 @@ def namespace_remaps(namespace: str) -> list[str]:
 def node_overrides(args: argparse.Namespace, bag_path: Path) -> dict[str, list[str]]:
     # A twin slower than real time stretches every phase in wall time: so do the gait's
     # steady-clock phase timeouts.
-    wall_timeout_scale = max(1.0, 1.0 / args.real_time_factor)
+    wall_timeout_scale = max(1.0, 1.0 / args.real_time_factor) if args.real_time_factor else 1.0
+    lockstep = f'lockstep:={str(args.lockstep).lower()}'
+    # Real hardware runs on wall time: the twin is a shadow, not the clock, and the gait
+    # decides on measured pressure and time alone (a settle time learned from the twin).
+    sim_time = f'use_sim_time:={str(not on_hardware(args)).lower()}'
+    gait = [sim_time, f'wall_timeout_scale:={wall_timeout_scale!r}', lockstep]
+    if on_hardware(args):
+        gait.append(f'sensorless_settle_time_s:={learned_settle_time(args)!r}')
     overrides = {
-        'worm_sim_node': ['publish_clock:=true', f'real_time_factor:={args.real_time_factor}',
-                          f'scene:={args.scene}', f'tier:={args.tier}'],
-        'worm_valve_controller': ['use_sim_time:=true', f'backend:={args.backend}',
-                                  'autostart:=false'],
-        'worm_gait_manager': ['use_sim_time:=true',
-                              f'wall_timeout_scale:={wall_timeout_scale!r}'],
-        'worm_recorder': ['use_sim_time:=true', f'output:={bag_path}',
-                          f'storage:={args.storage}'],
+        'worm_sim_node': [f'publish_clock:={str(not on_hardware(args)).lower()}',
+                          f'real_time_factor:={args.real_time_factor}',
+                          f'scene:={args.scene}', f'tier:={args.tier}', lockstep],
+        'worm_valve_controller': [sim_time, f'backend:={args.backend}', 'autostart:=false',
+                                  lockstep],
+        'worm_gait_manager': gait,
+        'worm_recorder': [sim_time, f'output:={bag_path}', f'storage:={args.storage}',
+                          lockstep],
     }
     for item in args.node_arg:
         node, sep, assignment = item.partition(':')
@@ -275,6 +311,20 @@ def node_overrides(args: argparse.Namespace, bag_path: Path) -> dict[str, list[s
                              f'NODE one of {", ".join(overrides)}')
         overrides[node].append(assignment)
     return overrides
+
+
+def on_hardware(args: argparse.Namespace) -> bool:
+    """Whether the pump is real (the serial backend): then every node runs on wall time."""
+    return args.backend == 'serial'
+
+
+def learned_settle_time(args: argparse.Namespace) -> float:
+    """s the gait of a robot without an elongation sensor waits in ELONGATED and CONTRACTED:
+    the twin's, for the scene of this run (``worm_sim.runner.learned_settle_time_s``)."""
+    try:
+        return learned_settle_time_s(load_scene(scene_reference(args.scene)))
+    except ValueError as error:
+        raise SystemExit(f'worm_bringup: --scene {args.scene}: {error}') from None
 
 
 def check_pressure_limits(params_file: Path, overrides: dict[str, list[str]]) -> None:
@@ -360,7 +410,7 @@ class CrawlClient:
         emit(table_line(row))
 
     def run(self, spin_until: SpinUntil, cycles: int, pressure_pa: float, meter: ClockMeter,
-            controller: ControllerLifecycle):
+            controller: ControllerLifecycle, lockstep: bool = False, wall_time: bool = False):
         """Return the action result; raises RuntimeError if a node dies, a transition or the
         goal fails, Interrupted on a stop signal. ``meter`` is sampled while the goal runs.
         The controller is activated (its board armed) just before the goal is sent."""
@@ -368,8 +418,16 @@ class CrawlClient:
                    f'waiting for the {self.node.resolve_topic_name(topics.CRAWL)} server', 30.0)
         spin_until(self._recorder_subscribed, 'waiting for the recorder to subscribe', 30.0)
         # Discovery between two participants can take a few seconds on a loaded machine; the
-        # crawl is measured against /clock, so it starts once bringup receives it.
-        spin_until(meter.receiving, 'waiting for /clock from the twin', 30.0)
+        # crawl is measured against /clock, so it starts once bringup receives it. A lockstep
+        # twin sends its first state once and waits: bringup takes it as a late joiner.
+        # On real hardware nothing runs on the twin's clock.
+        if lockstep:
+            first = []
+            self.node.create_subscription(WormState, topics.STATE, first.append,
+                                          LOCKSTEP_CONTROL_QOS)
+            spin_until(lambda: bool(first), 'waiting for the first state of the twin', 30.0)
+        elif not wall_time:
+            spin_until(meter.receiving, 'waiting for /clock from the twin', 30.0)
         controller.transition(spin_until, Transition.TRANSITION_ACTIVATE)
         sent = self._client.send_goal_async(Crawl.Goal(cycles=cycles, pressure=pressure_pa))
         spin_until(sent.done, 'sending the goal', 30.0)
@@ -461,7 +519,7 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)  # argv is ours, not rcl's
     node = Node('worm_bringup', namespace=args.namespace,
                 cli_args=['--ros-args', *namespace_remaps(args.namespace)],
-                parameter_overrides=[Parameter('use_sim_time', value=True)])
+                parameter_overrides=[Parameter('use_sim_time', value=not on_hardware(args))])
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     processes = NodeProcesses(params_file, overrides, args.namespace)
@@ -488,7 +546,7 @@ def main(argv: list[str] | None = None) -> int:
                 status = 1
         else:
             result = client.run(spin_until, args.cycles, args.pressure_kpa * 1e3, meter,
-                                controller)
+                                controller, args.lockstep, on_hardware(args))
             if not result.success:
                 reason = f'crawl failed: {result.message}'
                 status = 1
@@ -515,7 +573,8 @@ def main(argv: list[str] | None = None) -> int:
     summary = {
         'run': run_name,
         'settings': {'cycles': args.cycles, 'pressure_kpa': args.pressure_kpa,
-                     'real_time_factor': args.real_time_factor, 'scene': args.scene,
+                     'real_time_factor': args.real_time_factor, 'lockstep': args.lockstep,
+                     'clock': 'wall' if on_hardware(args) else 'sim', 'scene': args.scene,
                      'tier': args.tier, 'backend': args.backend, 'storage': args.storage,
                      'params_file': str(params_file), 'namespace': args.namespace,
                      'discovery_range': os.environ[DISCOVERY_RANGE_ENV]},
