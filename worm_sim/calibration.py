@@ -14,9 +14,11 @@ chi-square:
 Parameters are fitted as ``theta = x / x_scale`` (``x_scale`` the starting value; the
 command delay in units of :data:`DELAY_SCALE_S`) with
 ``scipy.optimize.least_squares`` (trust-region reflective, within each parameter's valid
-range). The Jacobian is forward differences of relative step :data:`FD_STEP`, its columns one
+range). The Jacobian is central differences of relative step :data:`FD_STEP`, its columns one
 batch of perturbed designs in the compiled kernel (the Python tiers for a scene it does not
-model).
+model). The twin's residuals have small kinks (an end that sticks a step earlier) that can stop
+a trust region short of the minimum, so each run is followed by a batch of points along every
+singular direction of the Jacobian and restarted from the best (:data:`RESTARTS`).
 
 Identifiability is decided before the fit from the Fisher information ``J^T J`` at the start:
 the standard error a parameter would have with the declared noise levels (the start's misfit is
@@ -67,10 +69,13 @@ RESTARTS = 4
 DELAY_KEY = "command_delay_s"
 #: the delay's scale [s] in the fit (about a control period) and its largest value [s]
 DELAY_SCALE_S, MAX_DELAY_S = 0.01, 0.5
-#: relative step of the forward-difference Jacobian: a secant over the twin's small-scale kinks
+#: relative step of the central-difference Jacobian: well above the twin's small-scale kinks
 #: (a stick-slip transition or an accuracy-guard step moves with the parameters, which changes
-#: the pressure by a few Pa at 1 % steps; at 10 % the response is smooth)
-FD_STEP = 0.1
+#: the pressure by a few Pa), well below the curvature of its response
+FD_STEP = 0.03
+#: after each least-squares run: points tried along each singular direction of the Jacobian,
+#: and their span in theta (relative to the starting values) on either side
+VALLEY_POINTS, VALLEY_SPAN = 25, 0.5
 
 
 @dataclass
@@ -123,11 +128,50 @@ class Timeline:
     index: dict                   # sample name -> indices into the trace's samples
 
 
+def cut_times(recording: Recording) -> np.ndarray:
+    """When the plant cut its own pump [s]: in each run of INFLATE commands carrying the same
+    cut-off pressure (``pump_cutoff_pa``, its latch), the first sample at or above it, or
+    reporting ``target_reached``, ends the rise; the cut is where the rise of the two samples
+    before it reaches that sample's pressure (a plant cuts at its first reading at or above the
+    cut-off, so above it), or the cut-off if higher, within the last interval.
+
+    The plant cuts on its own pressure, so these are inputs read from the bag, as the commands
+    are; replaying the model's own latch instead would make the pump's run, and the residuals,
+    jump by an internal step as the parameters change."""
+    r = recording
+    armed = (r.pump_duty > 0.0) & (r.pump_cutoff_pa > 0.0)
+    t, p = r.pressure_time_s, r.pressure_pa
+    cuts = []
+    i = 0
+    while i < armed.size:
+        if not armed[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < armed.size and armed[j + 1] and r.pump_cutoff_pa[j + 1] == r.pump_cutoff_pa[i]:
+            j += 1
+        end = r.command_time_s[j + 1] if j + 1 < armed.size else math.inf
+        target = r.pump_cutoff_pa[i]
+        ended = np.flatnonzero((t > r.command_time_s[i]) & (t <= end)
+                               & ((p >= target) | r.target_reached))
+        if ended.size:
+            k = ended[0]
+            cut = t[k]
+            if k >= 2 and t[k - 2] >= r.command_time_s[i] and p[k - 1] > p[k - 2]:
+                rate = (p[k - 1] - p[k - 2]) / (t[k - 1] - t[k - 2])
+                peak = max(target, p[k])        # a plant cuts at a reading above the target
+                cut = min(max(t[k - 1] + (peak - p[k - 1]) / rate, t[k - 1]), t[k])
+            cuts.append(cut)
+        i = j + 1
+    return np.array(cuts)
+
+
 def timeline(recording: Recording, delay_s: float = 0.0) -> Timeline:
     """The replay trace of ``recording`` with every command taking effect ``delay_s`` [s] after
-    its stamp: segments between consecutive command and sample times, each under the command in
-    force at its start (before the first: pump off, venting, the state every backend starts
-    in); samples at every measurement time."""
+    its stamp: segments between consecutive command, pump-cut (:func:`cut_times`) and sample
+    times, each under the command in force at its start (before the first: pump off, venting,
+    the state every backend starts in), the pump off from a cut to the next command that is not
+    the same INFLATE; samples at every measurement time."""
     from .batch.replay import Trace
 
     sample_sets = {"pressure": recording.pressure_time_s}
@@ -138,14 +182,35 @@ def timeline(recording: Recording, delay_s: float = 0.0) -> Timeline:
             sample_sets["cycle_end"] = recording.cycle_end_time_s
     sampled = np.unique(np.concatenate(list(sample_sets.values())))
     effective = recording.command_time_s + delay_s
-    times = np.unique(np.concatenate([[0.0], effective, sampled]))
+    cuts = cut_times(recording)
+    times = np.unique(np.concatenate([[0.0], effective, cuts, sampled]))
     held = np.searchsorted(effective, times, side="right") - 1
     previous = np.concatenate([[-1], held[:-1]])
-    duty = np.where(previous >= 0, recording.pump_duty[np.maximum(previous, 0)], 0.0)
-    valve = np.where(previous >= 0, recording.valve[np.maximum(previous, 0)], int(Valve.VENT))
+    held_ix = np.maximum(previous, 0)
+    duty = np.where(previous >= 0, recording.pump_duty[held_ix], 0.0)
+    valve = np.where(previous >= 0, recording.valve[held_ix], int(Valve.VENT))
+    # a segment after a cut, still under the INFLATE run that was cut, has the pump off
+    starts = np.concatenate([[0.0], times[:-1]])
+    last_cut = np.searchsorted(cuts, starts, side="right") - 1
+    cut_at = (np.where(last_cut >= 0, cuts[np.maximum(last_cut, 0)], -math.inf) if cuts.size
+              else np.full(times.size, -math.inf))
+    run_start = _run_start(recording, delay_s)[held_ix]
+    duty = np.where((previous >= 0) & (cut_at >= run_start), 0.0, duty)
     trace = Trace(dt_s=np.diff(times, prepend=0.0), pump_duty=duty, valve=valve,
                   sample=np.isin(times, sampled))
     return Timeline(trace, {name: np.searchsorted(sampled, t) for name, t in sample_sets.items()})
+
+
+def _run_start(recording: Recording, delay_s: float) -> np.ndarray:
+    """Per command: the (delayed) time its run of identical cut-off INFLATEs began; inf for a
+    command without a cut-off (no cut applies to it)."""
+    r = recording
+    armed = (r.pump_duty > 0.0) & (r.pump_cutoff_pa > 0.0)
+    start = np.full(armed.size, math.inf)
+    for i in np.flatnonzero(armed):
+        same = i > 0 and armed[i - 1] and r.pump_cutoff_pa[i - 1] == r.pump_cutoff_pa[i]
+        start[i] = start[i - 1] if same else r.command_time_s[i] + delay_s
+    return start
 
 
 # -- the model's predictions -------------------------------------------------------------------
@@ -333,17 +398,21 @@ def with_values(scene: Scene, values: dict) -> Scene:
 
 
 # -- the fit -----------------------------------------------------------------------------------
-def _jacobian(model: _Model, theta: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, dict]:
-    """(J, traces at theta): forward differences, every column in one batch."""
+def _jacobian(model: _Model, theta: np.ndarray, lo: np.ndarray, hi: np.ndarray
+              ) -> tuple[np.ndarray, dict]:
+    """(J, traces at theta): central differences of step :data:`FD_STEP` (one-sided at a
+    bound), the base and every column's two designs in one batch."""
     n = theta.size
     size = FD_STEP * np.maximum(np.abs(theta), 1.0)       # the delay starts at 0
-    steps = np.where(theta + size <= hi, size, -size)
-    thetas = np.repeat(theta[None, :], n + 1, axis=0)
-    thetas[1:][np.arange(n), np.arange(n)] += steps
+    up = np.minimum(theta + size, hi) - theta
+    down = theta - np.maximum(theta - size, lo)
+    thetas = np.repeat(theta[None, :], 2 * n + 1, axis=0)
+    thetas[1:n + 1][np.arange(n), np.arange(n)] += up
+    thetas[n + 1:][np.arange(n), np.arange(n)] -= down
     traces = model.predict(thetas)
-    base = model.residual(traces[0])
-    jac = np.column_stack([(model.residual(traces[j + 1]) - base) / steps[j]
-                           for j in range(n)])
+    plus = [model.residual(traces[1 + j]) for j in range(n)]
+    minus = [model.residual(traces[1 + n + j]) for j in range(n)]
+    jac = np.column_stack([(plus[j] - minus[j]) / (up[j] + down[j]) for j in range(n)])
     return jac, traces[0]
 
 
@@ -398,7 +467,7 @@ def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
 
     # identifiability at the start: set aside the worst-determined parameter until all are good
     # (with the declared noise: the start's misfit is the parameters' error, not noise)
-    jac0, traces0 = _jacobian(model, theta0, hi)
+    jac0, traces0 = _jacobian(model, theta0, lo, hi)
     noise0 = {name: sigma for name, (_, sigma, _) in model.groups.items()}
     active = list(range(len(keys)))
     unidentifiable: dict[str, str] = {}
@@ -432,7 +501,7 @@ def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
     traces_after = traces0
     while active:
         fitted_theta = theta0.copy()
-        sub = _SubModel(model, theta0, active, hi)
+        sub = _SubModel(model, theta0, active, lo, hi)
         x, cost = theta0[active], math.inf
         for _ in range(RESTARTS):         # a fresh trust region past the kinks of stick-slip
             sol = least_squares(sub.fun, x, jac=sub.jac, bounds=(lo[active], hi[active]),
@@ -441,9 +510,10 @@ def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
             if not sol.cost < cost * (1.0 - 1e-3):
                 break
             x, cost = sol.x, sol.cost
+            x, cost = _valley_search(sub, x, cost, lo[active], hi[active])
         fitted_theta[active] = x
         success, result_msg = bool(sol.success), str(sol.message)
-        jac_full, traces_after = _jacobian(model, fitted_theta, hi)
+        jac_full, traces_after = _jacobian(model, fitted_theta, lo, hi)
         noise1 = _noise(model, traces_after)
         jac_final = jac_full[:, active] * _reweight(model, noise1)[:, None]
         se, corr = _standard_errors(jac_final)
@@ -507,17 +577,40 @@ def _noise_text(noise: dict, units: dict) -> str:
     return ", ".join(f"{name} {value:.3g} {units[name]}" for name, value in noise.items())
 
 
+def _valley_search(sub: "_SubModel", x: np.ndarray, cost: float, lo: np.ndarray,
+                   hi: np.ndarray) -> tuple[np.ndarray, float]:
+    """The best of :data:`VALLEY_POINTS` points along each of the Jacobian's singular
+    directions at ``x`` (within ``VALLEY_SPAN`` in theta, inside the bounds), all in one batch,
+    if it beats ``cost``: where the residuals' kinks stopped the trust region short of the
+    minimum, the next run starts from there."""
+    _, _, vt = np.linalg.svd(sub.jac(x), full_matrices=False)
+    steps = np.linspace(-VALLEY_SPAN, VALLEY_SPAN, VALLEY_POINTS)
+    points = np.clip(np.concatenate([x[None, :] + steps[:, None] * v[None, :] for v in vt]),
+                     lo, hi)
+    costs = [0.5 * float(np.sum(sub.residual_of(t) ** 2)) if t is not None else math.inf
+             for t in sub.predict(points)]
+    best = int(np.argmin(costs))
+    return (points[best], costs[best]) if costs[best] < cost else (x, cost)
+
+
 class _SubModel:
     """The fit's view: only the active parameters vary; one batch gives fun and jac."""
 
-    def __init__(self, model: _Model, theta0, active, hi) -> None:
-        self.model, self.theta0, self.active, self.hi = model, theta0, active, hi
+    def __init__(self, model: _Model, theta0, active, lo, hi) -> None:
+        self.model, self.theta0, self.active, self.lo, self.hi = model, theta0, active, lo, hi
         self._cache: dict[bytes, tuple] = {}
 
     def _full(self, x):
         theta = self.theta0.copy()
         theta[self.active] = x
         return theta
+
+    def predict(self, xs: np.ndarray) -> list:
+        """Traces of many active-parameter vectors, one batch (None: went unstable)."""
+        return self.model.predict(np.array([self._full(x) for x in xs]))
+
+    def residual_of(self, traces: dict) -> np.ndarray:
+        return self.model.residual(traces)
 
     def fun(self, x):
         key = np.asarray(x, dtype=float).tobytes()
@@ -527,7 +620,7 @@ class _SubModel:
 
     def jac(self, x):
         """The active columns of the full batch (which also gives the residual at ``x``)."""
-        jac, traces = _jacobian(self.model, self._full(x), self.hi)
+        jac, traces = _jacobian(self.model, self._full(x), self.lo, self.hi)
         self._cache = {np.asarray(x, dtype=float).tobytes(): self.model.residual(traces)}
         return jac[:, self.active]
 

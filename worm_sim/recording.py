@@ -6,9 +6,11 @@ worm_msgs types are taken from the definitions the bag stores, or else from the 
 of ``msg_defs/msg`` in this checkout. What calibration uses:
 
 * ``worm/actuator`` (ActuatorCommand): what the pump and valve were commanded, with the time
-  of each command: the twin's input;
+  of each command and the pump's cut-off pressure (0 in bags older than that field): the
+  twin's input;
 * ``worm/pump_status`` (PumpStatus): the chamber pressure the valve controller measured
-  (``serial`` backend) or read from the twin (``sim``), and the backend's name;
+  (``serial`` backend) or read from the twin (``sim``), whether the pump had been cut at its
+  target, and the backend's name;
 * ``worm/state`` (WormState): elongation and positions. They are measurements only when the
   bag is the twin's own (``sim`` backend); with the ``serial`` backend ``/worm/state`` is the
   shadow twin's prediction and is not read as data;
@@ -55,8 +57,10 @@ class Recording:
     command_time_s: np.ndarray
     pump_duty: np.ndarray           # [1]
     valve: np.ndarray               # worm_sim.vocabulary.Valve codes
+    pump_cutoff_pa: np.ndarray      # the plant cuts its pump at this gauge pressure (0: none)
     pressure_time_s: np.ndarray
     pressure_pa: np.ndarray         # gauge
+    target_reached: np.ndarray      # PumpStatus.target_reached: the pump was cut at its target
     state_time_s: np.ndarray
     elongation_m: np.ndarray
     front_position_m: np.ndarray
@@ -174,11 +178,14 @@ def _recording(path: Path, namespace: str, messages: dict) -> Recording:
     t_cmd = np.array([t for t, _ in commands])
     duty = np.array([float(m.pump_duty) for _, m in commands])
     valve = np.array([int(m.valve) for _, m in commands], dtype=np.int64)
-    bad = np.flatnonzero(~((duty >= 0.0) & (duty <= 1.0)) | ~np.isin(valve, [int(v) for v in Valve]))
+    cutoff = np.array([float(getattr(m, "pump_cutoff_pressure", 0.0)) for _, m in commands])
+    bad = np.flatnonzero(~((duty >= 0.0) & (duty <= 1.0)) | ~np.isin(valve, [int(v) for v in Valve])
+                         | ~(np.isfinite(cutoff) & (cutoff >= 0.0)))
     if bad.size:
         i = bad[0]
         raise BagError(f"bag {path}: {namespace}/{ACTUATOR} at {t_cmd[i] - t_cmd[0]:.3f} s has "
-                       f"pump_duty={duty[i]} valve={valve[i]} (duty in [0, 1], valve 0 or 1)")
+                       f"pump_duty={duty[i]} valve={valve[i]} pump_cutoff_pressure={cutoff[i]} "
+                       "(duty in [0, 1], valve 0 or 1, cut-off >= 0 Pa)")
     t0, t_end = t_cmd[0], t_cmd[-1]
     span = f"between {0.0:.3f} s and {t_end - t0:.3f} s (from the first command, stamp {t0:.3f} s)"
     if not np.any((duty > 0.0) & (valve == Valve.CLOSED)):
@@ -205,8 +212,9 @@ def _recording(path: Path, namespace: str, messages: dict) -> Recording:
               if t0 <= t - m.duration and t <= t_end + 1e-9] if states else []
     return Recording(
         path=path, namespace=namespace, backend=backend, start_stamp_s=float(t0),
-        command_time_s=t_cmd - t0, pump_duty=duty, valve=valve,
+        command_time_s=t_cmd - t0, pump_duty=duty, valve=valve, pump_cutoff_pa=cutoff,
         pressure_time_s=p_time, pressure_pa=pressure,
+        target_reached=np.array([bool(getattr(m, "target_reached", False)) for _, m in inside]),
         state_time_s=np.array([t for t, _ in states]) - t0 if states else np.zeros(0),
         elongation_m=np.array([m.elongation for _, m in states]),
         front_position_m=np.array([m.front_position for _, m in states]),

@@ -17,7 +17,7 @@ from worm_sim import Twin
 from worm_sim.gait import GaitSequencer
 from worm_sim.recording import ACTUATOR, CYCLE, PUMP_STATUS, STATE, TOPIC_TYPES, worm_typestore
 from worm_sim.runner import gait_config
-from worm_sim.vocabulary import actuation
+from worm_sim.vocabulary import Action, actuation
 
 #: the sim time at which the bag starts [s] (a bringup's clock is not at 0 when it records)
 START_S = 1000.0
@@ -30,11 +30,15 @@ def _stamp(store, t_s: float):
 
 def twin_bag(path: Path, scene, cycles: int = 2, control_dt_s: float = 0.01, backend: str = "sim",
              topics=(ACTUATOR, PUMP_STATUS, STATE, CYCLE), namespace: str = "",
-             tail_s: float = 0.5, hold_s: float = 0.0, gait: bool = True) -> Path:
+             tail_s: float = 0.5, hold_s: float = 0.0, gait: bool = True,
+             plant_cutoff: bool = True) -> Path:
     """Write the bag of ``cycles`` gait cycles of ``scene`` (then ``tail_s`` of venting) to
     folder ``path``; only ``topics`` are recorded. ``hold_s`` > 0 starts with a leak-down test:
     inflate to the gait's target, hold the air that long, vent to the gait's vent pressure.
-    ``gait`` False: only the venting tail (a bag with no INFLATE). Returns ``path``."""
+    ``gait`` False: only the venting tail (a bag with no INFLATE). ``plant_cutoff``: each INFLATE
+    carries the target as the pump's own cut-off (a protocol 2 board, the twin node); else the
+    controller stops the pump at the first reading at the target (a protocol 1 board).
+    Returns ``path``."""
     store = worm_typestore()
     T = store.types
     twin = Twin(scene, "L2")
@@ -55,27 +59,30 @@ def twin_bag(path: Path, scene, cycles: int = 2, control_dt_s: float = 0.01, bac
         stamp, ns = _stamp(store, START_S + t_s)
         return T["std_msgs/msg/Header"](stamp=stamp, frame_id="world"), ns
 
-    def tick(duty, valve):
+    def tick(duty, valve, cutoff_pa=0.0):
         s = twin.state
         hdr, ns = header(s.time_s)
         write(PUMP_STATUS, T[TOPIC_TYPES[PUMP_STATUS]](
             header=hdr, pressure=s.pressure_pa, pump_duty=duty, valve=valve, action=0,
             backend=backend, link_ok=True, fault=0, fault_text="", max_pressure=15000.0,
-            active=True), ns)
-        write(ACTUATOR, T[TOPIC_TYPES[ACTUATOR]](header=hdr, pump_duty=duty, valve=valve), ns)
+            active=True, target_pressure=cutoff_pa, target_reached=twin.cutoff.reached,
+            plant_cuts_at_target=cutoff_pa > 0.0), ns)
+        write(ACTUATOR, T[TOPIC_TYPES[ACTUATOR]](header=hdr, pump_duty=duty, valve=valve,
+                                                 pump_cutoff_pressure=cutoff_pa), ns)
         write(STATE, T[TOPIC_TYPES[STATE]](
             header=hdr, body_length=s.body_length_m, elongation=s.elongation_m,
             pressure=s.pressure_pa, front_position=s.front_position_m,
             rear_position=s.rear_position_m, front_anchor=int(s.front_anchor),
             rear_anchor=int(s.rear_anchor), front_slipping=s.front_slipping,
             rear_slipping=s.rear_slipping, tier="L2", stable=s.stable, unstable_reason="",
-            actuator_timeout=False, warnings=[]), ns)
-        return twin.step(control_dt_s, duty, valve)
+            actuator_timeout=False, warnings=[], pump_cut_at_target=twin.cutoff.reached), ns)
+        return twin.step(control_dt_s, duty, valve, cutoff_pa)
 
     try:
         if hold_s > 0:
-            while twin.state.pressure_pa < cfg.target_pressure_pa:
-                tick(cfg.inflate_duty, 0)
+            target = cfg.target_pressure_pa
+            while not (twin.cutoff.reached or twin.state.pressure_pa >= target):
+                tick(cfg.inflate_duty, 0, target if plant_cutoff else 0.0)
             for _ in range(round(hold_s / control_dt_s)):
                 tick(0.0, 0)
             while twin.state.pressure_pa > cfg.vent_pressure_pa:
@@ -83,9 +90,10 @@ def twin_bag(path: Path, scene, cycles: int = 2, control_dt_s: float = 0.01, bac
             s = twin.state
             step = seq.start(s.time_s, s.front_position_m, s.rear_position_m)
         while gait and not step.done:
-            s = tick(*actuation(step.action, cfg.inflate_duty))
+            cutoff = cfg.target_pressure_pa if plant_cutoff and step.action == Action.INFLATE else 0.0
+            s = tick(*actuation(step.action, cfg.inflate_duty), cutoff)
             step = seq.update(s.time_s, s.pressure_pa, s.elongation_m, s.front_position_m,
-                              s.rear_position_m)
+                              s.rear_position_m, twin.cutoff.reached)
             rec = step.cycle_record
             if rec is not None:
                 hdr, ns = header(s.time_s)
