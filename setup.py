@@ -13,6 +13,7 @@ NODES = {
     'worm_valve_controller': 'worm_ros.valve_controller',
     'worm_gait_manager': 'worm_ros.gait_manager',
     'worm_recorder': 'worm_ros.recorder',
+    'worm_shadow': 'worm_ros.shadow_node',
     'worm_bringup': 'worm_ros.bringup',
 }
 TOOLS = {

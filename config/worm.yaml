@@ -31,3 +31,15 @@
   ros__parameters:
     storage: mcap               # mcap or sqlite3
     output: ""                  # bag folder; empty = runs/<UTC time>/bag
+
+/**/worm_shadow:
+  ros__parameters:
+    scene: flat                 # the shadow twin's scene; a calibrated overlay goes in
+                                # scene_overrides: ['@calib/plant.yaml'] (worm_sim calibrate)
+    tier: L2
+    command_delay_s: 0.0        # s from a command's stamp to its effect (calibrate fits it)
+    window_s: 2.0               # s of readings in the RMS deviation
+    warn_rms_pa: 150.0          # Pa: RMS deviation from which /diagnostics says WARN
+    error_rms_pa: 300.0         # Pa: ... ERROR
+    abort_crawl_on_error: false # true: cancel every /worm/crawl goal on ERROR (the gait vents)
+    diagnostics_period_s: 1.0   # s (steady) between /diagnostics statuses

@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PumpStatus.msg"
   "msg/GaitStatus.msg"
   "msg/CycleReport.msg"
+  "msg/ShadowDeviation.msg"
   "action/Crawl.action"
   DEPENDENCIES std_msgs action_msgs
 )

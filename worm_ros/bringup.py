@@ -1,4 +1,5 @@
-"""worm_bringup: start the twin, the valve controller, the gait manager and the recorder,
+"""worm_bringup: start the twin, the valve controller, the gait manager and the recorder (with
+``--backend serial`` also the shadow twin, ``worm_shadow``, which watches the board's pressure),
 crawl N cycles through the ``/worm/crawl`` action, print a per-cycle table, stop cleanly.
 
 Each node runs as its own process (as a launch file would start them), all on sim time from the
@@ -69,7 +70,8 @@ from worm_ros.runtime import (DISCOVERY_RANGE_ENV, STACK_DUMP_SIGNAL, STOP_SIGNA
 
 #: Node groups in the order they are stopped: vent first (the valve controller vents on exit),
 #: close the bag last.
-STOP_STAGES = (('worm_valve_controller',), ('worm_gait_manager', 'worm_sim_node'),
+STOP_STAGES = (('worm_valve_controller',),
+               ('worm_gait_manager', 'worm_sim_node', 'worm_shadow'),
                ('worm_recorder',))
 #: s each stage may take to exit after SIGINT before it is killed; the three stages and
 #: bringup's own reaction (< 0.2 s) stay within the 5 s a stop may take.
@@ -204,7 +206,8 @@ class Interrupted(Exception):
 
 
 class NodeProcesses:
-    """The four node processes, started together and stopped stage by stage (``STOP_STAGES``).
+    """The node processes (the four, and the shadow twin on hardware: those ``overrides``
+    names), started together and stopped stage by stage (``STOP_STAGES``).
 
     Each runs in a session of its own, so a terminal's Ctrl-C or hang-up reaches bringup only,
     and carries bringup's pid in ``SUPERVISOR_PID_ENV``, so it stops when bringup dies.
@@ -215,6 +218,7 @@ class NodeProcesses:
         'worm_valve_controller': 'worm_ros.valve_controller',
         'worm_gait_manager': 'worm_ros.gait_manager',
         'worm_recorder': 'worm_ros.recorder',
+        'worm_shadow': 'worm_ros.shadow_node',
     }
 
     def __init__(self, params_file: Path, overrides: dict[str, list[str]],
@@ -223,6 +227,8 @@ class NodeProcesses:
         self.killed: list[str] = []
         env = {**os.environ, SUPERVISOR_PID_ENV: str(os.getpid())}
         for name, module in self.MODULES.items():
+            if name not in overrides:                   # the shadow runs on hardware only
+                continue
             command = [sys.executable, '-m', module, '--ros-args',
                        *namespace_remaps(namespace), '--params-file', str(params_file)]
             for item in overrides.get(name, []):
@@ -241,7 +247,7 @@ class NodeProcesses:
         for stage in STOP_STAGES:
             venting = stage is STOP_STAGES[0]
             started = time.monotonic()
-            running = [self.processes[name] for name in stage]
+            running = [self.processes[name] for name in stage if name in self.processes]
             for process in running:
                 if process.poll() is None:
                     process.send_signal(signal.SIGINT)
@@ -253,7 +259,7 @@ class NodeProcesses:
                     running[0].wait(timeout=0.02)
                 except subprocess.TimeoutExpired:
                     pass
-            for name in stage:
+            for name in filter(self.processes.__contains__, stage):
                 process = self.processes[name]
                 if process.poll() is None:
                     emit(f'worm_bringup: {name} did not stop in time, killing it; its threads '
@@ -304,6 +310,8 @@ def node_overrides(args: argparse.Namespace, bag_path: Path) -> dict[str, list[s
         'worm_recorder': [sim_time, f'output:={bag_path}', f'storage:={args.storage}',
                           lockstep],
     }
+    if on_hardware(args):       # the shadow twin watches the board's pressure (worm_shadow)
+        overrides['worm_shadow'] = [sim_time, f'scene:={args.scene}', f'tier:={args.tier}']
     for item in args.node_arg:
         node, sep, assignment = item.partition(':')
         if not sep or node not in overrides or ':=' not in assignment:

@@ -1,7 +1,8 @@
 """The shadow twin: the twin fed the robot's own commands, compared with its measured pressure.
 
 :class:`Shadow` steps a :class:`~worm_sim.twin.Twin` through the pump and valve commands the
-robot received (``command``), each taking effect ``command_delay_s`` after its stamp (the delay
+robot received (``command``, with the pump's cut-off at the INFLATE target when the command
+carries one), each taking effect ``command_delay_s`` after its stamp (the delay
 ``calibrate`` fits), and at every measured pressure (``measure``) reports the measured minus
 the predicted pressure, its RMS over the last ``window_s`` seconds, and the prediction horizon
 (how long the shadow has run open loop: it is never corrected by a measurement). The RMS sets
@@ -21,6 +22,7 @@ import enum
 import math
 from dataclasses import dataclass
 
+from .cutoff import check_target
 from .scene import Scene
 from .twin import Twin
 from .vocabulary import Valve
@@ -79,19 +81,22 @@ class Shadow:
         self.delay_s = float(command_delay_s)
         self.twin = Twin(scene, tier=tier)
         self._start_s: float | None = None      # stamp of the first command: the twin's t = 0
-        self._held = (0.0, int(Valve.VENT))     # in force before any command: pump off, venting
+        self._held = (0.0, int(Valve.VENT), 0.0)    # before any command: pump off, venting
         self._pending: collections.deque = collections.deque()
         self._squares: collections.deque = collections.deque()
         self._sum = 0.0
 
-    def command(self, time_s: float, pump_duty: float, valve: int) -> None:
-        """A command the robot received at ``time_s`` [s]: ``pump_duty`` in [0, 1], ``valve``."""
+    def command(self, time_s: float, pump_duty: float, valve: int,
+                pump_cutoff_pa: float = 0.0) -> None:
+        """A command the robot received at ``time_s`` [s]: ``pump_duty`` in [0, 1], ``valve``,
+        and the gauge pressure [Pa] at which the plant cuts its pump (0: none)."""
         if not 0.0 <= pump_duty <= 1.0 or valve not in (Valve.CLOSED, Valve.VENT):
             raise ValueError(f"command: pump_duty {pump_duty!r} must be in [0, 1] and valve "
                              f"{valve!r} 0 or 1")
+        cutoff = check_target(pump_cutoff_pa)
         if self._start_s is None:
             self._start_s = float(time_s)
-        self._pending.append((float(time_s) + self.delay_s, float(pump_duty), int(valve)))
+        self._pending.append((float(time_s) + self.delay_s, (float(pump_duty), int(valve), cutoff)))
 
     @property
     def time_s(self) -> float:
@@ -100,9 +105,9 @@ class Shadow:
 
     def _advance_to(self, time_s: float) -> None:
         while self._pending and self._pending[0][0] <= time_s:
-            effective, duty, valve = self._pending.popleft()
+            effective, held = self._pending.popleft()
             self._step_to(effective)
-            self._held = (duty, valve)
+            self._held = held
         self._step_to(time_s)
 
     def _step_to(self, time_s: float) -> None:

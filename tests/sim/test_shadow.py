@@ -14,7 +14,7 @@ from worm_sim.gait import GaitSequencer
 from worm_sim.recording import read_bag
 from worm_sim.runner import gait_config
 from worm_sim.shadow import Level, Shadow
-from worm_sim.vocabulary import actuation
+from worm_sim.vocabulary import Action, actuation
 
 
 def _replay(shadow: Shadow, recording) -> list:
@@ -25,14 +25,16 @@ def _replay(shadow: Shadow, recording) -> list:
     readings = []
     for t, kind, i in events:
         if kind:
-            shadow.command(t, recording.pump_duty[i], recording.valve[i])
+            shadow.command(t, recording.pump_duty[i], recording.valve[i],
+                           recording.pump_cutoff_pa[i])
         else:
             readings.append(shadow.measure(t, recording.pressure_pa[i]))
     return [r for r in readings if r is not None]
 
 
 def _crawl(plant: Twin, shadow: Shadow, cycles: int, on_tick=None, dt: float = 0.01) -> list:
-    """Run the gait on ``plant`` (the robot) with ``shadow`` watching; returns the readings."""
+    """Run the gait on ``plant`` (the robot, cutting its pump at the INFLATE target as the ROS
+    system has it) with ``shadow`` watching; returns the readings."""
     cfg = gait_config(plant.scene)
     seq = GaitSequencer(cfg, cycles)
     s = plant.state
@@ -43,10 +45,11 @@ def _crawl(plant: Twin, shadow: Shadow, cycles: int, on_tick=None, dt: float = 0
             on_tick(plant)
         readings.append(shadow.measure(plant.state.time_s, plant.state.pressure_pa))
         duty, valve = actuation(step.action, cfg.inflate_duty)
-        shadow.command(plant.state.time_s, duty, valve)
-        s = plant.step(dt, duty, valve)
+        cutoff = cfg.target_pressure_pa if step.action == Action.INFLATE else 0.0
+        shadow.command(plant.state.time_s, duty, valve, cutoff)
+        s = plant.step(dt, duty, valve, cutoff)
         step = seq.update(s.time_s, s.pressure_pa, s.elongation_m, s.front_position_m,
-                          s.rear_position_m)
+                          s.rear_position_m, plant.cutoff.reached)
     return [r for r in readings if r is not None]
 
 
