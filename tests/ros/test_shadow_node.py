@@ -96,3 +96,39 @@ def test_shadow_cancels_the_crawl_on_error_when_asked(ros):
     assert deviations[-1].level == ShadowDeviation.ERROR
     goal = requests[0].goal_info                     # empty: every goal
     assert not any(goal.goal_id.uuid) and goal.stamp.sec == 0 and goal.stamp.nanosec == 0
+
+
+def test_a_shadow_error_aborts_the_crawl_of_the_gait_manager(ros):
+    """The whole loop (twin, valve controller, gait manager) with a shadow that expects a split
+    bellow: the healthy chamber's pressure is far above its prediction, ERROR cancels the crawl,
+    and the valve controller vents."""
+    from action_msgs.msg import GoalStatus
+    from rclpy.action import ActionClient
+    from worm_msgs.action import Crawl
+
+    from worm_ros.gait_manager import GaitManagerNode
+    from worm_ros.sim_node import WormSimNode
+    from worm_ros.valve_controller import ValveControllerNode
+
+    sim_time = [Parameter('use_sim_time', value=True)]
+    deviations = ros.record(ShadowDeviation, '/worm/shadow/deviation')
+    statuses = ros.record(PumpStatus, '/worm/pump_status')
+    ros.add(WormSimNode, parameter_overrides=[Parameter('publish_clock', value=True),
+                                              Parameter('real_time_factor', value=2.0)])
+    ros.add(ValveControllerNode, parameter_overrides=sim_time)
+    ros.add(GaitManagerNode, parameter_overrides=sim_time)
+    ros.add(ShadowNode, parameter_overrides=[
+        Parameter('abort_crawl_on_error', value=True), Parameter('window_s', value=0.5),
+        Parameter('scene_overrides', value=['pneumatics.leak_m3_per_s_pa=3e-9'])])
+    client = ActionClient(ros.probe, Crawl, '/worm/crawl')
+    ros.wait_for(client.server_is_ready, 20.0, 'the crawl action server')
+    goal = ros.wait_future(client.send_goal_async(Crawl.Goal(cycles=5, pressure=3000.0)), 20.0,
+                           'goal acceptance')
+    assert goal.accepted
+    result = ros.wait_future(goal.get_result_async(), 120.0, 'the crawl result')
+    assert result.status == GoalStatus.STATUS_CANCELED, result.result.message
+    assert result.result.cycles_completed < 5
+    assert any(d.level == ShadowDeviation.ERROR for d in deviations)
+    assert min(d.deviation for d in deviations if d.level == ShadowDeviation.ERROR) > 0.0
+    ros.wait_for(lambda: statuses and statuses[-1].valve == ActuatorCommand.VALVE_VENT,
+                 what='the controller venting after the cancel')
