@@ -166,3 +166,13 @@ def test_missing_bag_and_bad_params(tmp_path, capsys, pressure_bag):
     assert code == 2 and "pneumatics.no_such_key" in capsys.readouterr().err
     with pytest.raises(BagError):
         read_bag(tmp_path / "nothing")
+
+
+def test_scenes_the_kernel_cannot_replay_use_the_python_twin():
+    from worm_sim.calibration import _choose_engine
+
+    assert _choose_engine(load_scene("flat"), list(PRESSURE_KEYS), "L2", "auto") == "kernel"
+    assert _choose_engine(load_scene("flat3d"), list(PRESSURE_KEYS), "L3", "auto") == "python"
+    assert _choose_engine(load_scene("flat"), list(PRESSURE_KEYS), "L2", "python") == "python"
+    with pytest.raises(ValueError, match="kernel"):
+        _choose_engine(load_scene("flat3d"), list(PRESSURE_KEYS), "L3", "kernel")
