@@ -231,7 +231,8 @@ class StoppedRun:
             ros.wait_for(lambda: self.actuator and self.actuator[-1][1].pump_duty > 0.0, 30.0,
                          'the pump inflating during the crawl')
             self.nodes = node_processes(self.process.pid)
-            assert set(self.nodes) == set(NodeProcesses.MODULES), self.nodes
+            # the shadow twin runs beside real hardware only
+            assert set(self.nodes) == set(NodeProcesses.MODULES) - {'worm_shadow'}, self.nodes
             self.environments = {name: environment(pid) for name, pid in self.nodes.items()}
             self.stopped_s = time.monotonic()
             if second_after_vent:  # the second Ctrl-C comes while the first stop is under way

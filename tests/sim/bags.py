@@ -75,7 +75,8 @@ def twin_bag(path: Path, scene, cycles: int = 2, control_dt_s: float = 0.01, bac
             rear_position=s.rear_position_m, front_anchor=int(s.front_anchor),
             rear_anchor=int(s.rear_anchor), front_slipping=s.front_slipping,
             rear_slipping=s.rear_slipping, tier="L2", stable=s.stable, unstable_reason="",
-            actuator_timeout=False, warnings=[], pump_cut_at_target=twin.cutoff.reached), ns)
+            actuator_timeout=False, warnings=[], pump_cut_at_target=twin.cutoff.reached,
+            pump_cut_pressure=twin.cutoff.reached_at_pa), ns)
         return twin.step(control_dt_s, duty, valve, cutoff_pa)
 
     try:
