@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 from .effects import REGISTRY, effect_class
 from .effects.roles import (ROLES, SHARED_ROLES, FlowChamber, IdealGround, InstantSupply, Loads,
-                            PhaseAnchoring)
+                            PhaseAnchoring, missing_members)
 from .params import SceneError
 from .reduced_model import ReducedModel, load_reduced_model
 
@@ -83,9 +83,11 @@ def build_plant(scene: Scene) -> Plant:
         if role not in ROLES:
             raise SceneError(f"effects.{name}: its class names no known role (ROLE = {role!r}; "
                              f"known: {', '.join(ROLES)})")
-        if not isinstance(effect, ROLES[role]):
-            raise SceneError(f"effects.{name}: does not implement the {role!r} role's protocol")
-        if role == "chamber" and effect.resolves_flows and not isinstance(effect, FlowChamber):
+        missing = missing_members(effect, ROLES[role])
+        if missing:
+            raise SceneError(f"effects.{name}: does not implement the {role!r} role's protocol "
+                             f"(missing: {', '.join(missing)})")
+        if role == "chamber" and effect.resolves_flows and missing_members(effect, FlowChamber):
             raise SceneError(f"effects.{name}: resolves its air flows but does not implement "
                              "FlowChamber (flows, rate, time_constant, step_doubled)")
         if role in shared:

@@ -82,6 +82,22 @@ def test_kernel_matches_the_python_tiers_on_random_designs(spec, tier):
     assert max(worst) <= RTOL
 
 
+@pytest.mark.parametrize("spec", SCENES, ids=lambda s: s if isinstance(s, str) else s["name"])
+def test_the_python_l2_equals_the_kernel_bit_for_bit(spec):
+    # the Python L2 is tuned for speed (roles bound once, pad tables) without changing its
+    # arithmetic; the kernel, a separate code path of the same operations in the same order,
+    # holds every per-cycle figure to the last bit, so a refactoring that moves one fails here
+    batch = design_batch(_scene(spec), _random_designs(np.random.default_rng(5), 3))
+    result = run_batch(batch, CYCLES, tier="L2")
+    for i in range(len(batch)):
+        ref = run(batch.scene_of(i), "L2", CYCLES)
+        got = cycle_reports(result.records[i], result.status[i])
+        assert [c["cycle"] for c in got] == [c["cycle"] for c in ref["cycles"]]
+        for a, b in zip(ref["cycles"], got):
+            assert {k: v.hex() for k, v in a.items() if k != "cycle"} == \
+                {k: float(b[k]).hex() for k in a if k != "cycle"}, f"design {i} cycle {a['cycle']}"
+
+
 def test_l1_matches_with_more_pressure_increments_and_steep_slopes():
     # steep slopes leave L1 without a quasi-static equilibrium: unstable, with the reason
     batch = design_batch(load_scene("flat"), {"incline.angle_deg": [0.0, 8.0, 20.0, 40.0]})

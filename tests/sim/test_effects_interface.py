@@ -11,7 +11,7 @@ import pytest
 import worm_sim
 from worm_sim import effects
 from worm_sim.effects.roles import (ROLES, FlowChamber, IdealGround, InstantSupply,
-                                   PhaseAnchoring)
+                                   PhaseAnchoring, missing_members)
 from worm_sim.params import SceneError
 from worm_sim.plant import build_plant
 from worm_sim.runner import run
@@ -163,10 +163,27 @@ def test_an_effect_that_fills_no_role_or_a_taken_one_is_refused(new_effects):
         build_plant(build_scene({"effects": {"bellows": {}, "norole": {}}}))
     with pytest.raises(SceneError, match=r"effects\.claws: the 'anchoring' role is already filled"):
         build_plant(build_scene({"effects": {"bellows": {}, "cellular": {}, "claws": {}}}))
-    with pytest.raises(SceneError, match=r"effects\.halfchamber: does not implement the 'chamber'"):
+    with pytest.raises(SceneError, match=r"effects\.halfchamber: does not implement the 'chamber' "
+                       r"role's protocol \(missing: atmosphere_pa, predict, pressure_limit_pa, "
+                       r"resolves_flows, step, volume\)"):
         build_plant(build_scene({"effects": {"bellows": {}, "halfchamber": {}}}))
     with pytest.raises(SceneError, match=r"effects\.flowless: resolves its air flows but does not"):
         build_plant(build_scene({"effects": {"bellows": {}, "flowless": {}}}))
+
+
+def test_the_protocol_check_names_what_isinstance_finds_missing(new_effects):
+    # the plant checks roles without isinstance (which would read the effects' __dict__ and
+    # slow every later attribute read in a step): the same verdict, member by member
+    import user_effects
+    half, flowless = user_effects.HalfChamber(None, None), user_effects.FlowlessChamber(None, None)
+    plant = build_plant(worm_sim.load_scene("flat3d"))
+    for role, protocol in ROLES.items():
+        for effect in [*plant.effects.values(), half, flowless]:
+            missing = missing_members(effect, protocol)
+            assert (not missing) == isinstance(effect, protocol), (role, type(effect).__name__)
+            for name in missing:
+                assert not hasattr(effect, name)
+    assert missing_members(flowless, FlowChamber) == ["flows", "rate", "step_doubled", "time_constant"]
 
 
 def test_the_stand_in_ground_is_the_ideal_friction_model():

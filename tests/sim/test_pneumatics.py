@@ -36,7 +36,7 @@ def test_predictor_stiffness_is_the_sealed_chamber_dp_de():
 
     delta = 1e-6
     fd = -(sealed(delta) - sealed(-delta)) / (2 * delta)
-    beta = pneu.predict(p0, 1e-3, 0.0, Valve.CLOSED, v0, area, 0.0).stiffness_pa_per_m
+    _, beta = pneu.predict(p0, 1e-3, 0.0, Valve.CLOSED, v0, area, 0.0)
     assert beta == pytest.approx(fd, rel=1e-7)
 
 
@@ -47,8 +47,8 @@ def test_predictor_follows_a_moving_sealed_chamber_at_second_order():
     area, v0, p0, u = pneu.area, pneu.v0, 3000.0, 0.05
     errors = []
     for h in (4e-3, 2e-3, 1e-3):
-        pred = pneu.predict(p0, h, 0.0, Valve.CLOSED, v0, area, u)
-        p1 = pred.pressure_pa - pred.stiffness_pa_per_m * u * h
+        p_pred, beta = pneu.predict(p0, h, 0.0, Valve.CLOSED, v0, area, u)
+        p1 = p_pred - beta * u * h
         errors.append(abs(p1 - ((p0 + PA) * v0 / (v0 + area * u * h) - PA)))
     assert errors[-1] < 1e-3 * abs(p0 - ((p0 + PA) * v0 / (v0 + area * u * 1e-3) - PA))
     for coarse, fine in zip(errors, errors[1:]):
@@ -60,15 +60,15 @@ def test_predictor_follows_a_moving_sealed_chamber_at_second_order():
 def test_predictor_of_a_still_chamber_is_the_pneumatic_step(duty, valve):
     pneu = pneumatics()
     for p in (0.0, 800.0, 3000.0):
-        pred = pneu.predict(p, 2e-3, duty, valve, pneu.v0, pneu.area, 0.0)
-        assert pred.pressure_pa == pneu.step(p, 2e-3, duty, valve, pneu.v0)
+        p_pred, _ = pneu.predict(p, 2e-3, duty, valve, pneu.v0, pneu.area, 0.0)
+        assert p_pred == pneu.step(p, 2e-3, duty, valve, pneu.v0)
 
 
 def test_a_prescribed_supply_predicts_no_air_spring():
     ideal = pneumatics(model="ideal", ideal_pressure_pa=3100, ideal_time_constant_s=0.05)
-    pred = ideal.predict(1000.0, 0.01, 1.0, Valve.CLOSED, 60e-6, ideal.area, 0.2)
-    assert pred.stiffness_pa_per_m == 0.0
-    assert pred.pressure_pa == pytest.approx(3100 + (1000 - 3100) * math.exp(-0.01 / 0.05), rel=1e-12)
+    p_pred, beta = ideal.predict(1000.0, 0.01, 1.0, Valve.CLOSED, 60e-6, ideal.area, 0.2)
+    assert beta == 0.0
+    assert p_pred == pytest.approx(3100 + (1000 - 3100) * math.exp(-0.01 / 0.05), rel=1e-12)
     supply = InstantSupply(3000.0).predict(0.0, 0.01, 1.0, Valve.CLOSED, 0.0, 0.0, 0.2)
     assert supply == (3000.0, 0.0)
 

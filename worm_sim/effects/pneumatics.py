@@ -36,6 +36,9 @@ from typing import NamedTuple
 from ..params import Param, ParamGroup, SceneError
 from ..vocabulary import Valve
 
+#: the vent command as a plain int, bound once (an enum attribute costs more than a compare)
+_VENT = int(Valve.VENT)
+
 #: absolute ambient pressure [Pa] at sea level: the default, and a scene's with no chamber
 STANDARD_ATMOSPHERE_PA = 101325.0
 
@@ -65,13 +68,6 @@ class AirFlows(NamedTuple):
     pump_m3_s: float       # in through the pump (and its check valve): never negative
     vent_m3_s: float       # out through the vent valve (negative: air drawn in below atmosphere)
     leak_m3_s: float       # out through the leak
-
-
-class AirSpring(NamedTuple):
-    """The chamber's pressure predicted over one step, for a tier that couples it to motion."""
-
-    pressure_pa: float           # at the end of the step, the elongation held at its start
-    stiffness_pa_per_m: float    # -dp/de of the sealed chamber (0 for a prescribed supply)
 
 
 class Pneumatics:
@@ -116,33 +112,35 @@ class Pneumatics:
         """
         if self.ideal:
             return self._ideal_step(p, h, duty, valve)
-        return self._dynamic_step(p, h, self.q0 * duty, valve == Valve.VENT,
+        return self._dynamic_step(p, h, self.q0 * duty, valve == _VENT,
                                   volume + (p + self.pa) * dvolume_dp, volume_rate)
 
     def predict(self, p: float, h: float, duty: float, valve: int, volume: float,
-                dvolume_de: float, elongation_rate: float) -> AirSpring:
+                dvolume_de: float, elongation_rate: float) -> tuple[float, float]:
         """The air-spring predictor of a tier that moves the bellows within the step.
 
         From ``p`` [Pa] in a chamber of ``volume`` [m^3] and slope ``dvolume_de`` [m^2] whose
-        elongation changes at ``elongation_rate`` [m/s] at the start of the step: the pressure
-        after ``h`` [s] with the volume held at its start, and the sealed chamber's stiffness
-        ``beta = (p + pa) dV/de / V = -dp/de`` [Pa/m], so the tier takes the end-of-step
+        elongation changes at ``elongation_rate`` [m/s] at the start of the step: (the pressure
+        [Pa] after ``h`` [s] with the volume held at its start, the sealed chamber's stiffness
+        ``beta = (p + pa) dV/de / V = -dp/de`` [Pa/m]), so the tier takes the end-of-step
         pressure as ``pressure - beta * (e1 - e0)`` implicitly with the motion. The flows are
         backward Euler (:meth:`step`), the volume change linearised about the start. An ideal
-        supply ignores the volume: its pressure, stiffness 0.
+        supply ignores the volume: its pressure, stiffness 0. A plain tuple: the tiers call
+        this every step.
         """
         if self.ideal:
-            return AirSpring(self._ideal_step(p, h, duty, valve), 0.0)
+            return self._ideal_step(p, h, duty, valve), 0.0
         beta = (p + self.pa) * dvolume_de / volume
-        p_pred = self.step(p, h, duty, valve, volume, 0.0, dvolume_de * elongation_rate)
-        return AirSpring(p_pred + beta * h * elongation_rate, beta)
+        p_pred = self._dynamic_step(p, h, self.q0 * duty, valve == _VENT, volume,
+                                    dvolume_de * elongation_rate)
+        return p_pred + beta * h * elongation_rate, beta
 
     def step_doubled(self, p: float, h: float, duty: float, valve: int, volume: float,
                      volume_rate: float) -> tuple[float, float]:
         """The dynamic step of :meth:`step` (no pressure-dependent volume) over ``h`` [s], and
         the same step taken as two halves, the second from the volume reached at mid-step:
         (one step, two half steps) [Pa]. Their gap estimates the step's integration error."""
-        pump, vent = self.q0 * duty, valve == Valve.VENT
+        pump, vent = self.q0 * duty, valve == _VENT
         half = 0.5 * h
         p_mid = self._dynamic_step(p, half, pump, vent, volume, volume_rate)
         volume_mid = max(volume + half * volume_rate, 0.1 * self.v0)
@@ -166,7 +164,7 @@ class Pneumatics:
         falls linearly to its stall; the check valve stops any flow back through it, so it is
         never negative (a stopped pump, or one beyond its stall, passes no air)."""
         pump = self.q0 * duty * (1.0 - p / self.stall) if p < self.stall else 0.0
-        vent = self.orifice * math.copysign(math.sqrt(abs(p)), p) if valve == Valve.VENT else 0.0
+        vent = self.orifice * math.copysign(math.sqrt(abs(p)), p) if valve == _VENT else 0.0
         return AirFlows(pump, vent, self.leak * p)
 
     def rate(self, p: float, duty: float, valve: int, volume: float, volume_rate: float) -> float:
@@ -180,7 +178,7 @@ class Pneumatics:
         """The chamber's time constant ``V / (pa |dQ/dp|)`` [s] at ``p`` [Pa] (free-air flow
         ``Q``); the orifice's slope is taken at ``max(|p|, p_floor)``, as it is infinite at 0."""
         slope = self.q0 * duty / self.stall + self.leak
-        if valve == Valve.VENT:
+        if valve == _VENT:
             slope += 0.5 * self.orifice / math.sqrt(max(abs(p), p_floor))
         return volume / (self.pa * slope) if slope > 0.0 else math.inf
 
@@ -192,7 +190,7 @@ class Pneumatics:
         return s * s if c0 >= 0.0 else -s * s
 
     def _ideal_step(self, p: float, h: float, duty: float, valve: int) -> float:
-        if valve == Valve.VENT:
+        if valve == _VENT:
             target = 0.0
         elif duty > 0.0:
             target = self.ideal_pressure

@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
-from .pneumatics import STANDARD_ATMOSPHERE_PA, AirSpring
+from .pneumatics import STANDARD_ATMOSPHERE_PA
 from ..vocabulary import Valve
 
 #: an "infinite" friction capacity [N] for ideal anchors; finite so arithmetic stays finite
@@ -64,8 +64,9 @@ class Chamber(Protocol):
     def step(self, p: float, h: float, duty: float, valve: int, volume: float,
              dvolume_dp: float = 0.0, volume_rate: float = 0.0) -> float: ...
 
+    # (pressure [Pa] after the step at the start's volume, -dp/de [Pa/m] of the sealed air)
     def predict(self, p: float, h: float, duty: float, valve: int, volume: float,
-                dvolume_de: float, elongation_rate: float) -> AirSpring: ...
+                dvolume_de: float, elongation_rate: float) -> tuple[float, float]: ...
 
 
 @runtime_checkable
@@ -124,6 +125,24 @@ class BodyLoad(Protocol):
     def apply_loads(self, loads: Loads) -> None: ...
 
 
+def missing_members(effect, protocol) -> list[str]:
+    """The members of ``protocol`` (its attributes and methods, with its bases') that
+    ``effect`` lacks, sorted; empty when it implements the protocol.
+
+    The same test as ``isinstance(effect, protocol)`` on these runtime-checkable protocols,
+    but through plain attribute look-ups: since Python 3.12 ``isinstance`` reads the
+    instance's ``__dict__`` (``inspect.getattr_static``), which makes CPython give up the
+    instance's compact attribute storage, and every later attribute read of the effect in a
+    tier's step becomes about a quarter slower.
+    """
+    members = set()
+    for base in protocol.__mro__:
+        if getattr(base, "_is_protocol", False) and base is not Protocol:
+            members.update(name for name in vars(base) if not name.startswith("_"))
+            members.update(getattr(base, "__annotations__", {}))
+    return sorted(name for name in members if not hasattr(effect, name))
+
+
 ROLES = {"actuator": Actuator, "chamber": Chamber, "anchoring": Anchoring, "ground": Ground,
          "contact_model": ContactModel, "loads": BodyLoad}
 #: roles that several effects may fill at once (the others take one effect each)
@@ -152,9 +171,9 @@ class InstantSupply:
         return self.pressure_limit_pa if duty > 0.0 else p
 
     def predict(self, p: float, h: float, duty: float, valve: int, volume: float,
-                dvolume_de: float, elongation_rate: float) -> AirSpring:
-        """The supply's pressure, no air spring."""
-        return AirSpring(self.step(p, h, duty, valve, 0.0), 0.0)
+                dvolume_de: float, elongation_rate: float) -> tuple[float, float]:
+        """(The supply's pressure [Pa], no air spring: 0)."""
+        return self.step(p, h, duty, valve, 0.0), 0.0
 
 
 class PhaseAnchoring:

@@ -70,13 +70,32 @@ class DynamicTier(Tier):
         self._length_scale = plant.actuator.free_elongation(self._p_scale)
         self._guarded = self.chamber.resolves_flows
         self.rejected_steps = 0
+        self._bind_roles()
+
+    def _bind_roles(self) -> None:
+        """Read the roles once: their constants and bound methods, in one tuple (an instance
+        with more than 30 attributes loses CPython's compact attribute storage, and every
+        attribute read gets slower), and the pads with their friction limits in each phase
+        direction (the anchoring maps a direction to the pads, the ground the pads to limits,
+        and neither changes during a run). A step then makes no look-up through the plant."""
+        plant, actuator, chamber = self.plant, self.plant.actuator, self.chamber
+        self._bound = (actuator.stiffness, actuator.damping, actuator.free_elongation,
+                       actuator.free_elongation_slope, chamber.predict, -chamber.atmosphere_pa, plant.mass_front, plant.mass_rear,
+                       plant.along_front, plant.along_rear, plant.rest_length)
+        # the accuracy guard's (step_doubled, time_constant, rate) of a chamber of flows
+        self._flow_methods = ((chamber.step_doubled, chamber.time_constant, chamber.rate)
+                              if self._guarded else None)
+        self._pads = {}
+        for direction in (-1, 0, 1):
+            front, rear = plant.anchoring.engaged(direction)
+            self._pads[direction] = front, rear, self.limits(front, rear)
 
     def advance(self, h: float, duty: float, valve: int) -> None:
         """Advance ``h`` [s] in sub-steps the accuracy guard accepts (see the module doc)."""
         self.note_command(duty, valve)
-        front, rear = self.anchors()              # the phase sets the pads for the whole call
-        limits = self.limits(front, rear)
-        chamber_model = self.chamber
+        # the phase sets the pads for the whole call (Tier.anchors, read from the bound table)
+        front, rear, limits = self._pads[self._cs_direction]
+        guarded, volume_of, rest_length = self._guarded, self.chamber.volume, self.plant.rest_length
         t_end = self.t + h
         while self.t < t_end:
             proposal = self._h_next
@@ -86,9 +105,11 @@ class DynamicTier(Tier):
                 dt = remaining / math.ceil(remaining / proposal - 1e-9)
             else:
                 dt = remaining
-            chamber = chamber_model.volume(self.elongation) if self._guarded else None
-            if chamber is not None:
+            if guarded:
+                chamber = volume_of(self.xf - self.xr - rest_length)
                 dt = min(dt, self._pressure_step_cap(duty, valve, *chamber))
+            else:
+                chamber = None
             last = remaining - dt < 1e-9 * h
             if last:
                 dt = remaining
@@ -120,11 +141,11 @@ class DynamicTier(Tier):
         ``tau |dp/dt|``, below the pressure tolerance), the backward-Euler pneumatic step
         follows the slowly moving equilibrium at any step, and the error checks alone decide.
         """
-        pneu = self.chamber
-        tau = pneu.time_constant(self.p, duty, valve, volume, 1e-2 * self._p_scale)
+        _, time_constant, rate_of = self._flow_methods
+        tau = time_constant(self.p, duty, valve, volume, 1e-2 * self._p_scale)
         if tau >= self._h_next:
             return tau                              # not binding: skip the equilibrium test
-        rate = pneu.rate(self.p, duty, valve, volume, dv_de * (self.vf - self.vr))
+        rate = rate_of(self.p, duty, valve, volume, dv_de * (self.vf - self.vr))
         if tau * abs(rate) <= PRESSURE_RTOL * max(abs(self.p), self._p_scale):
             return math.inf
         return tau
@@ -148,24 +169,23 @@ class DynamicTier(Tier):
         chamber's (volume [m^3], dV/de [m^2]) (None when unguarded): (normalised error
         estimate, <= 1 to accept and inf if an invariant is violated; the arguments of
         :meth:`_commit`)."""
-        plant = self.plant
-        bellows, pneu = plant.actuator, self.chamber
-        k, c = bellows.stiffness, bellows.damping
-        e = self.xf - self.xr - plant.rest_length
-        u0 = self.vf - self.vr
-        p0 = self.p
+        (k, damping, free_elongation, free_elongation_slope, predict, vacuum_pa, mass_front,
+         mass_rear, along_front, along_rear, rest_length) = self._bound
+        vf0, vr0, p0 = self.vf, self.vr, self.p
+        e = self.xf - self.xr - rest_length
+        u0 = vf0 - vr0
         volume, dv_de = chamber if chamber is not None else (0.0, 0.0)
         # beta: -dp/de of the sealed chamber [Pa/m], 0 for a prescribed supply
-        p_pred, beta = pneu.predict(p0, h, duty, valve, volume, dv_de, u0)
+        p_pred, beta = predict(p0, h, duty, valve, volume, dv_de, u0)
         sf, kf, sr, kr = limits
         # static if at rest, or if the surface has just touched down (a pad landing)
         cap_f = sf if self.front_stuck or front != self.front_anchor else kf
         cap_r = sr if self.rear_stuck or rear != self.rear_anchor else kr
-        f_star = k * (bellows.free_elongation(p_pred) - e)
-        stiff = h * k * (1.0 + bellows.free_elongation_slope(p0) * beta) + c
-        af, ar = plant.mass_front / h, plant.mass_rear / h
-        bf = af * self.vf + f_star + plant.along_front
-        br = ar * self.vr - f_star + plant.along_rear
+        f_star = k * (free_elongation(p_pred) - e)
+        stiff = h * k * (1.0 + free_elongation_slope(p0) * beta) + damping
+        af, ar = mass_front / h, mass_rear / h
+        bf = af * vf0 + f_star + along_front
+        br = ar * vr0 - f_star + along_rear
         vf1 = vr1 = 0.0
         if abs(bf) <= cap_f and abs(br) <= cap_r:
             pass                                            # both stick
@@ -190,12 +210,12 @@ class DynamicTier(Tier):
         # its gap to the linearised pressure the forces used is the coupling error, and the
         # same step done as two halves gives the pneumatic integration error
         rate = dv_de * u1
-        p1, p_two = pneu.step_doubled(p0, h, duty, valve, volume, rate)
+        p1, p_two = self._flow_methods[0](p0, h, duty, valve, volume, rate)
         result = (vf1, vr1, p1, f_star - stiff * u1, front, rear)
-        if not (math.isfinite(p_linear) and p_linear >= -pneu.atmosphere_pa):
+        if not (math.isfinite(p_linear) and p_linear >= vacuum_pa):
             return math.inf, result
         gap = max(abs(p_linear - p1), abs(p_two - p1))
         # positions: symplectic Euler against the trapezoidal rule, h/2 |v1 - v0| per end
-        slip = 0.5 * h * max(abs(vf1 - self.vf), abs(vr1 - self.vr))
+        slip = 0.5 * h * max(abs(vf1 - vf0), abs(vr1 - vr0))
         return max(gap / (PRESSURE_RTOL * max(abs(p1), self._p_scale)),
                    slip / (POSITION_RTOL * self._length_scale)), result
