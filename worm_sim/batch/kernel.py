@@ -108,20 +108,23 @@ DEG_TO_RAD = math.pi / 180.0      # as CPython's math.radians
 #: parallel); divisions follow IEEE (no Python zero-division
 #: check: no divisor of the model can be zero for a validated scene, and the check costs time)
 _jit = njit(cache=True, nogil=True, error_model="numpy")
+#: the step's helpers are inlined in numba's IR (the caller's array accesses and arithmetic
+#: then optimise together: 1.4x faster than LLVM's own inlining of separate functions)
+_inline = njit(cache=True, nogil=True, error_model="numpy", inline="always")
 
 
-@_jit
+@_inline
 def _max(a, b):
     """Python's two-argument max (the first of equals, NaN kept if first)."""
     return b if b > a else a
 
 
-@_jit
+@_inline
 def _min(a, b):
     return b if b < a else a
 
 
-@_jit
+@_inline
 def _sign(x):
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
@@ -167,14 +170,14 @@ def derive(row):
 
 
 # -- pneumatics (worm_sim.effects.pneumatics) --------------------------------------------------
-@_jit
+@_inline
 def _solve(compliance, b, a, c0):
     quad = compliance + b
     s = 2.0 * abs(c0) / (a + math.sqrt(a * a + 4.0 * quad * abs(c0))) if c0 else 0.0
     return s * s if c0 >= 0.0 else -s * s
 
 
-@_jit
+@_inline
 def _dynamic_step(d, p, h, pump, vent, compliance, volume_rate):
     pa = d[D_PA]
     a = h * pa * d[D_ORIF] if vent else 0.0
@@ -185,7 +188,7 @@ def _dynamic_step(d, p, h, pump, vent, compliance, volume_rate):
     return _max(p1, -pa)
 
 
-@_jit
+@_inline
 def _ideal_step(d, p, h, duty, valve):
     if valve == VENT:
         target = 0.0
@@ -198,7 +201,7 @@ def _ideal_step(d, p, h, duty, valve):
     return target + (p - target) * math.exp(-h / d[D_TAU])
 
 
-@_jit
+@_inline
 def _pneu_step(d, p, h, duty, valve, volume, volume_rate):
     """``Pneumatics.step`` with no pressure-dependent volume (``dvolume_dp`` = 0)."""
     if d[D_PNEU] == 1.0:
@@ -207,7 +210,7 @@ def _pneu_step(d, p, h, duty, valve, volume, volume_rate):
                          volume_rate)
 
 
-@_jit
+@_inline
 def _rate(d, p, duty, valve, volume, volume_rate):
     pa = d[D_PA]
     pump = d[D_Q0] * duty * (1.0 - p / d[D_STALL]) if p < d[D_STALL] else 0.0
@@ -215,7 +218,7 @@ def _rate(d, p, duty, valve, volume, volume_rate):
     return (pa * (pump - vent - d[D_LEAK] * p) - (p + pa) * volume_rate) / volume
 
 
-@_jit
+@_inline
 def _time_constant(d, p, duty, valve, volume, p_floor):
     slope = d[D_Q0] * duty / d[D_STALL] + d[D_LEAK]
     if valve == VENT:
@@ -224,7 +227,7 @@ def _time_constant(d, p, duty, valve, volume, p_floor):
 
 
 # -- shared by the tiers (worm_sim.tiers.base) -------------------------------------------------
-@_jit
+@_inline
 def _note_command(s, duty, valve):
     if valve == VENT:
         s[CSDIR] = -1.0
@@ -232,7 +235,7 @@ def _note_command(s, duty, valve):
         s[CSDIR] = 1.0
 
 
-@_jit
+@_inline
 def _anchors(s, d):
     """(front pad engaged, rear pad engaged) as 1.0/0.0, from the CS direction."""
     direction = s[CSDIR]
@@ -242,7 +245,7 @@ def _anchors(s, d):
     return (1.0 if direction <= 0.0 else 0.0), (1.0 if direction > 0.0 else 0.0)
 
 
-@_jit
+@_inline
 def _limits(d, front, rear):
     """(static, kinetic) friction limits [N] of the front then the rear."""
     if d[D_IDEAL_FR] == 1.0:
@@ -255,38 +258,40 @@ def _limits(d, front, rear):
             (d[D_KPAD] if rear == 1.0 else d[D_KCAS]) * d[D_NR])
 
 
-@_jit
-def _chamber_volume(s, d):
-    """``Pneumatics.volume``: (m3, dV/de m2), floored at a tenth of the rest volume."""
-    v = d[D_V0] + d[D_AREA] * (s[XF] - s[XR] - d[D_REST])
+@_inline
+def _chamber_volume(d, xf, xr):
+    """``Pneumatics.volume`` with the ends at ``xf``, ``xr`` [m]: (m3, dV/de m2), floored at
+    a tenth of the rest volume."""
+    v = d[D_V0] + d[D_AREA] * (xf - xr - d[D_REST])
     floor = 0.1 * d[D_V0]
     if v > floor:
         return v, d[D_AREA]
     return floor, 0.0
 
 
-@_jit
-def _supply_step(s, d, h, duty, valve, volume, dvdp, volume_rate):
-    """The chamber's step (``Pneumatics.step``), or the ideal supply without pneumatics."""
+@_inline
+def _supply_step(d, p, h, duty, valve, volume, dvdp, volume_rate):
+    """The chamber's step from ``p`` [Pa] (``Pneumatics.step``), or the ideal supply without
+    pneumatics."""
     if d[D_PNEU] == 0.0:
         if valve == VENT:
             return 0.0
-        return d[D_PSCALE] if duty > 0.0 else s[P]
+        return d[D_PSCALE] if duty > 0.0 else p
     if d[D_PNEU] == 1.0:
-        return _ideal_step(d, s[P], h, duty, valve)
-    return _dynamic_step(d, s[P], h, d[D_Q0] * duty, valve == VENT,
-                         volume + (s[P] + d[D_PA]) * dvdp, volume_rate)
+        return _ideal_step(d, p, h, duty, valve)
+    return _dynamic_step(d, p, h, d[D_Q0] * duty, valve == VENT,
+                         volume + (p + d[D_PA]) * dvdp, volume_rate)
 
 
 # -- L2 (worm_sim.tiers.dynamic, worm_sim.tiers.base) ------------------------------------------
-@_jit
+@_inline
 def _fail(s, code, value):
     if s[STABLE] == 1.0:
         s[STABLE], s[FAIL], s[FAIL_T], s[FAIL_V] = 0.0, code, s[T], value
     return False
 
 
-@_jit
+@_inline
 def _check(s, d):
     p, xf, xr = s[P], s[XF], s[XR]
     for v in (p, xf, xr, s[VF], s[VR], s[FORCE]):
@@ -306,37 +311,41 @@ def _check(s, d):
     return True
 
 
-@_jit
-def _pressure_step_cap(s, d, duty, valve, volume, dv_de):
-    tau = _time_constant(d, s[P], duty, valve, volume, 1e-2 * d[D_PSCALE])
-    if tau >= s[HNEXT]:
+@_inline
+def _pressure_step_cap(d, p, h_next, u, duty, valve, volume, dv_de):
+    """``DynamicTier._pressure_step_cap`` at pressure ``p``, proposed step ``h_next`` and
+    elongation rate ``u``."""
+    tau = _time_constant(d, p, duty, valve, volume, 1e-2 * d[D_PSCALE])
+    if tau >= h_next:
         return tau
-    rate = _rate(d, s[P], duty, valve, volume, dv_de * (s[VF] - s[VR]))
-    if tau * abs(rate) <= PRESSURE_RTOL * _max(abs(s[P]), d[D_PSCALE]):
+    rate = _rate(d, p, duty, valve, volume, dv_de * u)
+    if tau * abs(rate) <= PRESSURE_RTOL * _max(abs(p), d[D_PSCALE]):
         return math.inf
     return tau
 
 
-@_jit
-def _trial(s, d, h, duty, valve, front, rear, sf, kf, sr, kr, guarded, volume, dv_de, out):
-    """``DynamicTier._trial``: fills ``out`` = (vf1, vr1, p1, force), returns the error."""
+@_inline
+def _trial(d, h, duty, valve, front, rear, sf, kf, sr, kr, guarded, volume, dv_de, xf, xr, vf,
+           vr, p0, front_stuck, rear_stuck, front_anchor, rear_anchor):
+    """``DynamicTier._trial`` from the state passed as scalars (the ends ``xf``, ``xr`` [m],
+    their velocities, the pressure ``p0``, which ends stick and touch): (error, vf1, vr1, p1,
+    force)."""
     k, c = d[D_K], d[D_C]
-    e = s[XF] - s[XR] - d[D_REST]
-    u0 = s[VF] - s[VR]
-    p0 = s[P]
+    e = xf - xr - d[D_REST]
+    u0 = vf - vr
     if guarded:
         beta = (p0 + d[D_PA]) * dv_de / volume
         p_pred = _pneu_step(d, p0, h, duty, valve, volume, dv_de * u0) + beta * h * u0
     else:
         beta = 0.0
-        p_pred = _supply_step(s, d, h, duty, valve, 0.0, 0.0, 0.0)
-    cap_f = sf if s[FS] == 1.0 or front != s[FA] else kf
-    cap_r = sr if s[RS] == 1.0 or rear != s[RA] else kr
+        p_pred = _supply_step(d, p0, h, duty, valve, 0.0, 0.0, 0.0)
+    cap_f = sf if front_stuck == 1.0 or front != front_anchor else kf
+    cap_r = sr if rear_stuck == 1.0 or rear != rear_anchor else kr
     f_star = k * (d[D_CC] * p_pred - e)
     stiff = h * k * (1.0 + d[D_CC] * beta) + c
     af, ar = d[D_MF] / h, d[D_MR] / h
-    bf = af * s[VF] + f_star + d[D_ALF]
-    br = ar * s[VR] - f_star + d[D_ALR]
+    bf = af * vf + f_star + d[D_ALF]
+    br = ar * vr - f_star + d[D_ALR]
     vf1 = vr1 = 0.0
     if abs(bf) <= cap_f and abs(br) <= cap_r:
         pass
@@ -355,10 +364,9 @@ def _trial(s, d, h, duty, valve, front, rear, sf, kf, sr, kr, guarded, volume, d
             vr1 = (stiff * rhs_f + (af + stiff) * rhs_r) / det
     u1 = vf1 - vr1
     p_linear = p_pred - beta * h * u1
-    out[0], out[1], out[3] = vf1, vr1, f_star - stiff * u1
+    force = f_star - stiff * u1
     if not guarded:
-        out[2] = p_linear
-        return 0.0
+        return 0.0, vf1, vr1, p_linear, force
     rate = dv_de * u1
     pump, vent = d[D_Q0] * duty, valve == VENT
     half = 0.5 * h
@@ -366,63 +374,72 @@ def _trial(s, d, h, duty, valve, front, rear, sf, kf, sr, kr, guarded, volume, d
     volume_mid = _max(volume + half * rate, 0.1 * d[D_V0])
     p1 = _dynamic_step(d, p0, h, pump, vent, volume, rate)
     p_two = _dynamic_step(d, p_mid, half, pump, vent, volume_mid, rate)
-    out[2] = p1
     if not (math.isfinite(p_linear) and p_linear >= -d[D_PA]):
-        return math.inf
+        return math.inf, vf1, vr1, p1, force
     gap = _max(abs(p_linear - p1), abs(p_two - p1))
-    slip = 0.5 * h * _max(abs(vf1 - s[VF]), abs(vr1 - s[VR]))
-    return _max(gap / (PRESSURE_RTOL * _max(abs(p1), d[D_PSCALE])),
-                slip / (POSITION_RTOL * d[D_LSCALE]))
+    slip = 0.5 * h * _max(abs(vf1 - vf), abs(vr1 - vr))
+    return (_max(gap / (PRESSURE_RTOL * _max(abs(p1), d[D_PSCALE])),
+                 slip / (POSITION_RTOL * d[D_LSCALE])), vf1, vr1, p1, force)
 
 
 @_jit
-def _advance(s, d, h, duty, valve, out):
-    """``DynamicTier.advance``: ``h`` [s] in accepted sub-steps, then the health check."""
+def _advance(s, d, h, duty, valve):
+    """``DynamicTier.advance``: ``h`` [s] in accepted sub-steps, then the health check. The
+    state is held in local scalars while it steps (the compiler keeps them in registers and
+    reuses what the parameters give; through the array it could not), written back at the end."""
     _note_command(s, duty, valve)
     front, rear = _anchors(s, d)
     sf, kf, sr, kr = _limits(d, front, rear)
     guarded = d[D_PNEU] == 2.0
-    t_end = s[T] + h
-    while s[T] < t_end:
-        proposal = s[HNEXT]
-        remaining = t_end - s[T]
+    t, p, xf, xr, vf, vr, force = s[T], s[P], s[XF], s[XR], s[VF], s[VR], s[FORCE]
+    fa, ra, fs, rs, h_next, rejected = s[FA], s[RA], s[FS], s[RS], s[HNEXT], s[REJECTED]
+    t_end = t + h
+    failed = False
+    while t < t_end:
+        proposal = h_next
+        remaining = t_end - t
         if proposal < remaining:
             dt = remaining / math.ceil(remaining / proposal - 1e-9)
         else:
             dt = remaining
         volume = dv_de = 0.0
         if guarded:
-            volume, dv_de = _chamber_volume(s, d)
-            dt = _min(dt, _pressure_step_cap(s, d, duty, valve, volume, dv_de))
+            volume, dv_de = _chamber_volume(d, xf, xr)
+            dt = _min(dt, _pressure_step_cap(d, p, h_next, vf - vr, duty, valve, volume, dv_de))
         last = remaining - dt < 1e-9 * h
         if last:
             dt = remaining
-        err = _trial(s, d, dt, duty, valve, front, rear, sf, kf, sr, kr, guarded, volume, dv_de,
-                     out)
+        err, vf1, vr1, p1, force1 = _trial(d, dt, duty, valve, front, rear, sf, kf, sr, kr,
+                                           guarded, volume, dv_de, xf, xr, vf, vr, p, fs, rs,
+                                           fa, ra)
         if err <= 1.0:
-            vf1, vr1 = out[0], out[1]
-            s[VF], s[VR] = vf1, vr1
-            s[XF] += dt * vf1
-            s[XR] += dt * vr1
-            s[P], s[FORCE] = out[2], out[3]
-            s[FA], s[RA] = front, rear
-            s[FS] = 1.0 if vf1 == 0.0 else 0.0
-            s[RS] = 1.0 if vr1 == 0.0 else 0.0
-            s[T] += dt
+            vf, vr = vf1, vr1
+            xf += dt * vf1
+            xr += dt * vr1
+            p, force = p1, force1
+            fa, ra = front, rear
+            fs = 1.0 if vf1 == 0.0 else 0.0
+            rs = 1.0 if vr1 == 0.0 else 0.0
+            t += dt
             if last:
-                s[T] = t_end
+                t = t_end
             factor = GROW if err == 0.0 else _min(GROW, 0.9 / math.sqrt(err))
-            s[HNEXT] = _max(_max(dt * factor, proposal if factor >= 1.0 else 0.0), MIN_STEP_S)
+            h_next = _max(_max(dt * factor, proposal if factor >= 1.0 else 0.0), MIN_STEP_S)
             continue
-        s[REJECTED] += 1.0
+        rejected += 1.0
         if dt <= MIN_STEP_S:
-            _fail(s, 1.0, 0.0)
-            return
+            failed = True
+            break
         if not math.isfinite(err):
             factor = SHRINK
         else:
             factor = _max(SHRINK, _min(0.5, 0.9 / math.sqrt(err)))
-        s[HNEXT] = _max(dt * factor, MIN_STEP_S)
+        h_next = _max(dt * factor, MIN_STEP_S)
+    s[T], s[P], s[XF], s[XR], s[VF], s[VR], s[FORCE] = t, p, xf, xr, vf, vr, force
+    s[FA], s[RA], s[FS], s[RS], s[HNEXT], s[REJECTED] = fa, ra, fs, rs, h_next, rejected
+    if failed:
+        _fail(s, 1.0, 0.0)
+        return
     _check(s, d)
 
 
@@ -475,19 +492,19 @@ def _advance_quasi_static(s, d, h, duty, valve, saved):
     the other chamber compliance if the sliding state changed)."""
     volume = dv_de = 0.0
     if d[D_PNEU] != 0.0:
-        volume, dv_de = _chamber_volume(s, d)
+        volume, dv_de = _chamber_volume(d, s[XF], s[XR])
     grow = dv_de * d[D_CC]
     for j, index in enumerate((P, XF, XR, FORCE, FA, RA, FSLIP, RSLIP, CSDIR)):
         saved[j] = s[index]
     _note_command(s, duty, valve)
     sliding = s[FSLIP] == 1.0 or s[RSLIP] == 1.0
-    s[P] = _supply_step(s, d, h, duty, valve, volume, grow if sliding else 0.0, 0.0)
+    s[P] = _supply_step(d, s[P], h, duty, valve, volume, grow if sliding else 0.0, 0.0)
     _settle(s, d)
     if (s[FSLIP] == 1.0 or s[RSLIP] == 1.0) != sliding:
         for j, index in enumerate((P, XF, XR, FORCE, FA, RA, FSLIP, RSLIP, CSDIR)):
             s[index] = saved[j]
         _note_command(s, duty, valve)
-        s[P] = _supply_step(s, d, h, duty, valve, volume, 0.0 if sliding else grow, 0.0)
+        s[P] = _supply_step(d, s[P], h, duty, valve, volume, 0.0 if sliding else grow, 0.0)
         _settle(s, d)
     s[T] += h
     s[VF], s[VR] = (s[XF] - saved[1]) / h, (s[XR] - saved[2]) / h
@@ -542,7 +559,6 @@ def _closed_loop(row, d, s, tier, cycles, control_dt_s, max_step_s, records, obs
     """``runner._closed_loop``: the gait in closed loop on the twin ``s`` of ``tier``; fills
     ``records`` and ``observed`` (the validity monitor's extremes: max p, min p, max e);
     returns (cycles completed, phase that timed out or 0, its pressure, its elongation)."""
-    out = np.zeros(4)
     saved = np.zeros(9)
     timeouts = (0.0, row[C_TO_INF], row[C_TO_ELO], row[C_TO_DEF], row[C_TO_CON])
     target, vent_p, duty_in = row[C_TARGET], row[C_VENT], row[C_DUTY]
@@ -565,7 +581,7 @@ def _closed_loop(row, d, s, tier, cycles, control_dt_s, max_step_s, records, obs
             duty, valve = 0.0 * duty_in, VENT
         for _ in range(n_sub):                          # Twin.step
             if tier == 2:
-                _advance(s, d, h, duty, valve, out)
+                _advance(s, d, h, duty, valve)
             else:
                 _advance_quasi_static(s, d, h, duty, valve, saved)
             if s[STABLE] == 0.0:
