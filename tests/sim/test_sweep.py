@@ -156,6 +156,14 @@ def test_batch_bench_reports_both_paths_and_their_ratio(capsys):
         assert row["kernel_all"]["ratio_same_cores"] == pytest.approx(
             row["kernel_all"]["design_s_per_s"] / row["python_all"]["design_s_per_s"])
         assert row["python_all"]["designs_timed"] == row["python"]["designs_timed"]
+        k = row["kernel_1"]
+        assert k["ratio_cpu"] == pytest.approx(
+            (k["design_s_per_s"] * k["wall_s"] / k["cpu_s"]) / row["python"]["design_s_per_cpu_s"])
+    local = res["local_sweep"]
+    assert local["designs"] == 20
+    timed = {k: v["wall_s"] + v["start_s"] for k, v in local.items() if isinstance(v, dict)}
+    assert set(timed) == {"kernel_threads", "local_cluster_threads"}
+    assert local["choice"] == min(timed, key=timed.get)
 
 
 class _Terminal(io.StringIO):
