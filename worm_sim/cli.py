@@ -185,14 +185,17 @@ def _run(args) -> tuple[dict, str]:
 
 
 def _sweep(args) -> tuple[dict, str]:
-    from .sweep import format_summary, load_grid, run_sweep, write_results
+    from .sweep import critical_slopes, format_summary, load_grid, run_sweep, write_results
 
     out_dir = output_dir("--out", args.out)
     fea_cache = Path(args.fea_cache) if args.fea_cache else out_dir / "reduced_models"
     sweep = load_grid(args.grid, parse_overrides(args.overrides), fea_cache, args.quiet)
     result, timing = run_sweep(sweep, args.scheduler, args.threads, args.chunk, args.quiet,
                                out_dir / "chunks", args.resume)
-    summary = write_results(sweep, result, timing, out_dir)
+    outputs = {}
+    if "critical_slope_deg" in sweep.outputs:
+        outputs["critical_slope_deg"] = critical_slopes(sweep, args.threads)
+    summary = write_results(sweep, result, timing, out_dir, outputs)
     return summary, format_summary(summary)
 
 

@@ -15,6 +15,19 @@ A grid file (``config/sweeps/<name>.yaml``)::
     sample: {designs: 10000, seed: 1}  # optional: random designs instead of the full grid
     design: ../robot.yaml            # optional: the design file of ``design.*`` keys
                                      # (default: the project's config/robot.yaml)
+    outputs: [critical_slope_deg]    # optional: outputs beyond the standard ones
+
+Outputs: every design gets its cycles done, mean displacement per cycle, speed, peak pressure,
+stability, fault and warnings. ``critical_slope_deg``, when asked, is each design's steepest
+uphill slope it still climbs: bisection on ``incline.angle_deg`` in [0, 60] deg (the effect's
+range) to :data:`CRITICAL_SLOPE_TOL_DEG`, every design of the batch at once in the kernel; a
+design climbs a slope if its run is stable, without a gait fault, and its mean displacement
+per cycle stays above :data:`CLIMB_FRACTION` of its own on level ground (the displacement
+falls with the slope and drops to zero or below once a pad slips; the bisection assumes it
+crosses that level once). 0 for a design that does not crawl on level ground, 60 for one that
+still climbs at 60 deg. The slope is the one ``--set incline.angle_deg=...`` gives; the grid
+cannot vary ``incline.angle_deg`` itself. The bisection runs on this machine's kernel, also
+with ``--scheduler``.
 
 Keys ``design.<section>.<key>`` (``design.cellular.cs2_angle_deg``, ``design.bellow.wall_m``,
 ``design.bellow.count``...) are inputs of the design file that ``fea reduce`` reads. When a
@@ -59,13 +72,20 @@ import yaml
 
 from .batch import BatchResult, design_batch, run_rows
 from .batch.designs import DesignBatch, cycle_reports, gait_fault, unstable_reason, validity_warnings
-from .batch.kernel import RECORD, STATUS, TIERS
+from .batch.kernel import COLUMNS, RECORD, STATUS, TIERS
 from .params import SceneError
 from .scene import load_scene
 from .tiers import tier_class
 
 GRID_KEYS = ("scene", "set", "tier", "cycles", "control_dt_s", "max_step_s", "increments",
-             "parameters", "sample", "design")
+             "parameters", "sample", "design", "outputs")
+#: outputs a grid may ask for beyond the standard ones
+OUTPUTS = ("critical_slope_deg",)
+#: the critical slope's bisection: its bracket [deg] (the incline effect's range), tolerance
+#: [deg] and the fraction of a design's level-ground displacement per cycle it must keep
+CRITICAL_SLOPE_RANGE_DEG = (0.0, 60.0)
+CRITICAL_SLOPE_TOL_DEG = 0.05
+CLIMB_FRACTION = 0.01
 #: prefix of the grid keys that are inputs of the design file (``fea reduce``)
 DESIGN_PREFIX = "design."
 DEFAULT_DESIGN = Path(__file__).resolve().parent.parent / "config" / "robot.yaml"
@@ -90,6 +110,8 @@ class Sweep:
     #: the FE reductions (``designs``, ``solved``, ``cached``, ``folder``, ``wall_time_s``),
     #: ``None`` if the grid has no design inputs
     fea: dict | None = None
+    #: the extra outputs asked for (names of :data:`OUTPUTS`)
+    outputs: tuple = ()
 
     @property
     def keys(self) -> list[str]:
@@ -172,6 +194,9 @@ def load_grid(path: str | Path, overrides: dict | None = None, fea_cache: Path |
     max_step = _number("max_step_s", data.get("max_step_s", tier_class(tier).default_step_s),
                        positive=True)
     increments = _number("increments", data.get("increments", 2), int)
+    outputs = data.get("outputs") or []
+    if not isinstance(outputs, list) or any(o not in OUTPUTS for o in outputs):
+        raise _grid_error("outputs", f"expected a list of {', '.join(OUTPUTS)}, got {outputs!r}")
     params = data.get("parameters")
     if not isinstance(params, dict) or not params:
         raise _grid_error("parameters", f"expected a mapping of section.key: values, got {params!r}")
@@ -203,11 +228,16 @@ def load_grid(path: str | Path, overrides: dict | None = None, fea_cache: Path |
     fea = None
     if base_design is not None:
         varied, fea = _reduce_designs(base_design, varied, fea_cache, quiet)
+    if "critical_slope_deg" in outputs:
+        if "incline.angle_deg" in specs:
+            raise _grid_error("outputs", "critical_slope_deg finds the slope itself: the grid "
+                              "cannot also vary incline.angle_deg")
     try:
         batch = design_batch(scene, varied)
     except SceneError as exc:
         raise SceneError(f"parameters: {exc}") from None
-    return Sweep(batch, tier, cycles, control_dt, max_step, increments, str(path), inputs, fea)
+    return Sweep(batch, tier, cycles, control_dt, max_step, increments, str(path), inputs, fea,
+                 tuple(dict.fromkeys(outputs)))
 
 
 def _base_design(grid_path: Path, data: dict) -> dict | None:
@@ -419,6 +449,37 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, threads: int | None = 
                                                 "resumed_designs": resumed}
 
 
+def critical_slopes(sweep: Sweep, threads: int | None = None) -> np.ndarray:
+    """Each design's critical slope [deg] (see the module doc): bisection of every design at
+    once, one kernel run of the whole batch per halving."""
+    rows = sweep.batch.rows.copy()
+    angle = COLUMNS.index("incline.angle_deg")
+
+    def mean_displacement(angles: np.ndarray) -> np.ndarray:
+        rows[:, angle] = angles
+        result = run_rows(rows, sweep.cycles, sweep.control_dt_s, sweep.max_step_s, threads,
+                          sweep.tier, sweep.increments)
+        status = result.status
+        done = status[:, _STATUS["cycles_done"]]
+        total = result.records[:, :, RECORD.index("displacement_m")].sum(axis=1)
+        ok = ((status[:, _STATUS["stable"]] == 1.0) & (status[:, _STATUS["fault_phase"]] == 0.0)
+              & (done == sweep.cycles))
+        return np.where(ok, total / np.maximum(done, 1.0), -np.inf)
+
+    lo_deg, hi_deg = CRITICAL_SLOPE_RANGE_DEG
+    n = rows.shape[0]
+    level = mean_displacement(np.full(n, lo_deg))
+    floor = CLIMB_FRACTION * level
+    lo, hi = np.full(n, lo_deg), np.full(n, hi_deg)
+    climbs_top = mean_displacement(hi) > floor
+    lo[climbs_top] = hi_deg
+    while np.any(hi - lo > CRITICAL_SLOPE_TOL_DEG):
+        mid = 0.5 * (lo + hi)
+        climbs = mean_displacement(mid) > floor
+        lo, hi = np.where(climbs, mid, lo), np.where(climbs, hi, mid)
+    return np.where(level > 0.0, lo, 0.0)
+
+
 def _run_dask(scheduler, rows, bounds, settings, finished) -> None:
     try:
         from dask.distributed import Client, as_completed
@@ -438,8 +499,10 @@ def _run_dask(scheduler, rows, bounds, settings, finished) -> None:
         client.close()
 
 
-def design_rows(sweep: Sweep, result: BatchResult) -> tuple[list[dict], list[dict]]:
-    """(one row per design, one row per cycle of every design) for the tables."""
+def design_rows(sweep: Sweep, result: BatchResult,
+                outputs: dict | None = None) -> tuple[list[dict], list[dict]]:
+    """(one row per design, one row per cycle of every design) for the tables; ``outputs``
+    (name: one value per design) adds the extra outputs asked for."""
     batch, designs, cycles = sweep.batch, [], []
     for i in range(len(batch)):
         status = result.status[i]
@@ -455,6 +518,7 @@ def design_rows(sweep: Sweep, result: BatchResult) -> tuple[list[dict], list[dic
                "unstable_reason": unstable_reason(batch.rows[i], status),
                "fault": gait_fault(batch.rows[i], status),
                "warnings": "; ".join(validity_warnings(batch, i, status))}
+        row.update({name: float(values[i]) for name, values in (outputs or {}).items()})
         designs.append(row)
         cycles += [{"design": i, **r} for r in reports]
     return designs, cycles
@@ -469,9 +533,11 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
-def write_results(sweep: Sweep, result: BatchResult, timing: dict, out_dir: Path) -> dict:
-    """Write designs.csv, cycles.csv and summary.json into ``out_dir``; returns the summary."""
-    designs, cycles = design_rows(sweep, result)
+def write_results(sweep: Sweep, result: BatchResult, timing: dict, out_dir: Path,
+                  outputs: dict | None = None) -> dict:
+    """Write designs.csv, cycles.csv and summary.json into ``out_dir`` (with the extra
+    ``outputs``, as for :func:`design_rows`); returns the summary."""
+    designs, cycles = design_rows(sweep, result, outputs)
     _write_csv(out_dir / "designs.csv", designs)
     _write_csv(out_dir / "cycles.csv", cycles)
     n = len(designs)
@@ -490,6 +556,9 @@ def write_results(sweep: Sweep, result: BatchResult, timing: dict, out_dir: Path
         "faulted": sum(bool(d["fault"]) for d in designs),
         "with_warnings": sum(bool(d["warnings"]) for d in designs),
         "best": best,
+        "outputs": list(sweep.outputs),
+        **{f"{name}_range": [float(np.min(values)), float(np.max(values))]
+           for name, values in (outputs or {}).items() if len(values)},
         "files": {name: str(out_dir / name) for name in ("designs.csv", "cycles.csv", "summary.json")},
     }
     summary["files"].update(write_plots(designs, sweep.keys, out_dir))
@@ -556,5 +625,8 @@ def format_summary(summary: dict) -> str:
         params = ", ".join(f"{k}={best[k]!r}" for k in summary["parameters"])
         lines.append(f"best: design {best['design']} ({params}): "
                      f"{best['mean_displacement_mm']:.3f} mm per cycle")
+    for name in summary.get("outputs", []):
+        lo, hi = summary[f"{name}_range"]
+        lines.append(f"{name}: {lo:.2f} to {hi:.2f} over the designs (designs.csv)")
     lines.append("tables: " + ", ".join(summary["files"].values()))
     return "\n".join(lines)

@@ -356,3 +356,55 @@ parameters:
     for i in range(2):
         ref = run(sweep.batch.scene_of(i), "L2", 2)
         assert disp[i] == pytest.approx(np.mean([c["displacement_mm"] for c in ref["cycles"]]), rel=1e-9)
+
+
+CRITICAL_GRID = """\
+scene: flat
+cycles: 2
+set: {friction.mu_kinetic_pad: 0.45}
+outputs: [critical_slope_deg]
+parameters:
+  friction.mu_static_pad: [0.5, 0.9]
+  payload.front_kg: [0.0, 0.04]
+"""
+
+
+def test_the_critical_slope_brackets_where_the_python_twin_stops_climbing(tmp_path, capsys):
+    from worm_sim.runner import run
+    from worm_sim.sweep import CLIMB_FRACTION, CRITICAL_SLOPE_TOL_DEG
+
+    grid = _grid(tmp_path, CRITICAL_GRID)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", "--grid", str(grid), "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["outputs"] == ["critical_slope_deg"]
+    with open(out / "designs.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    slopes = {}
+    for row in rows:
+        mu, payload = float(row["friction.mu_static_pad"]), float(row["payload.front_kg"])
+        critical = float(row["critical_slope_deg"])
+        slopes[(mu, payload)] = critical
+        # no pad holds its own end beyond the angle of friction
+        assert 0.0 < critical < np.degrees(np.arctan(mu))
+        # the readable Python L2 climbs just below it and stops just above it
+        base = {"friction.mu_kinetic_pad": "0.45", "friction.mu_static_pad": str(mu),
+                "payload.front_kg": str(payload)}
+
+        def mean_mm(angle):
+            res = run(load_scene("flat", {**base, "incline.angle_deg": str(angle)}), "L2", 2)
+            ok = res["stable"] and not res["fault"] and len(res["cycles"]) == 2
+            return sum(c["displacement_mm"] for c in res["cycles"]) / 2 if ok else -np.inf
+
+        floor = CLIMB_FRACTION * mean_mm(0.0)
+        assert mean_mm(critical - 0.5) > floor
+        assert mean_mm(critical + CRITICAL_SLOPE_TOL_DEG + 0.5) <= floor
+    assert slopes[(0.5, 0.0)] < slopes[(0.9, 0.0)]        # more grip, steeper
+    assert summary["critical_slope_deg_range"] == [min(slopes.values()), max(slopes.values())]
+
+
+def test_the_critical_slope_cannot_be_asked_with_a_varied_slope(tmp_path):
+    with pytest.raises(SceneError, match=r"outputs: critical_slope_deg finds the slope itself"):
+        load_grid(_grid(tmp_path, GRID + "outputs: [critical_slope_deg]\n"))
+    with pytest.raises(SceneError, match=r"outputs: expected a list of critical_slope_deg"):
+        load_grid(_grid(tmp_path, GRID + "outputs: [lift]\n"))
