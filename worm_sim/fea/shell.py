@@ -55,39 +55,52 @@ class Meridian:
         """Number of degrees of freedom (3 per node)."""
         return 3 * len(self.nodes)
 
-    def _element(self, e: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Shape data at the Gauss points of element ``e``.
+    def _elements(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Shape data at the Gauss points of every element at once (m elements, g points).
 
-        Returns (B (g, 4, 6) strain matrices in local dofs, weights 2 pi r ds (g,),
-        Nw (g, 6) normal-displacement shape functions, T (6, 6) global->local).
+        Returns (B (m, g, 4, 6) strain matrices in local dofs, weights 2 pi r ds (m, g),
+        Nw (g, 6) normal-displacement shape functions, T (m, 6, 6) global->local).
         """
-        le, c, s = self.lengths[e], self.cos[e], self.sin[e]
+        le, c, s = self.lengths[:, None], self.cos, self.sin
         xi = 0.5 * (_GAUSS_X + 1.0)
-        r = (1 - xi) * self.nodes[e, 0] + xi * self.nodes[e + 1, 0]
-        h = np.stack([1 - 3 * xi**2 + 2 * xi**3, le * (xi - 2 * xi**2 + xi**3),
-                      3 * xi**2 - 2 * xi**3, le * (-xi**2 + xi**3)], axis=1)
-        dh = np.stack([-6 * xi + 6 * xi**2, le * (1 - 4 * xi + 3 * xi**2),
-                       6 * xi - 6 * xi**2, le * (-2 * xi + 3 * xi**2)], axis=1) / le
-        d2h = np.stack([-6 + 12 * xi, le * (-4 + 6 * xi), 6 - 12 * xi, le * (-2 + 6 * xi)],
-                       axis=1) / le**2
-        g = len(xi)
+        r = (1 - xi) * self.nodes[:-1, :1] + xi * self.nodes[1:, :1]          # (m, g)
+        one = np.ones_like(le)
+        h = np.stack([one * (1 - 3 * xi**2 + 2 * xi**3), le * (xi - 2 * xi**2 + xi**3),
+                      one * (3 * xi**2 - 2 * xi**3), le * (-xi**2 + xi**3)], axis=2)
+        dh = np.stack([one * (-6 * xi + 6 * xi**2), le * (1 - 4 * xi + 3 * xi**2),
+                       one * (6 * xi - 6 * xi**2), le * (-2 * xi + 3 * xi**2)], axis=2) / le[..., None]
+        d2h = np.stack([one * (-6 + 12 * xi), le * (-4 + 6 * xi), one * (6 - 12 * xi),
+                        le * (-2 + 6 * xi)], axis=2) / le[..., None] ** 2
+        m, g = r.shape
         # local dofs: [u1, w1, chi1, u2, w2, chi2]
         nu_ = np.zeros((g, 6))
         nu_[:, 0], nu_[:, 3] = 1 - xi, xi
-        nw = np.zeros((g, 6))
-        nw[:, [1, 2, 4, 5]] = h
-        b = np.zeros((g, 4, 6))
-        b[:, 0, 0], b[:, 0, 3] = -1 / le, 1 / le
-        b[:, 1, :] = (c * nu_ - s * nw) / r[:, None]
-        b[:, 2, [1, 2, 4, 5]] = -d2h
-        b[:, 3, [1, 2, 4, 5]] = -(c / r)[:, None] * dh
-        t = np.zeros((6, 6))
+        nw = np.zeros((m, g, 6))
+        nw[:, :, [1, 2, 4, 5]] = h
+        b = np.zeros((m, g, 4, 6))
+        b[:, :, 0, 0], b[:, :, 0, 3] = -1 / le, 1 / le
+        b[:, :, 1, :] = (c[:, None, None] * nu_ - s[:, None, None] * nw) / r[..., None]
+        b[:, :, 2, [1, 2, 4, 5]] = -d2h
+        b[:, :, 3, [1, 2, 4, 5]] = -(c[:, None] / r)[..., None] * dh
+        t = np.zeros((m, 6, 6))
         for k in (0, 3):
-            t[k, k], t[k, k + 1] = c, s
-            t[k + 1, k], t[k + 1, k + 1] = -s, c
-            t[k + 2, k + 2] = 1.0
+            t[:, k, k], t[:, k, k + 1] = c, s
+            t[:, k + 1, k], t[:, k + 1, k + 1] = -s, c
+            t[:, k + 2, k + 2] = 1.0
         w = 2 * np.pi * r * 0.5 * _GAUSS_W * le
         return b, w, nw, t
+
+    def _scatter(self, element_values: np.ndarray) -> np.ndarray:
+        """Sum per-element (m, 6) vectors or (m, 6, 6) matrices into the global dofs (element
+        e's dofs are 3e .. 3e + 5)."""
+        dofs = 3 * np.arange(len(self.lengths))[:, None] + np.arange(6)
+        if element_values.ndim == 2:
+            out = np.zeros(self.ndof)
+            np.add.at(out, dofs, element_values)
+            return out
+        out = np.zeros((self.ndof, self.ndof))
+        np.add.at(out, (dofs[:, :, None], dofs[:, None, :]), element_values)
+        return out
 
     def stiffness(self) -> np.ndarray:
         """Dense global stiffness [N/m, N, N m] (banded, bandwidth 6)."""
@@ -96,13 +109,9 @@ class Meridian:
         dmat = np.zeros((4, 4))
         dmat[:2, :2] = e_ * t * plane
         dmat[2:, 2:] = e_ * t**3 / 12 * plane
-        k = np.zeros((self.ndof, self.ndof))
-        for e in range(len(self.lengths)):
-            b, w, _, tr = self._element(e)
-            kl = np.einsum("g,gki,kl,glj->ij", w, b, dmat, b)
-            sl = slice(3 * e, 3 * e + 6)
-            k[sl, sl] += tr.T @ kl @ tr
-        return k
+        b, w, _, tr = self._elements()
+        kl = np.einsum("eg,egki,kl,eglj->eij", w, b, dmat, b, optimize=True)
+        return self._scatter(np.einsum("eki,ekl,elj->eij", tr, kl, tr, optimize=True))
 
     def pressure_load(self, pressure_pa: float, side: np.ndarray | None = None) -> np.ndarray:
         """Consistent ring loads [N] of a uniform pressure acting along +n = (-S, C).
@@ -112,13 +121,10 @@ class Meridian:
             side: optional (n_elements,) array of +1/-1 flipping n per element (so
                 that the load always points out of the gas), or 0 to unload it.
         """
-        f = np.zeros(self.ndof)
         sign = np.ones(len(self.lengths)) if side is None else np.asarray(side, float)
-        for e in range(len(self.lengths)):
-            _, w, nw, tr = self._element(e)
-            fl = pressure_pa * sign[e] * (w @ nw)
-            f[3 * e:3 * e + 6] += tr.T @ fl
-        return f
+        _, w, nw, tr = self._elements()
+        fl = pressure_pa * sign[:, None] * np.einsum("eg,egi->ei", w, nw)
+        return self._scatter(np.einsum("eki,ek->ei", tr, fl))
 
 
 def arc_nodes(center: tuple[float, float], radius_m: float, a0: float, a1: float, n: int) -> np.ndarray:
