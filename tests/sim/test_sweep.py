@@ -408,3 +408,23 @@ def test_the_critical_slope_cannot_be_asked_with_a_varied_slope(tmp_path):
         load_grid(_grid(tmp_path, GRID + "outputs: [critical_slope_deg]\n"))
     with pytest.raises(SceneError, match=r"outputs: expected a list of critical_slope_deg"):
         load_grid(_grid(tmp_path, GRID + "outputs: [lift]\n"))
+
+
+def test_the_l1_critical_slope_is_the_static_force_balance(tmp_path):
+    # equal ends: pushing, the rear pad holds the bellows force that drags the front casing
+    # uphill plus its own end's weight along the slope, mu_pad N >= mu_casing N + 2 m g sin a,
+    # with N = m g cos a: tan a = (mu_pad - mu_casing) / 2
+    from worm_sim.sweep import CRITICAL_SLOPE_TOL_DEG, critical_slopes
+
+    sweep = load_grid(_grid(tmp_path, """\
+scene: flat
+tier: L1
+cycles: 3
+set: {friction.mu_kinetic_pad: 0.5, friction.mu_static_casing: 0.2}
+outputs: [critical_slope_deg]
+parameters:
+  friction.mu_static_pad: [0.6, 0.75, 0.9]
+"""))
+    slopes = critical_slopes(sweep)
+    for mu, slope in zip((0.6, 0.75, 0.9), slopes):
+        assert slope == pytest.approx(np.degrees(np.arctan((mu - 0.2) / 2)), abs=2 * CRITICAL_SLOPE_TOL_DEG)
