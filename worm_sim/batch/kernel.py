@@ -111,6 +111,10 @@ _jit = njit(cache=True, nogil=True, error_model="numpy")
 #: the step's helpers are inlined in numba's IR (the caller's array accesses and arithmetic
 #: then optimise together: 1.4x faster than LLVM's own inlining of separate functions)
 _inline = njit(cache=True, nogil=True, error_model="numpy", inline="always")
+#: the steppers, which allocate nothing, compiled without numba's reference counting: they only
+#: borrow the caller's arrays, and the counting (an atomic NRT_incref/decref pair around each
+#: inlined helper that takes an array, inside the sub-step loop) cost a third of the run
+_borrowing = njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 
 
 @_inline
@@ -382,7 +386,7 @@ def _trial(d, h, duty, valve, front, rear, sf, kf, sr, kr, guarded, volume, dv_d
                  slip / (POSITION_RTOL * d[D_LSCALE])), vf1, vr1, p1, force)
 
 
-@_jit
+@_borrowing
 def _advance(s, d, h, duty, valve):
     """``DynamicTier.advance``: ``h`` [s] in accepted sub-steps, then the health check. The
     state is held in local scalars while it steps (the compiler keeps them in registers and
@@ -444,7 +448,7 @@ def _advance(s, d, h, duty, valve):
 
 
 # -- L0, L1 (worm_sim.tiers.quasistatic) -------------------------------------------------------
-@_jit
+@_borrowing
 def _settle(s, d):
     """``QuasiStaticTier.settle``: the ends to force balance at the pressure ``s[P]``."""
     k = d[D_K]
@@ -486,7 +490,7 @@ def _settle(s, d):
     s[FORCE] = level
 
 
-@_jit
+@_borrowing
 def _advance_quasi_static(s, d, h, duty, valve, saved):
     """``QuasiStaticTier.advance``: the pressure step, then force balance (redone once with
     the other chamber compliance if the sliding state changed)."""
@@ -511,7 +515,7 @@ def _advance_quasi_static(s, d, h, duty, valve, saved):
     _check(s, d)
 
 
-@_jit
+@_borrowing
 def _cycle(s, d, tier, peak_pa, increments, out):
     """``KinematicTier.cycle`` (L0, closed form) or ``QuasiStaticTier.cycle`` (L1): one cycle
     0 -> ``peak_pa`` -> 0; fills ``out`` = (displacement, elongation, back-slips) [m]."""
