@@ -14,7 +14,8 @@ each batch size it measures, side by side in one run:
   cores, :data:`BACKEND_DESIGNS` designs in the sweep's chunks through the kernel's own
   threads against a ``dask.distributed.LocalCluster`` of one single-threaded worker per core,
   as threads of this process and as worker processes (the cluster's start reported apart,
-  the kernel loaded in its workers before the clock starts). The sweep uses the faster.
+  the kernel loaded in its workers before the clock starts), the best of
+  :data:`LOCAL_REPEATS` taken in turn. The sweep uses the kernel's threads (see the README).
 
 Rates are simulated design-seconds per wall second and designs x cycles per wall second;
 ``ratio`` is against the one-core Python loop, ``ratio_same_cores`` (``kernel_all``) against
@@ -28,6 +29,7 @@ is timed once: the largest run takes seconds, and repeating it would only length
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -47,6 +49,7 @@ SIZES = (1, 100, 1000, 10000)
 QUICK_SIZES = (1, 20)
 PYTHON_DESIGNS = 20
 BACKEND_DESIGNS = 1000
+LOCAL_REPEATS = 2
 
 
 def _designs(n: int, seed: int = 12) -> dict:
@@ -125,34 +128,41 @@ def run_batch_bench(quick: bool = False, sizes: tuple[int, ...] | None = None,
             "compile_or_cache_load_s": compile_s, "cores": cores, "load_average": os.getloadavg()[0],
             "rows": rows,
             "local_sweep": _local_backends(QUICK_SIZES[-1] if quick else BACKEND_DESIGNS, cycles,
-                                           cores, worker_processes=not quick)}
+                                           cores, worker_processes=not quick,
+                                           repeats=1 if quick else LOCAL_REPEATS)}
 
 
-def _local_backends(n: int, cycles: int, cores: int, worker_processes: bool = True) -> dict:
-    """Wall seconds of one sweep of ``n`` designs through each local backend (see the module
-    doc; the cluster of worker processes only if ``worker_processes``: it takes seconds to
-    start); ``choice`` is the fastest, cluster start included."""
+def _local_backends(n: int, cycles: int, cores: int, worker_processes: bool = True,
+                    repeats: int = LOCAL_REPEATS) -> dict:
+    """Wall seconds of one sweep of ``n`` designs through each local backend, the best of
+    ``repeats`` taken in turn (see the module doc; the cluster of worker processes only if
+    ``worker_processes``: it takes seconds to start); ``choice`` is the fastest, cluster start
+    included."""
+    from contextlib import ExitStack
+
     from dask.distributed import LocalCluster
 
     from ..sweep import Sweep, run_sweep
 
     batch = design_batch(load_scene("flat"), _designs(n, seed=3))
     sweep = Sweep(batch, "L2", cycles, 0.01, tier_class("L2").default_step_s, 2, "bench", {})
-    out = {"designs": n}
-    _, timing = run_sweep(sweep, quiet=True)
-    out["kernel_threads"] = {"wall_s": timing["wall_time_s"], "start_s": 0.0}
-    clusters = (("local_cluster_threads", False), ("local_cluster_processes", True))
-    for name, processes in clusters[:2 if worker_processes else 1]:
-        start = time.perf_counter()
-        with LocalCluster(n_workers=cores, threads_per_worker=1, processes=processes,
-                          dashboard_address=None) as cluster:
-            started = time.perf_counter() - start
-            warm = Sweep(design_batch(load_scene("flat")), "L2", 1, 0.05, 0.05, 2, "warm-up", {})
+    warm = Sweep(design_batch(load_scene("flat")), "L2", 1, 0.05, 0.05, 2, "warm-up", {})
+    out = {"designs": n, "kernel_threads": {"wall_s": math.inf, "start_s": 0.0}}
+    schedulers = {"kernel_threads": None}
+    with ExitStack() as clusters:
+        for name, processes in (("local_cluster_threads", False),
+                                ("local_cluster_processes", True))[:2 if worker_processes else 1]:
+            start = time.perf_counter()
+            cluster = clusters.enter_context(LocalCluster(
+                n_workers=cores, threads_per_worker=1, processes=processes, dashboard_address=None))
+            out[name] = {"wall_s": math.inf, "start_s": time.perf_counter() - start}
+            schedulers[name] = cluster.scheduler_address
             run_sweep(warm, scheduler=cluster.scheduler_address, quiet=True)
-            _, timing = run_sweep(sweep, scheduler=cluster.scheduler_address, quiet=True)
-        out[name] = {"wall_s": timing["wall_time_s"], "start_s": started}
-    out["choice"] = min((k for k in out if k != "designs"),
-                        key=lambda k: out[k]["wall_s"] + out[k]["start_s"])
+        for _ in range(repeats):
+            for name, scheduler in schedulers.items():
+                _, timing = run_sweep(sweep, scheduler=scheduler, quiet=True)
+                out[name]["wall_s"] = min(out[name]["wall_s"], timing["wall_time_s"])
+    out["choice"] = min(schedulers, key=lambda k: out[k]["wall_s"] + out[k]["start_s"])
     return out
 
 
