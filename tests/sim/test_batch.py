@@ -3,7 +3,7 @@
 Every per-cycle figure of ``runner.run(scene, tier, ...)`` (L0, L1, L2) must be matched to 1e-9 relative by
 the kernel, on every scene it supports; the run's status (stable, its reason, a gait fault)
 and its validity warnings must be the same. The first run on a machine compiles the kernel
-(about 15 s on this 2-core machine); numba caches it on disk, later runs load it in ~1 s.
+(about 25 s of CPU on this 2-core machine); numba caches it on disk, later runs load it in ~1 s.
 """
 
 import json
