@@ -80,8 +80,9 @@ class DynamicTier(Tier):
         and neither changes during a run). A step then makes no look-up through the plant."""
         plant, actuator, chamber = self.plant, self.plant.actuator, self.chamber
         self._bound = (actuator.stiffness, actuator.damping, actuator.free_elongation,
-                       actuator.free_elongation_slope, chamber.predict, -chamber.atmosphere_pa, plant.mass_front, plant.mass_rear,
-                       plant.along_front, plant.along_rear, plant.rest_length)
+                       actuator.free_elongation_slope, chamber.predict, -chamber.atmosphere_pa,
+                       plant.mass_front, plant.mass_rear, plant.along_front, plant.along_rear,
+                       plant.rest_length)
         # the accuracy guard's (step_doubled, time_constant, rate) of a chamber of flows
         self._flow_methods = ((chamber.step_doubled, chamber.time_constant, chamber.rate)
                               if self._guarded else None)
@@ -210,7 +211,8 @@ class DynamicTier(Tier):
         # its gap to the linearised pressure the forces used is the coupling error, and the
         # same step done as two halves gives the pneumatic integration error
         rate = dv_de * u1
-        p1, p_two = self._flow_methods[0](p0, h, duty, valve, volume, rate)
+        step_doubled, _, _ = self._flow_methods
+        p1, p_two = step_doubled(p0, h, duty, valve, volume, rate)
         result = (vf1, vr1, p1, f_star - stiff * u1, front, rear)
         if not (math.isfinite(p_linear) and p_linear >= vacuum_pa):
             return math.inf, result
