@@ -3,7 +3,7 @@
 Every per-cycle figure of ``runner.run(scene, tier, ...)`` (L0, L1, L2) must be matched to 1e-9 relative by
 the kernel, on every scene it supports; the run's status (stable, its reason, a gait fault)
 and its validity warnings must be the same. The first run on a machine compiles the kernel
-(about 15 s on this 2-core machine); numba caches it on disk, later runs load it in ~1 s.
+(about 25 s of CPU on this 2-core machine); numba caches it on disk, later runs load it in ~1 s.
 """
 
 import json
@@ -80,6 +80,22 @@ def test_kernel_matches_the_python_tiers_on_random_designs(spec, tier):
     for i in range(DESIGNS):
         _assert_same(run(batch.scene_of(i), tier, CYCLES), batch, result, i, worst)
     assert max(worst) <= RTOL
+
+
+@pytest.mark.parametrize("spec", SCENES, ids=lambda s: s if isinstance(s, str) else s["name"])
+def test_the_python_l2_equals_the_kernel_bit_for_bit(spec):
+    # the Python L2 is tuned for speed (roles bound once, pad tables) without changing its
+    # arithmetic; the kernel, a separate code path of the same operations in the same order,
+    # holds every per-cycle figure to the last bit, so a refactoring that moves one fails here
+    batch = design_batch(_scene(spec), _random_designs(np.random.default_rng(5), 3))
+    result = run_batch(batch, CYCLES, tier="L2")
+    for i in range(len(batch)):
+        ref = run(batch.scene_of(i), "L2", CYCLES)
+        got = cycle_reports(result.records[i], result.status[i])
+        assert [c["cycle"] for c in got] == [c["cycle"] for c in ref["cycles"]]
+        for a, b in zip(ref["cycles"], got):
+            assert {k: v.hex() for k, v in a.items() if k != "cycle"} == \
+                {k: float(b[k]).hex() for k in a if k != "cycle"}, f"design {i} cycle {a['cycle']}"
 
 
 def test_l1_matches_with_more_pressure_increments_and_steep_slopes():
