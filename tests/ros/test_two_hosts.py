@@ -71,6 +71,8 @@ class Host:
     address: str
 
 
+#: s the veth pair may take to carry traffic once made
+LINK_UP_TIMEOUT_S = 10.0
 #: The namespaces of a test session: ``worm<pid of the session>-<host>``.
 NETNS_NAME = re.compile(r'worm(\d+)-(robot|op)')
 
@@ -113,7 +115,22 @@ class HostPair:
             done = ip(*step)
             if done.returncode:
                 return f'ip {" ".join(step)}: {done.stderr.strip()}'
+        # Fast DDS takes a participant's interfaces when it is made: a node started before its
+        # end of the pair carries traffic never sends on it (seen: one run in two).
+        deadline = time.monotonic() + LINK_UP_TIMEOUT_S
+        while not all(self.carries(host) for host in (self.robot, self.operator)):
+            if time.monotonic() > deadline:
+                return f'the veth pair did not come up within {LINK_UP_TIMEOUT_S:g} s'
+            time.sleep(0.01)  # polling the condition above
         return None
+
+    @staticmethod
+    def carries(host: Host) -> bool:
+        """Whether ``host``'s end of the pair is up with a carrier and its address ready."""
+        link = ip('-n', host.netns, '-o', 'link', 'show', 'dev', host.veth).stdout
+        address = ip('-n', host.netns, '-o', '-4', 'address', 'show', 'dev', host.veth).stdout
+        return 'LOWER_UP' in link and 'state UP' in link and host.address in address \
+            and 'tentative' not in address
 
     def set_link(self, up: bool) -> float:
         """Bring the operator's end of the pair down (the cable cut) or up again; returns the
