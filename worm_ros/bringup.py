@@ -260,9 +260,10 @@ class NodeProcesses:
             for name in filter(self.processes.__contains__, stage):
                 process = self.processes[name]
                 if process.poll() is None:
-                    emit(f'worm_bringup: {name} did not stop in time, killing it; its threads '
-                         'were at:', sys.stderr)
-                    dump_stacks(process)
+                    if request.grace_s(venting) > 0:  # a third signal kills at once
+                        emit(f'worm_bringup: {name} did not stop in time, killing it; its '
+                             'threads were at:', sys.stderr)
+                        dump_stacks(process)
                     process.kill()
                     process.wait()
                     self.killed.append(name)

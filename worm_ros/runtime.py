@@ -11,6 +11,7 @@ import faulthandler
 import os
 import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from typing import NoReturn
 
@@ -23,6 +24,9 @@ from worm_ros.params import ParameterError
 
 
 SPIN_PERIOD_S = 0.1
+#: s a stopped node's teardown (destroy_node, rclpy shutdown) may take before the process ends
+#: without it: within worm_bringup's grace of 1.5 s per stage
+TEARDOWN_BUDGET_S = 1.0
 #: The signals that stop a node (and bringup): Ctrl-C, supervisors' stop, a closed terminal.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 #: Dumps the Python stack of every thread to stderr, for a node that seems stuck.
@@ -137,6 +141,11 @@ def _spin_node(make_node: Callable[..., Node], args: Sequence[str] | None) -> in
         pass
     finally:
         if node is not None:
+            # Fast DDS's teardown can block for seconds on a loaded machine (seen: a twin still
+            # in destroy_node when bringup's grace ran out). The node's last command is out by
+            # now (the controller vents first thing in destroy_node), so the process ends after
+            # TEARDOWN_BUDGET_S whether or not the teardown has finished.
+            threading.Timer(TEARDOWN_BUDGET_S, end_process, args=(0,)).start()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -363,7 +363,9 @@ def test_controller_and_twin_on_two_hosts_crawl_vent_on_a_cut_link_and_crawl_aga
     assert result['success'] and result['status'] == GoalStatus.STATUS_SUCCEEDED, result
     assert result['cycles_completed'] == 1 and result['distance_m'] > 0.0, result
     phases = [e['phase'] for e in events if e['event'] == 'feedback' and e['cycle'] == 0]
-    assert [p for p in phases if p in GAIT_PHASES] == GAIT_PHASES, phases
+    # The first feedback (INFLATING) goes out as the goal starts, and action feedback is not
+    # kept for a subscription that matches after it across the pair: the rest come in order.
+    assert [p for p in phases if p in GAIT_PHASES] in (GAIT_PHASES, GAIT_PHASES[1:]), phases
 
     # (2) The cable cut while the pump runs.
     seen.skip()
