@@ -50,7 +50,7 @@ def replay_design(row, tier, dt_s, duty, valve, sample, max_step_s, out):
     if tier == 0:
         d[D_IDEAL_FR] = 1.0                             # L0: ideal anchoring
     s = _new_state(d)
-    scratch = np.zeros(9)
+    saved = np.zeros(9)                                 # the quasi-static tiers' state
     k = 0
     for i in range(dt_s.shape[0]):
         h_total = dt_s[i]
@@ -59,9 +59,9 @@ def replay_design(row, tier, dt_s, duty, valve, sample, max_step_s, out):
             h = h_total / n
             for _ in range(n):
                 if tier == 2:
-                    _advance(s, d, h, duty[i], valve[i], scratch)
+                    _advance(s, d, h, duty[i], valve[i])
                 else:
-                    _advance_quasi_static(s, d, h, duty[i], valve[i], scratch)
+                    _advance_quasi_static(s, d, h, duty[i], valve[i], saved)
                 if s[STABLE] == 0.0:
                     break
         if sample[i]:
