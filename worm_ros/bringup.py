@@ -28,6 +28,7 @@ failed. Discovery stays on this host unless ``--discovery-range subnet`` (or the
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import signal
@@ -79,6 +80,8 @@ STOP_STAGES = (('worm_valve_controller',),
 STAGE_GRACE_S = 1.5
 #: s left to each later stage after a second stop signal; a third kills them at once.
 ESCALATED_GRACE_S = 0.5
+#: nice(2) increment of the nodes that only watch real hardware (``NodeProcesses.OBSERVERS``)
+OBSERVER_NICENESS = 5
 #: s a node that outlived its grace is given to print its stacks before it is killed.
 STACK_DUMP_WAIT_S = 0.1
 SPIN_PERIOD_S = 0.1
@@ -211,6 +214,11 @@ class NodeProcesses:
     and carries bringup's pid in ``SUPERVISOR_PID_ENV``, so it stops when bringup dies.
     """
 
+    #: Beside real hardware these only watch (the twin and the shadow follow the commands): they
+    #: run at a lower priority, so that on a busy machine the controller's link to the board is
+    #: served first (the board vents when the host is silent for 0.5 s).
+    OBSERVERS = ('worm_sim_node', 'worm_shadow')
+
     MODULES = {
         'worm_sim_node': 'worm_ros.sim_node',
         'worm_valve_controller': 'worm_ros.valve_controller',
@@ -231,7 +239,10 @@ class NodeProcesses:
                        *namespace_remaps(namespace), '--params-file', str(params_file)]
             for item in overrides.get(name, []):
                 command += ['-p', item]
-            self.processes[name] = subprocess.Popen(command, env=env, start_new_session=True)
+            self.processes[name] = subprocess.Popen(
+                command, env=env, start_new_session=True,
+                preexec_fn=functools.partial(os.nice, OBSERVER_NICENESS)
+                if name in self.OBSERVERS and 'worm_shadow' in overrides else None)
 
     def first_exited(self) -> tuple[str, int] | None:
         for name, process in self.processes.items():
