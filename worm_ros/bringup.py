@@ -63,6 +63,7 @@ from worm_ros.backends import BACKEND_NAMES
 from worm_ros.bag import STORAGE_PLUGINS, WORM_TOPICS, BagInUseError, cycle_record
 from worm_ros.bag_repair import BagRepairError, repair, repair_runs
 from worm_ros.config import default_params_file, scene_reference
+from worm_ros.discovery import PeerHandshake
 from worm_ros.qos import LOCKSTEP_CONTROL_QOS, REPORT_QOS
 from worm_ros.real_time import RealTimeFactorMeter
 from worm_ros.safety import (DEFAULT_MAX_GOAL_PRESSURE_PA, DEFAULT_MAX_PRESSURE_PA,
@@ -409,6 +410,8 @@ class ClockMeter(RealTimeFactorMeter):
 class CrawlClient:
     """Sends one Crawl goal and collects the cycle reports while it runs."""
 
+    SERVER_NODE = 'worm_gait_manager'
+
     def __init__(self, node: Node) -> None:
         self.node = node
         self.rows: list[dict] = []  # completed cycles in display units, for summary.json
@@ -434,6 +437,8 @@ class CrawlClient:
         The controller is activated (its board armed) just before the goal is sent."""
         spin_until(self._client.server_is_ready,
                    f'waiting for the {self.node.resolve_topic_name(topics.CRAWL)} server', 30.0)
+        spin_until(PeerHandshake(self.node, self.SERVER_NODE),
+                   'waiting for the gait manager to discover bringup', 30.0)
         spin_until(self._recorder_subscribed, 'waiting for the recorder to subscribe', 30.0)
         # Discovery between two participants can take a few seconds on a loaded machine; the
         # crawl is measured against /clock, so it starts once bringup receives it. A lockstep
@@ -497,12 +502,14 @@ class ControllerLifecycle:
 
     def __init__(self, node: Node) -> None:
         self._client = node.create_client(ChangeState, f'{self.NODE}/change_state')
+        self._discovered = PeerHandshake(node, self.NODE)
 
     def transition(self, spin_until: SpinUntil, transition_id: int) -> None:
         """Make the transition; RuntimeError naming it if the controller refuses."""
         label = self.LABELS[transition_id]
         spin_until(self._client.service_is_ready,
                    f'waiting for {self._client.srv_name}', 30.0)
+        spin_until(self._discovered, f'waiting for the {self.NODE} to discover bringup', 30.0)
         reply = self._client.call_async(ChangeState.Request(
             transition=Transition(id=transition_id)))
         spin_until(reply.done, f'waiting for the {self.NODE} to {label}', self.TIMEOUT_S)

@@ -20,6 +20,7 @@ from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from worm_ros.discovery import PeerHandshake
 from worm_ros.qos import RECORD_QOS
 
 #: Generous on purpose: a condition that holds normally returns within milliseconds, so a long
@@ -110,6 +111,12 @@ class RosHarness:
         """Wait for an rclpy future completed by an executor thread; return its result."""
         self.wait_for(future.done, timeout_s, what)
         return future.result()
+
+    def wait_discovered_by(self, peer: str, timeout_s: float = DEFAULT_TIMEOUT_S) -> None:
+        """Wait until ``peer``, a node in another process, answers the probe: only then are
+        the replies to the probe's clients made before this call sure to arrive."""
+        handshake = PeerHandshake(self.probe, peer)
+        self.wait_for(handshake, timeout_s, f'{peer} to discover the probe')
 
     def close(self) -> None:
         """Stop every executor first, then destroy the nodes, the probe last."""

@@ -31,6 +31,7 @@ from worm_msgs.action import Crawl
 from worm_msgs.msg import ActuatorCommand, PumpStatus
 
 from worm_ros import topics
+from worm_ros.discovery import PeerHandshake
 from worm_ros.qos import RECORD_QOS
 from worm_ros.runtime import supervisor_pid
 
@@ -74,6 +75,7 @@ class Operate:
 
     def __init__(self, node: Node) -> None:
         self._client = ActionClient(node, Crawl, topics.CRAWL)
+        self._discovered = PeerHandshake(node, 'worm_gait_manager')
         self._ready = False
         self._lines: queue.Queue[str] = queue.Queue()
         threading.Thread(target=self._read_stdin, daemon=True).start()
@@ -84,7 +86,7 @@ class Operate:
             self._lines.put(line)
 
     def poll(self) -> None:
-        if not self._ready and self._client.server_is_ready():
+        if not self._ready and self._client.server_is_ready() and self._discovered():
             self._ready = True
             report('ready')
         while self._ready:

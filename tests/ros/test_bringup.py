@@ -145,6 +145,7 @@ def test_serving_bringup_gives_feedback_cancels_and_stops_on_sigint(ros, tmp_pat
     try:
         client = ActionClient(ros.probe, Crawl, '/worm/crawl')
         ros.wait_for(client.server_is_ready, 60.0, 'the crawl action server')
+        ros.wait_discovered_by('worm_gait_manager')
         feedback = []
         goal = ros.wait_future(client.send_goal_async(Crawl.Goal(cycles=5),
                                                       feedback_callback=feedback.append),
