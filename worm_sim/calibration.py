@@ -28,8 +28,9 @@ and the rest is tested again, so a null-space direction of ``J`` loses exactly o
 parameters; set-aside parameters keep their scene values and are not written to the overlay.
 After the fit: standard errors from ``(J^T J)^-1`` with each group's noise taken as the larger
 of its declared level and its residual RMS, and the correlations; a parameter whose relative
-standard error there still exceeds ``max_relative_error`` is set aside the same way and the rest
-refitted.
+standard error there still exceeds ``max_relative_error``, or the worse-determined of a pair
+correlated at :data:`MAX_CORRELATION` or more (a valley the fit slides along, where both values
+are arbitrary but their combination), is set aside the same way and the rest refitted.
 
 Assumptions: the bag starts with the robot at rest (gauge 0, rest length) at its first
 command; measurement errors are independent between samples; a command holds until the next.
@@ -60,6 +61,12 @@ PRESSURE_NOISE_PA = 50e3 / 1024 / math.sqrt(12.0)
 POSITION_NOISE_M = 1e-4
 #: relative standard error above which a parameter is not identifiable from the bag
 MAX_RELATIVE_ERROR = 0.1
+#: |correlation| at the fit from which two parameters are determined only as a combination:
+#: the one with the larger relative standard error is set aside. A pressure-only bag of a
+#: chamber whose capacity follows the pressure quasi-statically gives the flows and the rest
+#: volume at 0.9999 (the pressure sees only flow / capacity); the twin's bellows dynamics
+#: separate them (0.984 for the README's example).
+MAX_CORRELATION = 0.995
 #: least-squares runs, each from the last one's solution while it lowers the cost by 0.1 %: the
 #: twin's residuals have kinks (an end that sticks or slips a step earlier), where a trust
 #: region shrinks to nothing before the minimum
@@ -521,15 +528,23 @@ def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
         se = se / np.array([1.0 if keys[j] == DELAY_KEY else max(abs(fitted_theta[j]), 1e-12)
                             for j in active])
         worst = int(np.argmax(se))
-        if se[worst] <= max_relative_error:
+        tied = np.abs(corr - np.eye(len(active))) >= MAX_CORRELATION
+        if se[worst] <= max_relative_error and not tied.any():
             break
-        # at the fit, a parameter is no better determined than this: set aside, refit the rest
-        others = [j for j in range(len(active)) if j != worst]
-        mate = max(others, key=lambda j: abs(corr[worst, j])) if others else None
-        why = (f"relative standard error {se[worst]:.3g} > {max_relative_error:g} at the fit "
-               f"(noise {_noise_text(noise1, units)})")
-        if mate is not None:
-            why += f"; correlation {corr[worst, mate]:+.3f} with {keys[active[mate]]}"
+        if se[worst] > max_relative_error:
+            # at the fit, a parameter is no better determined than this: set aside, refit the rest
+            others = [j for j in range(len(active)) if j != worst]
+            mate = max(others, key=lambda j: abs(corr[worst, j])) if others else None
+            why = (f"relative standard error {se[worst]:.3g} > {max_relative_error:g} at the fit "
+                   f"(noise {_noise_text(noise1, units)})")
+            if mate is not None:
+                why += f"; correlation {corr[worst, mate]:+.3f} with {keys[active[mate]]}"
+        else:
+            first, mate = np.unravel_index(np.argmax(np.abs(corr - np.eye(len(active)))),
+                                           corr.shape)
+            worst, mate = (first, mate) if se[first] >= se[mate] else (mate, first)
+            why = (f"determined only in combination with {keys[active[mate]]}: correlation "
+                   f"{corr[worst, mate]:+.4f} at the fit (>= {MAX_CORRELATION:g})")
         unidentifiable[keys[active[worst]]] = why
         active.pop(worst)
         fitted_theta, traces_after = theta0.copy(), traces0

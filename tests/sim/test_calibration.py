@@ -176,3 +176,19 @@ def test_scenes_the_kernel_cannot_replay_use_the_python_twin():
     assert _choose_engine(load_scene("flat"), list(PRESSURE_KEYS), "L2", "python") == "python"
     with pytest.raises(ValueError, match="kernel"):
         _choose_engine(load_scene("flat3d"), list(PRESSURE_KEYS), "L3", "kernel")
+
+
+def test_flows_and_a_volume_seen_only_as_their_ratios_are_not_all_fitted(tmp_path):
+    """A chamber whose volume does not follow its pressure (bellows 1000x stiffer) fills and
+    vents at flow / volume: scaling the pump's flow, the orifice's and the volume together
+    changes nothing, and one of them is reported, not fitted along that valley."""
+    stiff = {"bellows.compliance_m_per_pa": 1e-9}
+    keys = ["pneumatics.pump_free_flow_m3_s", "pneumatics.orifice_diameter_m",
+            "pneumatics.chamber_volume_m3"]
+    plant = _hidden({key: 1.3 for key in keys})[1] | stiff
+    bag = twin_bag(tmp_path / "stiff", load_scene("flat", plant), cycles=1, backend="serial",
+                   hold_s=1.0)
+    result = calibrate(load_scene("flat", stiff), read_bag(bag), keys=keys, command_delay_s=0.0)
+    assert len(result.fitted) == 2 and len(result.unidentifiable) == 1, result.unidentifiable
+    (why,) = result.unidentifiable.values()
+    assert "combination" in why or "null space" in why, why
