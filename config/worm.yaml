@@ -26,6 +26,7 @@
     feedback_timeout_s: 1.0     # s (steady): state, pump status or clock silent for longer aborts
     start_timeout_s: 10.0       # s (steady): a goal waits this long for a fault-free pump status
     command_period_s: 0.1       # s (steady) between renewals of the valve command
+    abort_on_shadow_error: false  # true: abort the crawl while /worm/shadow/deviation is ERROR
 
 /**/worm_recorder:
   ros__parameters:
@@ -41,5 +42,4 @@
     window_s: 2.0               # s of readings in the RMS deviation
     warn_rms_pa: 150.0          # Pa: RMS deviation from which /diagnostics says WARN
     error_rms_pa: 300.0         # Pa: ... ERROR
-    abort_crawl_on_error: false # true: cancel every /worm/crawl goal on ERROR (the gait vents)
     diagnostics_period_s: 1.0   # s (steady) between /diagnostics statuses

@@ -11,7 +11,11 @@ watchdog sees a live commander.
 The crawl is tied to the safety state. A goal ends at once (aborted, with a message naming the
 cause) on any ``PumpStatus`` fault, on ``/worm/state`` or ``/worm/pump_status`` older than
 ``feedback_timeout_s`` or a ROS clock that stopped advancing for as long (all on the steady clock),
-on a twin that reports itself unstable, and on a phase that outlasts its timeout on either clock.
+on a twin that reports itself unstable, on a phase that outlasts its timeout on either clock,
+and, with ``abort_on_shadow_error``, on a ``/worm/shadow/deviation`` at ERROR (the shadow twin
+beside real hardware sees the measured pressure far from its model: a leak, a blocked vent, a
+failing pump). A shadow that stops publishing does not stop the crawl: it is a monitor, and the
+valve controller and the board keep their own limits.
 Nothing is commanded between goals, so after an e-stop and ``/worm/reset`` the pump stays off
 until a new goal is accepted. Goals above ``GOAL_PRESSURE_MARGIN`` of the controller's
 ``max_pressure_pa`` (read from ``/worm/pump_status``) are rejected.
@@ -35,7 +39,8 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.time import Time
 from worm_msgs.action import Crawl
-from worm_msgs.msg import CycleReport, GaitStatus, PumpStatus, ValveCommand, WormState
+from worm_msgs.msg import (CycleReport, GaitStatus, PumpStatus, ShadowDeviation, ValveCommand,
+                           WormState)
 
 from worm_sim.gait import PARAMS as GAIT_PARAMS
 from worm_sim.gait import GaitConfig, GaitSequencer, Phase
@@ -121,12 +126,23 @@ class GaitManagerNode(Node):
             's: for a robot that measures only its pressure (real hardware), ELONGATED and '
             'CONTRACTED each last this long and /worm/state\'s elongation (a model\'s) drives '
             'no transition; 0: settle on that elongation', 0.0, 60.0) or None
+        for phase in ('elongated', 'contracted'):
+            limit_s = getattr(self._config, f'{phase}_timeout_s')
+            if self._sensorless_settle_s is not None and self._sensorless_settle_s >= limit_s:
+                raise ParameterError(
+                    f'sensorless_settle_time_s: {self._sensorless_settle_s:g} s is not below '
+                    f'{phase}_timeout_s ({limit_s:g} s): every {phase.upper()} phase would time out')
         self._lockstep = declare_bool(
             self, 'lockstep', False,
             'drive the gait from /worm/state: answer each state once, with the valve command '
             'stamped with its sim time, and publish nothing on the steady clock '
             '(worm_bringup --lockstep)')
+        abort_on_shadow_error = declare_bool(
+            self, 'abort_on_shadow_error', False,
+            'abort the crawl while /worm/shadow/deviation reports ERROR (worm_shadow, beside '
+            'real hardware)')
         self._run: _Run | None = None
+        self._shadow: ShadowDeviation | None = None
         self._state: WormState | None = None
         self._state_s: float | None = None
         self._status: PumpStatus | None = None
@@ -143,6 +159,9 @@ class GaitManagerNode(Node):
                                  LOCKSTEP_CONTROL_QOS if self._lockstep else CONTROL_QOS)
         self.create_subscription(PumpStatus, topics.PUMP_STATUS, self._on_pump_status,
                                  CONTROL_QOS)
+        if abort_on_shadow_error:
+            self.create_subscription(ShadowDeviation, topics.SHADOW_DEVIATION,
+                                     self._on_shadow, STATE_QOS)
         self.create_timer(command_period_s, self._tick,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._action_server = ActionServer(
@@ -224,6 +243,11 @@ class GaitManagerNode(Node):
         # from here, not from a state that waited for this goal.
         self._state_s = self._status_s = time.monotonic()
 
+    def _on_shadow(self, msg: ShadowDeviation) -> None:
+        self._shadow = msg
+        if self._run is not None and msg.level == ShadowDeviation.ERROR:
+            self._stopped_by_safety(self._run)
+
     def _on_pump_status(self, msg: PumpStatus) -> None:
         self._status, self._status_s = msg, time.monotonic()
         run, state = self._run, self._state
@@ -294,7 +318,11 @@ class GaitManagerNode(Node):
     def _safety_cause(self, run: _Run) -> str | None:
         """Why ``run`` must stop now, or None."""
         now_s = time.monotonic()
-        status, state = self._status, self._state
+        status, state, shadow = self._status, self._state, self._shadow
+        if shadow is not None and shadow.level == ShadowDeviation.ERROR:
+            return (f'shadow twin ERROR: measured {shadow.measured_pressure:.0f} Pa against '
+                    f'{shadow.predicted_pressure:.0f} Pa predicted, RMS deviation '
+                    f'{shadow.rms_deviation:.0f} Pa over {shadow.window:g} s')
         if not run.started:
             # Before the first command, a link still coming up is waited for; any other fault
             # (an e-stop, a board fault) ends the goal at once.

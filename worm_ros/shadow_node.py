@@ -6,8 +6,7 @@ the commands at their stamps, and every fresh pressure reading (``link_ok``) is 
 the twin's. Publishes ``/worm/shadow/deviation`` (worm_msgs/ShadowDeviation) per reading and a
 ``/diagnostics`` status (OK / WARN / ERROR on the RMS deviation's thresholds
 ``warn_rms_pa`` / ``error_rms_pa``) every ``diagnostics_period_s`` and at every change of
-level. With ``abort_crawl_on_error`` it cancels every ``/worm/crawl`` goal when the level
-reaches ERROR (the gait manager vents on a cancel), once per episode of ERROR.
+level. The gait manager aborts its crawl on ERROR when its ``abort_on_shadow_error`` is set.
 
 The scene may carry a calibrated overlay: ``scene_overrides: ['@plant.yaml']`` (from
 ``python -m worm_sim calibrate``), with ``command_delay_s`` the delay it fitted. ``worm_bringup
@@ -17,8 +16,6 @@ from __future__ import annotations
 
 from typing import NoReturn
 
-from action_msgs.msg import GoalInfo
-from action_msgs.srv import CancelGoal
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -30,13 +27,10 @@ from worm_sim.scene import parse_overrides
 from worm_sim.shadow import ERROR_RMS_PA, WARN_RMS_PA, WINDOW_S, Level, Shadow
 from worm_ros import topics
 from worm_ros.config import scene_reference
-from worm_ros.params import (ParameterError, declare_bool, declare_choice, declare_float,
-                             declare_string, declare_string_list)
+from worm_ros.params import (ParameterError, declare_choice, declare_float, declare_string,
+                             declare_string_list)
 from worm_ros.qos import STATE_QOS
 from worm_ros.runtime import run_node
-
-#: the crawl action's cancel service (relative name): an empty GoalInfo cancels every goal
-CANCEL_SERVICE = f'{topics.CRAWL}/_action/cancel_goal'
 
 
 def _seconds(stamp) -> float:
@@ -61,8 +55,6 @@ class ShadowNode(Node):
                              'Pa: RMS deviation from which the status is WARN', 0.0, 1e6)
         error = declare_float(self, 'error_rms_pa', ERROR_RMS_PA,
                               'Pa: RMS deviation from which the status is ERROR', 0.0, 1e6)
-        self._abort = declare_bool(self, 'abort_crawl_on_error', False,
-                                   'cancel every /worm/crawl goal when the status reaches ERROR')
         period = declare_float(self, 'diagnostics_period_s', 1.0,
                                's (steady) between /diagnostics statuses', 0.05, 60.0)
         try:
@@ -76,14 +68,12 @@ class ShadowNode(Node):
         self._deviation_pub = self.create_publisher(ShadowDeviation, topics.SHADOW_DEVIATION,
                                                     STATE_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
-        self._cancel = self.create_client(CancelGoal, CANCEL_SERVICE) if self._abort else None
         self.create_subscription(ActuatorCommand, topics.ACTUATOR, self._on_actuator, STATE_QOS)
         self.create_subscription(PumpStatus, topics.PUMP_STATUS, self._on_status, STATE_QOS)
         self.create_timer(period, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'shadow of scene {scene_name} ({tier}), thresholds WARN {warn:g} '
-                               f'Pa, ERROR {error:g} Pa over {window:g} s'
-                               + (', aborts the crawl on ERROR' if self._abort else ''))
+                               f'Pa, ERROR {error:g} Pa over {window:g} s')
 
     def _on_actuator(self, msg: ActuatorCommand) -> None:
         try:
@@ -110,7 +100,7 @@ class ShadowNode(Node):
             self._on_level(reading)
 
     def _on_level(self, reading) -> None:
-        previous, self._level = self._level, reading.level
+        self._level = reading.level
         text = f'shadow {reading.level.name}: {reading.message}'
         if reading.level == Level.ERROR:     # one call site per severity (rclpy's rule)
             self.get_logger().error(text)
@@ -119,10 +109,6 @@ class ShadowNode(Node):
         else:
             self.get_logger().info(text)
         self._publish_diagnostics()
-        if reading.level == Level.ERROR and previous != Level.ERROR and self._abort:
-            self.get_logger().error(f'shadow ERROR: cancelling every '
-                                    f'{self.resolve_topic_name(topics.CRAWL)} goal')
-            self._cancel.call_async(CancelGoal.Request(goal_info=GoalInfo()))
 
     def _publish_diagnostics(self) -> None:
         reading = self._reading

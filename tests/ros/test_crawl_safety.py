@@ -9,10 +9,11 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 from worm_msgs.action import Crawl
-from worm_msgs.msg import GaitStatus, PumpStatus, ValveCommand, WormState
+from worm_msgs.msg import (ActuatorCommand, GaitStatus, PumpStatus, ShadowDeviation, ValveCommand,
+                           WormState)
 
 from worm_ros.gait_manager import GaitManagerNode
-from worm_ros.qos import CONTROL_QOS
+from worm_ros.qos import CONTROL_QOS, STATE_QOS
 from worm_ros.safety import GOAL_PRESSURE_MARGIN, check_goal_pressure_margin
 from worm_ros.sim_node import WormSimNode
 from worm_ros.valve_controller import ValveControllerNode
@@ -26,7 +27,8 @@ class Crawler:
     """Twin, valve controller and gait manager in-process (each on its own executor thread),
     and an action client on the probe."""
 
-    def __init__(self, ros, twin_clock: bool = True, controller_params=()) -> None:
+    def __init__(self, ros, twin_clock: bool = True, controller_params=(),
+                 manager_params=()) -> None:
         self.ros = ros
         self.status = ros.record(PumpStatus, '/worm/pump_status')
         self.gait = ros.record(GaitStatus, '/worm/gait')
@@ -35,7 +37,8 @@ class Crawler:
             Parameter('real_time_factor', value=2.0)])
         self.controller = ros.add(ValveControllerNode,
                                   parameter_overrides=[SIM_TIME, *controller_params])
-        self.manager = ros.add(GaitManagerNode, parameter_overrides=[SIM_TIME, FEEDBACK_TIMEOUT])
+        self.manager = ros.add(GaitManagerNode, parameter_overrides=[
+            SIM_TIME, FEEDBACK_TIMEOUT, *manager_params])
         self.client = ActionClient(ros.probe, Crawl, '/worm/crawl')
         ros.wait_for(self.client.server_is_ready, what='the crawl action server')
 
@@ -80,6 +83,29 @@ def test_estop_aborts_the_crawl_and_reset_restarts_nothing(ros):
     assert again.accepted
     crawl.wait_pumping()
     assert crawl.result(again).status == GoalStatus.STATUS_SUCCEEDED
+
+
+@pytest.mark.parametrize('abort', [True, False], ids=['abort_on_shadow_error', 'default'])
+def test_a_shadow_error_aborts_the_crawl_when_asked(ros, abort):
+    """The probe plays a shadow twin reporting ERROR once the pump runs: with
+    ``abort_on_shadow_error`` the crawl aborts naming it and the valve vents; by default the
+    shadow only reports, and a one-cycle crawl completes."""
+    actuator = ros.record(ActuatorCommand, '/worm/actuator')
+    crawl = Crawler(ros, manager_params=[Parameter('abort_on_shadow_error', value=abort)])
+    shadow = ros.probe.create_publisher(ShadowDeviation, '/worm/shadow/deviation', STATE_QOS)
+    handle = crawl.start(cycles=1)
+    crawl.wait_pumping()
+    error = ShadowDeviation(measured_pressure=2500.0, predicted_pressure=900.0, deviation=1600.0,
+                            rms_deviation=700.0, window=2.0, level=ShadowDeviation.ERROR)
+    timer = ros.probe.create_timer(0.05, lambda: shadow.publish(error))
+    result = crawl.result(handle)
+    ros.probe.destroy_timer(timer)
+    if not abort:
+        assert result.status == GoalStatus.STATUS_SUCCEEDED, result.result.message
+        return
+    assert_aborted(result, 'shadow twin ERROR', '700 Pa')
+    ros.wait_for(lambda: actuator and actuator[-1].valve == ActuatorCommand.VALVE_VENT
+                 and actuator[-1].pump_duty == 0.0, what='the valve venting after the abort')
 
 
 def test_killed_twin_ends_the_crawl(ros):

@@ -24,7 +24,10 @@ def test_sim_node_refuses(ros, name, value, match):
 @pytest.mark.parametrize('overrides, match', [
     ({'target_pressure_pa': -1.0}, 'target_pressure_pa'),
     ({'vent_pressure_pa': 4000.0}, 'vent_pressure_pa'),
-    ({'command_period_s': 0.0}, 'command_period')])
+    ({'command_period_s': 0.0}, 'command_period'),
+    ({'sensorless_settle_time_s': 8.0}, 'sensorless_settle_time_s: 8 s is not below elongated'),
+    ({'sensorless_settle_time_s': 3.0, 'contracted_timeout_s': 2.0},
+     'not below contracted_timeout_s')])
 def test_gait_manager_refuses(ros, overrides, match):
     with pytest.raises(ParameterError, match=match):
         ros.add(GaitManagerNode, parameter_overrides=[

@@ -1,13 +1,12 @@
 """The shadow twin as a node: its deviation messages, its /diagnostics levels under a leak the
-plant develops mid-run, and the crawl cancelled on ERROR when configured."""
+plant develops mid-run, and the gait manager's crawl aborted on ERROR when it is configured to."""
 import pytest
-from action_msgs.srv import CancelGoal
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter import Parameter
 from worm_msgs.msg import ActuatorCommand, PumpStatus, ShadowDeviation
 
 from worm_ros.qos import STATE_QOS
-from worm_ros.shadow_node import CANCEL_SERVICE, ShadowNode
+from worm_ros.shadow_node import ShadowNode
 from worm_sim import Twin
 from worm_sim.gait import GaitSequencer
 from worm_sim.runner import gait_config
@@ -80,28 +79,10 @@ def test_shadow_reports_the_leak_as_warn_then_error(ros):
     assert seen.index(1) < seen.index(2)            # WARN was reported before ERROR
 
 
-def test_shadow_cancels_the_crawl_on_error_when_asked(ros):
-    requests = []
-
-    def cancel(request, response):
-        requests.append(request)
-        return response
-
-    ros.probe.create_service(CancelGoal, '/' + CANCEL_SERVICE, cancel)
-    deviations = ros.record(ShadowDeviation, '/worm/shadow/deviation')
-    ros.add(ShadowNode, parameter_overrides=[Parameter('abort_crawl_on_error', value=True),
-                                             Parameter('window_s', value=1.0)])
-    _drive(ros, deviations, stop=lambda: bool(requests))
-    ros.wait_for(lambda: requests, what='the shadow cancelling the crawl')
-    assert deviations[-1].level == ShadowDeviation.ERROR
-    goal = requests[0].goal_info                     # empty: every goal
-    assert not any(goal.goal_id.uuid) and goal.stamp.sec == 0 and goal.stamp.nanosec == 0
-
-
 def test_a_shadow_error_aborts_the_crawl_of_the_gait_manager(ros):
     """The whole loop (twin, valve controller, gait manager) with a shadow that expects a split
-    bellow: the healthy chamber's pressure is far above its prediction, ERROR cancels the crawl,
-    and the valve controller vents."""
+    bellow: the healthy chamber's pressure is far above its prediction, ERROR aborts the crawl of
+    a gait manager set to ``abort_on_shadow_error``, and the valve controller vents."""
     from action_msgs.msg import GoalStatus
     from rclpy.action import ActionClient
     from worm_msgs.action import Crawl
@@ -116,9 +97,9 @@ def test_a_shadow_error_aborts_the_crawl_of_the_gait_manager(ros):
     ros.add(WormSimNode, parameter_overrides=[Parameter('publish_clock', value=True),
                                               Parameter('real_time_factor', value=2.0)])
     ros.add(ValveControllerNode, parameter_overrides=sim_time)
-    ros.add(GaitManagerNode, parameter_overrides=sim_time)
-    ros.add(ShadowNode, parameter_overrides=[
-        Parameter('abort_crawl_on_error', value=True), Parameter('window_s', value=0.5),
+    ros.add(GaitManagerNode, parameter_overrides=[
+        *sim_time, Parameter('abort_on_shadow_error', value=True)])
+    ros.add(ShadowNode, parameter_overrides=[Parameter('window_s', value=0.5),
         Parameter('scene_overrides', value=['pneumatics.leak_m3_per_s_pa=3e-9'])])
     client = ActionClient(ros.probe, Crawl, '/worm/crawl')
     ros.wait_for(client.server_is_ready, 20.0, 'the crawl action server')
@@ -126,9 +107,10 @@ def test_a_shadow_error_aborts_the_crawl_of_the_gait_manager(ros):
                            'goal acceptance')
     assert goal.accepted
     result = ros.wait_future(goal.get_result_async(), 120.0, 'the crawl result')
-    assert result.status == GoalStatus.STATUS_CANCELED, result.result.message
+    assert result.status == GoalStatus.STATUS_ABORTED, result.result.message
+    assert 'shadow twin ERROR' in result.result.message, result.result.message
     assert result.result.cycles_completed < 5
     assert any(d.level == ShadowDeviation.ERROR for d in deviations)
     assert min(d.deviation for d in deviations if d.level == ShadowDeviation.ERROR) > 0.0
     ros.wait_for(lambda: statuses and statuses[-1].valve == ActuatorCommand.VALVE_VENT,
-                 what='the controller venting after the cancel')
+                 what='the controller venting after the abort')
