@@ -52,6 +52,7 @@ WORM_TOPICS = {
     topics.CYCLE: 'worm_msgs/msg/CycleReport',
     topics.MARKERS: 'visualization_msgs/msg/MarkerArray',
     topics.TF: 'tf2_msgs/msg/TFMessage',
+    topics.SHADOW_DEVIATION: 'worm_msgs/msg/ShadowDeviation',  # beside real hardware only
 }
 
 

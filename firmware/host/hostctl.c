@@ -2,6 +2,7 @@
 #include "hostctl.h"
 #include "proto.h"
 #include <fcntl.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -27,7 +28,7 @@ static enum hostctl_req parse(char *line, struct plant *pl)
     } else if (!strcmp(line, "pressure") && arg) {
         pl->pressure_pa = pl->peak_pa = atof(arg); /* and the peak starts again there */
     } else if (!strcmp(line, "leak") && arg) {
-        pl->leak_tau_s = atof(arg);
+        plant_set_leak_tau(pl, atof(arg));
     } else if (line[0]) {
         printf("ERROR unknown control '%s'\n", line);
         fflush(stdout);
@@ -68,10 +69,27 @@ enum hostctl_req hostctl_poll(struct plant *pl)
     }
 }
 
+static void usage(const char *prog, int need_hex, const char *why);
+
+/* A finite number >= 0 (> 0 if positive), or a usage error naming the option. */
+static double number(const char *prog, int need_hex, const char *opt, const char *v, int positive)
+{
+    char *end;
+    double x = strtod(v, &end);
+    if (end == v || *end || !isfinite(x) || x < 0.0 || (positive && x == 0.0)) {
+        char why[96];
+        snprintf(why, sizeof why, "%s: %s is not a %s number", opt, v,
+                 positive ? "positive" : "non-negative");
+        usage(prog, need_hex, why);
+    }
+    return x;
+}
+
 static void usage(const char *prog, int need_hex, const char *why)
 {
     fprintf(stderr, "%s: %s\nusage: %s %s--link PATH [--boot-ms N] [--no-reset-on-open] "
-            "[--pump-rate PA_PER_S] [--vent-tau S] [--leak-tau S]\n",
+            "[--plant lumped|chamber] [--pump-rate PA_PER_S] [--vent-tau S] [--leak-tau S] "
+            "[--flow M3_S] [--volume M3] [--orifice M] [--leak M3_S_PA]\n",
             prog, why, prog, need_hex ? "--hex FILE " : "[--protocol N] ");
     exit(2);
 }
@@ -82,6 +100,9 @@ void host_parse_args(int argc, char **argv, int need_hex, struct host_opts *o, s
     o->boot_s = 0.2;
     o->reset_on_open = 1;
     o->proto = PROTO_VERSION;
+    double leak_tau_s = -1.0; /* not given */
+    int leak_given = 0;
+    const char *lumped_opt = NULL, *chamber_opt = NULL; /* the last option of each model */
     for (int i = 1; i < argc; i++) {
         const char *opt = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(opt, "--no-reset-on-open")) {
@@ -99,12 +120,51 @@ void host_parse_args(int argc, char **argv, int need_hex, struct host_opts *o, s
             o->proto = (uint8_t)n;
         }
         else if (!strcmp(opt, "--boot-ms")) o->boot_s = atof(v) / 1000.0;
-        else if (!strcmp(opt, "--pump-rate")) pl->pump_rate_pa_s = atof(v);
-        else if (!strcmp(opt, "--vent-tau")) pl->vent_tau_s = atof(v);
-        else if (!strcmp(opt, "--leak-tau")) pl->leak_tau_s = atof(v);
+        else if (!strcmp(opt, "--plant")) {
+            if (strcmp(v, "lumped") && strcmp(v, "chamber"))
+                usage(argv[0], need_hex, "--plant: lumped or chamber");
+            pl->model = strcmp(v, "chamber") ? PLANT_LUMPED : PLANT_CHAMBER;
+        }
+        else if (!strcmp(opt, "--pump-rate")) {
+            pl->pump_rate_pa_s = number(argv[0], need_hex, opt, v, 1);
+            lumped_opt = opt;
+        }
+        else if (!strcmp(opt, "--vent-tau")) {
+            pl->vent_tau_s = number(argv[0], need_hex, opt, v, 1);
+            lumped_opt = opt;
+        }
+        else if (!strcmp(opt, "--leak-tau")) leak_tau_s = number(argv[0], need_hex, opt, v, 0);
+        else if (!strcmp(opt, "--flow")) {
+            pl->flow_m3_s = number(argv[0], need_hex, opt, v, 0);
+            chamber_opt = opt;
+        }
+        else if (!strcmp(opt, "--volume")) {
+            pl->volume_m3 = number(argv[0], need_hex, opt, v, 1);
+            chamber_opt = opt;
+        }
+        else if (!strcmp(opt, "--orifice")) {
+            pl->orifice_m = number(argv[0], need_hex, opt, v, 0);
+            chamber_opt = opt;
+        }
+        else if (!strcmp(opt, "--leak")) {
+            pl->leak_m3_s_pa = number(argv[0], need_hex, opt, v, 0);
+            leak_given = 1;
+            chamber_opt = opt;
+        }
         else usage(argv[0], need_hex, "unknown option");
         i++;
     }
+    const char *foreign = pl->model == PLANT_CHAMBER ? lumped_opt : chamber_opt;
+    if (foreign) {
+        char why[96];
+        snprintf(why, sizeof why, "%s: not an option of the %s plant (--plant)", foreign,
+                 pl->model == PLANT_CHAMBER ? "chamber" : "lumped");
+        usage(argv[0], need_hex, why);
+    }
+    if (leak_tau_s >= 0.0 && leak_given)
+        usage(argv[0], need_hex, "--leak-tau and --leak: give one leak, not both");
+    if (leak_tau_s >= 0.0)
+        plant_set_leak_tau(pl, leak_tau_s); /* after --volume, which the conductance scales with */
     if (!o->link || (need_hex && !o->hex))
         usage(argv[0], need_hex, "missing a required option");
 }

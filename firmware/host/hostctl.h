@@ -8,8 +8,11 @@
 
 /* Command-line options both boards take:
  *   --link PATH (required) [--hex FILE (harness)] [--protocol N (emulator)] [--boot-ms N]
- *   [--no-reset-on-open] [--pump-rate PA_PER_S] [--vent-tau S] [--leak-tau S]
- * Plant options go into pl; errors print a usage line and exit with status 2. */
+ *   [--no-reset-on-open] [--plant lumped|chamber]
+ *   lumped: [--pump-rate PA_PER_S] [--vent-tau S]; chamber: [--flow M3_S] [--volume M3]
+ *   [--orifice M] [--leak M3_S_PA]; either: [--leak-tau S] (the sealed chamber's decay)
+ * (plant.h describes the models). Plant options go into pl; errors print a usage line naming
+ * what was wrong and exit with status 2. */
 struct host_opts {
     const char *link, *hex;
     double boot_s;

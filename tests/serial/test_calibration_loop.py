@@ -1,0 +1,117 @@
+"""The twin learns from the robot (issue 13), on the serial backend against the emulated board.
+
+The board's plant is the twin's pneumatics (``wormpump-emu --plant chamber``) with its flow,
+volume, orifice and leak 20-50 % off the twin's defaults. A bag of a crawl with long holds is
+calibrated with ``python -m worm_sim calibrate``; a new crawl's shadow twin, given the overlay,
+deviates several times less than a shadow with the defaults would on the same run; and a leak
+opened in the board's chamber mid-crawl makes the shadow report WARN and then ERROR, which
+aborts the crawl of a gait manager told to.
+
+What the bag cannot say is not asserted as recovered. The board's bellows follow its pressure
+quasi-statically, so its pressure depends on the flows only through flow / capacity: the rest
+volume and the flow are one valley of the fit, which ``calibrate`` reports (correlation at
+0.995 or more) instead of fitting. The values it does fit absorb what the twin's bellows do
+and the board's do not (the stack's lag and creep, a few hundred Pa-s over a hold), so they are
+the board's within a few per cent, not within its sensor's noise. The shadow predicts its own
+cut-offs, and after each its L2 stack creeps on and the pressure falls by ~180 Pa, where the
+board's does not: measured, 4.5x less deviation (539 -> 119 Pa), short of the issue's 10x.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+
+import numpy as np
+import pytest
+from worm_msgs.msg import ShadowDeviation
+
+from tests.ros.test_bringup import read_bag as read_messages
+from tests.serial.board import ROOT
+from tests.sim.test_calibration import PNEUMATIC_FACTORS, _hidden
+from tests.sim.test_shadow import _replay
+from worm_sim import load_scene
+from worm_sim.recording import read_bag
+from worm_sim.shadow import Shadow
+
+pytestmark = pytest.mark.ros
+#: the emulator's option for each calibrated key (SI, as the scene's)
+EMULATOR_OPTIONS = {'pneumatics.pump_free_flow_m3_s': '--flow',
+                    'pneumatics.chamber_volume_m3': '--volume',
+                    'pneumatics.orifice_diameter_m': '--orifice',
+                    'pneumatics.leak_m3_per_s_pa': '--leak'}
+#: s each ELONGATED and CONTRACTED phase lasts: long holds let the leak show in the bag
+HOLD_S = 3.0
+#: s of a settled phase in the crawls that are only watched
+SETTLE_S = 0.6
+
+
+def chamber_board(make_board, values: dict | None = None):
+    options = [arg for key, value in (values or {}).items()
+               for arg in (EMULATOR_OPTIONS[key], repr(value))]
+    return make_board('emu', '--plant', 'chamber', *options)
+
+
+def crawl(board, tmp_path, name: str, cycles: int, settle_s: float, *node_args: str):
+    """``worm_bringup --backend serial`` on ``board``; returns (exit status, summary, bag)."""
+    args = [arg for node_arg in node_args for arg in ('--node-arg', node_arg)]
+    done = subprocess.run(
+        [sys.executable, '-m', 'worm_ros.bringup', '--cycles', str(cycles), '--backend', 'serial',
+         '--node-arg', f'worm_valve_controller:serial_port:={board.link}',
+         '--node-arg', f'worm_gait_manager:sensorless_settle_time_s:={settle_s}', *args,
+         '--runs-dir', str(tmp_path / 'runs'), '--run-name', name],
+        cwd=ROOT, capture_output=True, text=True, timeout=300)
+    run = tmp_path / 'runs' / name
+    summary = json.loads((run / 'summary.json').read_text())
+    return done, summary, run / 'bag'
+
+
+def rms(values) -> float:
+    return float(np.sqrt(np.mean(np.square(values))))
+
+
+def test_a_bag_of_the_board_calibrates_the_shadow(ros_domain, make_board, tmp_path):
+    _, truth = _hidden(PNEUMATIC_FACTORS)
+    board = chamber_board(make_board, truth)
+    done, summary, bag = crawl(board, tmp_path, 'calibration', 2, HOLD_S)
+    assert done.returncode == 0, done.stderr[-3000:]
+
+    out = tmp_path / 'calib' / 'plant.yaml'
+    fit = subprocess.run([sys.executable, '-m', 'worm_sim', 'calibrate', '--bag', str(bag),
+                          '--out', str(out), '--json'],
+                         cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert fit.returncode == 0, fit.stderr[-3000:]
+    report = json.loads(fit.stdout)
+    assert report['rms_after']['pressure'] <= report['rms_before']['pressure'] / 5.0, report
+    assert 'pneumatics.pump_free_flow_m3_s' in report['fitted'], report['unidentifiable']
+
+    delay_s = report['fitted'].get('command_delay_s', 0.0)
+    done, summary, bag = crawl(board, tmp_path, 'shadowed', 3, SETTLE_S,
+                               f"worm_shadow:scene_overrides:=['@{out}']",
+                               f'worm_shadow:command_delay_s:={max(delay_s, 0.0)}')
+    assert done.returncode == 0, done.stderr[-3000:]
+    live = [d.deviation for d in read_messages(bag)['/worm/shadow/deviation']]
+    default = _replay(Shadow('flat'), read_bag(bag))
+    assert len(live) > 100 and len(default) > 100
+    assert rms(live) <= rms([r.deviation_pa for r in default]) / 3.0, \
+        (rms(live), rms([r.deviation_pa for r in default]))
+
+
+def test_a_leak_in_the_board_raises_warn_then_error_and_aborts_the_crawl(
+        ros_domain, make_board, tmp_path):
+    board = chamber_board(make_board)        # the twin's own plant: the shadow agrees at first
+
+    def open_leak_after_two_inflations() -> None:
+        board.wait_line(lambda line: sum(' INFLATE ' in l for l in board.lines) >= 2, 120.0)
+        board.control('leak 2')             # the sealed chamber now empties in 2 s, not 100 s
+    threading.Thread(target=open_leak_after_two_inflations, daemon=True).start()
+    done, summary, bag = crawl(board, tmp_path, 'leak', 20, SETTLE_S,
+                               'worm_gait_manager:abort_on_shadow_error:=true')
+    assert done.returncode != 0 and 'shadow twin ERROR' in summary['reason'], summary['reason']
+    assert 1 <= len(summary['cycles']) < 20
+    levels = [d.level for d in read_messages(bag)['/worm/shadow/deviation']]
+    first_warn, first_error = levels.index(ShadowDeviation.WARN), levels.index(ShadowDeviation.ERROR)
+    assert set(levels[:first_warn]) == {ShadowDeviation.OK} and first_warn < first_error
+    status = board.status()                  # the crawl's end left the board venting
+    assert status['duty'] == 0 and status['vent'] == 1, status
