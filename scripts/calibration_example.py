@@ -1,18 +1,59 @@
-"""The README's calibration example: a bag of a hidden plant (the pneumatics 20-50 % off the
-twin's defaults, recorded as from the serial backend: pressure only), calibrated.
+"""The README's calibration examples, each a plant 20-50 % off the twin's defaults in its
+pneumatics, recorded as from the serial backend (pressure only), calibrated.
 
-    PYTHONPATH=. python scripts/calibration_example.py OUT_DIR
+    PYTHONPATH=. python scripts/calibration_example.py OUT_DIR            # the twin as the plant
+    PYTHONPATH=. python scripts/calibration_example.py OUT_DIR --board    # the emulated board
 
-writes OUT_DIR/bag, OUT_DIR/plant.yaml (+ .json, .png) and prints the recovered-parameter table.
+The first writes OUT_DIR/bag (the twin's bag of a hidden plant: a 3 s leak-down hold, two
+cycles) and OUT_DIR/plant.yaml (+ .json, .png), and prints the recovered-parameter table. The
+second runs ``worm_bringup --backend serial`` against ``wormpump-emu --plant chamber`` with the
+same hidden pneumatics (two cycles with 3 s holds), calibrates that bag into OUT_DIR/board.yaml
+(+ .json, .png), then crawls three cycles with the shadow loading the overlay, and prints the
+shadow's RMS deviation on them with the defaults (replayed) and with the overlay (live).
 """
 import sys
 from pathlib import Path
 
-from tests.sim.bags import twin_bag
 from tests.sim.test_calibration import PNEUMATIC_FACTORS, _hidden
 from worm_sim import cli
 
 out = Path(sys.argv[1])
 scene, truth = _hidden(PNEUMATIC_FACTORS)
-twin_bag(out / "bag", scene, cycles=2, backend="serial", hold_s=3.0)
-cli.main(["calibrate", "--bag", str(out / "bag"), "--out", str(out / "plant.yaml"), "--json"])
+if '--board' not in sys.argv[2:]:
+    from tests.sim.bags import twin_bag
+    twin_bag(out / "bag", scene, cycles=2, backend="serial", hold_s=3.0)
+    cli.main(["calibrate", "--bag", str(out / "bag"), "--out", str(out / "plant.yaml"), "--json"])
+    sys.exit(0)
+
+import json  # noqa: E402  (the board example's own imports)
+
+from tests.ros.test_bringup import read_bag as read_messages  # noqa: E402
+from tests.serial.board import Board  # noqa: E402
+from tests.serial.test_calibration_loop import (EMULATOR_OPTIONS, HOLD_S, SETTLE_S, crawl,  # noqa: E402
+                                                rms)
+from tests.sim.test_shadow import _replay  # noqa: E402
+from worm_sim.recording import read_bag  # noqa: E402
+from worm_sim.shadow import Shadow  # noqa: E402
+
+out.mkdir(parents=True, exist_ok=True)
+board = Board('emu', out / 'tty', '--plant', 'chamber',
+              *[arg for key, value in truth.items() for arg in (EMULATOR_OPTIONS[key], repr(value))])
+try:
+    done, _, bag = crawl(board, out, 'calibration', 2, HOLD_S)
+    if done.returncode:
+        sys.exit(f'the calibration crawl failed:\n{done.stderr[-2000:]}')
+    overlay = out / 'board.yaml'
+    cli.main(["calibrate", "--bag", str(bag), "--out", str(overlay)])
+    delay_s = json.loads(overlay.with_suffix('.json').read_text())['fitted'].get('command_delay_s', 0.0)
+    done, _, bag = crawl(board, out, 'shadowed', 3, SETTLE_S,
+                         f"worm_shadow:scene_overrides:=['@{overlay.resolve()}']",
+                         f'worm_shadow:command_delay_s:={delay_s}')
+    if done.returncode:
+        sys.exit(f'the shadowed crawl failed:\n{done.stderr[-2000:]}')
+finally:
+    board.close()
+live = rms([d.deviation for d in read_messages(bag)['/worm/shadow/deviation']])
+default = rms([r.deviation_pa for r in _replay(Shadow('flat'), read_bag(bag))])
+print(f'the board: {", ".join(f"{k} = {v:.4g}" for k, v in truth.items())}')
+print(f'shadow RMS deviation over three new cycles: {default:.0f} Pa with the defaults, '
+      f'{live:.0f} Pa with the overlay ({default / live:.1f}x less)')
