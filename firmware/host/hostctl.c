@@ -3,6 +3,7 @@
 #include "proto.h"
 #include <fcntl.h>
 #include <math.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -71,6 +72,30 @@ enum hostctl_req hostctl_poll(struct plant *pl)
 
 static void usage(const char *prog, int need_hex, const char *why);
 
+/* The plant parameters a command-line option sets, and the model each belongs to. */
+struct plant_option {
+    const char *name;
+    size_t offset;  /* of its double in struct plant */
+    int positive;   /* > 0, else >= 0 */
+    int model;      /* enum plant_model */
+};
+static const struct plant_option PLANT_OPTIONS[] = {
+    {"--pump-rate", offsetof(struct plant, pump_rate_pa_s), 1, PLANT_LUMPED},
+    {"--vent-tau", offsetof(struct plant, vent_tau_s), 1, PLANT_LUMPED},
+    {"--flow", offsetof(struct plant, flow_m3_s), 0, PLANT_CHAMBER},
+    {"--volume", offsetof(struct plant, volume_m3), 1, PLANT_CHAMBER},
+    {"--orifice", offsetof(struct plant, orifice_m), 0, PLANT_CHAMBER},
+    {"--leak", offsetof(struct plant, leak_m3_s_pa), 0, PLANT_CHAMBER},
+};
+
+static const struct plant_option *plant_option(const char *name)
+{
+    for (size_t i = 0; i < sizeof PLANT_OPTIONS / sizeof PLANT_OPTIONS[0]; i++)
+        if (!strcmp(name, PLANT_OPTIONS[i].name))
+            return &PLANT_OPTIONS[i];
+    return NULL;
+}
+
 /* A finite number >= 0 (> 0 if positive), or a usage error naming the option. */
 static double number(const char *prog, int need_hex, const char *opt, const char *v, int positive)
 {
@@ -102,7 +127,8 @@ void host_parse_args(int argc, char **argv, int need_hex, struct host_opts *o, s
     o->proto = PROTO_VERSION;
     double leak_tau_s = -1.0; /* not given */
     int leak_given = 0;
-    const char *lumped_opt = NULL, *chamber_opt = NULL; /* the last option of each model */
+    const char *model_opt[2] = {NULL, NULL}; /* the last option given of each plant model */
+    const struct plant_option *po;
     for (int i = 1; i < argc; i++) {
         const char *opt = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(opt, "--no-reset-on-open")) {
@@ -125,36 +151,16 @@ void host_parse_args(int argc, char **argv, int need_hex, struct host_opts *o, s
                 usage(argv[0], need_hex, "--plant: lumped or chamber");
             pl->model = strcmp(v, "chamber") ? PLANT_LUMPED : PLANT_CHAMBER;
         }
-        else if (!strcmp(opt, "--pump-rate")) {
-            pl->pump_rate_pa_s = number(argv[0], need_hex, opt, v, 1);
-            lumped_opt = opt;
-        }
-        else if (!strcmp(opt, "--vent-tau")) {
-            pl->vent_tau_s = number(argv[0], need_hex, opt, v, 1);
-            lumped_opt = opt;
-        }
         else if (!strcmp(opt, "--leak-tau")) leak_tau_s = number(argv[0], need_hex, opt, v, 0);
-        else if (!strcmp(opt, "--flow")) {
-            pl->flow_m3_s = number(argv[0], need_hex, opt, v, 0);
-            chamber_opt = opt;
-        }
-        else if (!strcmp(opt, "--volume")) {
-            pl->volume_m3 = number(argv[0], need_hex, opt, v, 1);
-            chamber_opt = opt;
-        }
-        else if (!strcmp(opt, "--orifice")) {
-            pl->orifice_m = number(argv[0], need_hex, opt, v, 0);
-            chamber_opt = opt;
-        }
-        else if (!strcmp(opt, "--leak")) {
-            pl->leak_m3_s_pa = number(argv[0], need_hex, opt, v, 0);
-            leak_given = 1;
-            chamber_opt = opt;
+        else if ((po = plant_option(opt))) {
+            *(double *)((char *)pl + po->offset) = number(argv[0], need_hex, opt, v, po->positive);
+            model_opt[po->model] = opt;
+            leak_given |= po->offset == offsetof(struct plant, leak_m3_s_pa);
         }
         else usage(argv[0], need_hex, "unknown option");
         i++;
     }
-    const char *foreign = pl->model == PLANT_CHAMBER ? lumped_opt : chamber_opt;
+    const char *foreign = model_opt[pl->model == PLANT_CHAMBER ? PLANT_LUMPED : PLANT_CHAMBER];
     if (foreign) {
         char why[96];
         snprintf(why, sizeof why, "%s: not an option of the %s plant (--plant)", foreign,

@@ -28,7 +28,7 @@ import pytest
 from worm_msgs.msg import ShadowDeviation
 
 from tests.ros.test_bringup import read_bag as read_messages
-from tests.serial.board import ROOT
+from tests.serial.board import BUILD, ROOT, build
 from tests.sim.test_calibration import PNEUMATIC_FACTORS, _hidden
 from tests.sim.test_shadow import _replay
 from worm_sim import load_scene
@@ -115,3 +115,18 @@ def test_a_leak_in_the_board_raises_warn_then_error_and_aborts_the_crawl(
     assert set(levels[:first_warn]) == {ShadowDeviation.OK} and first_warn < first_error
     status = board.status()                  # the crawl's end left the board venting
     assert status['duty'] == 0 and status['vent'] == 1, status
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--plant', 'lung'], '--plant: lumped or chamber'),
+    (['--flow', '1e-5'], '--flow: not an option of the lumped plant'),
+    (['--plant', 'chamber', '--vent-tau', '0.2'], '--vent-tau: not an option of the chamber plant'),
+    (['--plant', 'chamber', '--volume', '0'], '--volume: 0 is not a positive number'),
+    (['--plant', 'chamber', '--orifice', 'nan'], '--orifice: nan is not a non-negative number'),
+    (['--plant', 'chamber', '--leak', '1e-11', '--leak-tau', '3'], 'give one leak, not both')])
+def test_bad_plant_options_are_refused_by_name(tmp_path, args, message):
+    build('emu')
+    done = subprocess.run([str(BUILD / 'wormpump-emu'), '--link', str(tmp_path / 'tty'), *args],
+                          capture_output=True, text=True, timeout=30)
+    assert done.returncode == 2 and message in done.stderr, done.stderr
+    assert not (tmp_path / 'tty').exists()
