@@ -11,7 +11,8 @@ that are actually commanded, and which faults are active. Rules, in priority ord
    A commander that leaves drops its command too (vent, no fault).
 5. over-pressure (``pressure > max_pressure_pa``): pump off, and vent (or hold, as configured)
    until the pressure is below ``max_pressure_pa * rearm_fraction``.
-6. command watchdog: INFLATE or HOLD not renewed within ``command_timeout_s``: vent
+6. command watchdog: INFLATE or HOLD not renewed within ``command_timeout_s``: vent (counted
+   from the first decision after the controller was itself not running, ``StallGuard``)
    (FAULT_WATCHDOG). DEFLATE is already the safe state and needs no renewal.
 7. target: an INFLATE with a target pressure becomes HOLD once a reading reaches the target,
    until the next command without it (``worm_sim.cutoff``).
@@ -25,6 +26,7 @@ from enum import IntEnum
 from worm_sim.cutoff import TargetCutoff
 from worm_sim.vocabulary import REARM_FRACTION, Action, Valve, actuation
 from worm_ros.bits import flag_names
+from worm_ros.stall import StallGuard
 
 class Fault(IntEnum):
     """worm_msgs/PumpStatus FAULT_* bits (the board's own bits are
@@ -111,6 +113,7 @@ class SafetySupervisor:
         self.limits = limits
         self._requested: Action | None = None
         self._requested_at_s = 0.0
+        self._stall = StallGuard()  # decide() runs every control step
         self._estop = False
         self._overpressure = False
         self._intruders: tuple[str, ...] = ()
@@ -172,6 +175,7 @@ class SafetySupervisor:
         ``plant_target_reached``: the plant says it cut its pump at the target itself (its own
         reading, which this one may have missed)."""
         limits = self.limits
+        self._stall.tick(now_s)
         if pressure_pa > limits.max_pressure_pa:
             self._overpressure = True
         elif pressure_pa < limits.max_pressure_pa * limits.rearm_fraction:
@@ -198,7 +202,8 @@ class SafetySupervisor:
         if action == Action.INFLATE and cutoff.observe(pressure_pa):
             action = Action.HOLD
         watched = action in (Action.INFLATE, Action.HOLD)
-        if watched and now_s - self._requested_at_s > limits.command_timeout_s:
+        silent_s = now_s - max(self._requested_at_s, self._stall.resumed_s)
+        if watched and silent_s > limits.command_timeout_s:
             fault |= Fault.WATCHDOG
             texts.append(f'no valve command for {limits.command_timeout_s:g} s')
             action = Action.DEFLATE

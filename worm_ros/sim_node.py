@@ -11,7 +11,8 @@ shadow twin, fed by the same actuator commands as the pump.
 
 It fails safe like the pump-driver board: with no valid ``/worm/actuator`` message for
 ``actuator_timeout_s`` seconds of steady clock (and before the first), the simulated pump stops
-and the valve vents, and ``WormState.actuator_timeout`` is true. Like a protocol 2 board it
+and the valve vents, and ``WormState.actuator_timeout`` is true. A twin that was itself not
+running for a while counts the silence from its first step after (``worm_ros.stall.StallGuard``). Like a protocol 2 board it
 cuts its own pump at the INFLATE target (``ActuatorCommand.pump_cutoff_pressure``), at the
 tier's internal step (``worm_sim.Twin.step``), so the peak does not depend on how late the
 controller is. It measures the real-time
@@ -41,6 +42,7 @@ from worm_ros.params import (ParameterError, declare_bool, declare_choice, decla
 from worm_ros.qos import CONTROL_QOS, LOCKSTEP_CONTROL_QOS, LOCKSTEP_QOS, STATE_QOS
 from worm_ros.real_time import RealTimeFactorMeter
 from worm_ros.runtime import run_node
+from worm_ros.stall import StallGuard
 
 TIERS = tuple(worm_sim.tiers.TIERS)
 VALVES = (ActuatorCommand.VALVE_CLOSED, ActuatorCommand.VALVE_VENT)
@@ -93,6 +95,7 @@ class WormSimNode(Node):
         self._valve = ActuatorCommand.VALVE_VENT
         self._cutoff_pa = 0.0
         self._actuator_stamp_s: float | None = None  # steady clock of the last valid command
+        self._stall = StallGuard()  # the watchdog's silence counts from the step after a stall
         self._rtf_meter = RealTimeFactorMeter(window_s=1.0)
         self._answered = False  # lockstep: the state last published has its answer
 
@@ -147,7 +150,7 @@ class WormSimNode(Node):
         """Whether the watchdog holds the pump off: no valid command yet, or none lately."""
         if self._actuator_stamp_s is None:
             return True
-        silent_s = now_s - self._actuator_stamp_s
+        silent_s = now_s - max(self._actuator_stamp_s, self._stall.resumed_s)
         if silent_s <= self._actuator_timeout_s:
             return False
         self.get_logger().warning(
@@ -168,6 +171,7 @@ class WormSimNode(Node):
         """Advance one step under the latest command and publish the state."""
         self._answered = False
         now_s = time.monotonic()
+        self._stall.tick(now_s)
         timed_out = self._actuator_timed_out(now_s)
         if self._twin.state.stable:
             duty, valve = (0.0, ActuatorCommand.VALVE_VENT) if timed_out else (self._duty,

@@ -164,3 +164,20 @@ def test_a_plant_that_cut_at_the_target_stops_the_controller_too():
     s.command(Action.INFLATE, 0.0, target_pa=3000.0)
     d = s.decide(0.1, 2950.0, link_ok=True, plant_target_reached=True)
     assert d.action == Action.HOLD and d.target_reached
+
+
+def test_a_controller_that_was_itself_stalled_reads_its_queued_commands_first():
+    """Steps every 10 ms, then none for 2 s (the process descheduled): the first decision after
+    that is not a watchdog trip, since the commands sent meanwhile are still queued. A
+    controller late at every step gets no such grace, and trips."""
+    s = supervisor()
+    s.command(Action.HOLD, 0.0)
+    for i in range(50):
+        assert s.decide(0.01 * i, 0.0, link_ok=True).fault == 0
+    assert s.decide(2.5, 0.0, link_ok=True).fault == 0        # the stall's first step
+    s.command(Action.HOLD, 2.505)                            # the queued command, taken after it
+    assert s.decide(2.51, 0.0, link_ok=True).fault == 0
+    late = supervisor()
+    late.command(Action.HOLD, 0.0)
+    faults = [late.decide(0.5 * i, 0.0, link_ok=True).fault for i in range(6)]
+    assert faults[-1] & Fault.WATCHDOG, faults

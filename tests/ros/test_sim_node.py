@@ -63,6 +63,23 @@ def test_twin_stops_the_pump_and_vents_when_the_actuator_commands_stop(ros):
     feeder.cancel()
 
 
+def test_a_twin_that_was_itself_stalled_does_not_trip_on_the_commands_it_has_not_read(ros):
+    """The twin's executor is held for twice the watchdog's timeout once (as a loaded machine
+    deschedules it) while the probe goes on commanding at 50 Hz. The commands wait in its
+    queue, taken after its next step: that step must not read them as silence."""
+    states = ros.record(WormState, '/worm/state')
+    twin = ros.add(WormSimNode)
+    publisher = ros.probe.create_publisher(ActuatorCommand, '/worm/actuator', STATE_QOS)
+    ros.probe.create_timer(FEED_PERIOD_S, lambda: publisher.publish(
+        ActuatorCommand(pump_duty=0.5, valve=ActuatorCommand.VALVE_CLOSED)))
+    ros.wait_for(lambda: states and not states[-1].actuator_timeout, what='the fed twin')
+    stall = twin.create_timer(0.05, lambda: (stall.cancel(), time.sleep(2 * ACTUATOR_TIMEOUT_S)))
+    ros.wait_for(lambda: stall.is_canceled(), what='the stall')
+    resumed_at = len(states)
+    ros.wait_for(lambda: len(states) > resumed_at + 50, what='50 states after the stall')
+    assert not any(s.actuator_timeout for s in states[resumed_at - 5:])
+
+
 def test_twin_warns_when_it_falls_short_of_the_requested_real_time_factor(ros):
     """A factor no machine reaches (one 5 ms step every 50 us of wall time): the warning names
     the request and an achieved factor that agrees with the sim time of the states the probe

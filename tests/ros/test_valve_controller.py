@@ -229,3 +229,18 @@ def test_unknown_fault_bits_are_named_by_value():
     from worm_ros.safety import fault_names
     assert fault_names(PumpStatus.FAULT_ESTOP | 0x100) == 'ESTOP|0x100'
     assert fault_names(0) == 'none'
+
+
+def test_a_controller_that_was_itself_stalled_does_not_fault_on_readings_it_has_not_read(
+        ros, controller):
+    """The controller's executor is held for 1 s once (twice sim_state_timeout_s, as a loaded
+    machine deschedules it) while the twin goes on publishing: the states wait in its queue,
+    taken after its next control step, which must not call the twin lost."""
+    import time
+    node, _, status, _, _ = controller
+    stall = node.create_timer(0.05, lambda: (stall.cancel(), time.sleep(1.0)))
+    ros.wait_for(stall.is_canceled, TIMEOUT_S, 'the stall')
+    resumed_at = len(status)
+    ros.wait_for(lambda: len(status) > resumed_at + 50, TIMEOUT_S, '50 statuses after the stall')
+    assert not any(s.fault & PumpStatus.FAULT_LINK for s in status[resumed_at:]), \
+        [s.fault_text for s in status[resumed_at:] if s.fault]

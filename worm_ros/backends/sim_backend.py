@@ -3,8 +3,10 @@
 The twin integrates whatever the valve controller publishes on ``/worm/actuator``, so this
 backend has nothing to send: ``apply`` only records the command, and the readings are the
 twin's. The INFLATE target reaches the twin on that topic too (``pump_cutoff_pressure``), and
-the twin cuts its pump at its own samples, as a protocol 2 board does at its ADC rate. A twin that stops publishing (for longer than ``sim_state_timeout_s``) is a lost link; a
-twin that reports itself unstable is an implausible sensor. In lockstep the twin waits for
+the twin cuts its pump at its own samples, as a protocol 2 board does at its ADC rate. A twin that stops publishing (for longer than ``sim_state_timeout_s``) is a lost link, counted
+from the controller's own resume when it was itself not running (``worm_ros.stall.StallGuard``: the
+states sent meanwhile are still queued); a twin that reports itself unstable is an implausible
+sensor. In lockstep the twin waits for
 the controller's answer to each state before it sends the next, so only a twin that is late
 after an answer is lost.
 """
@@ -21,6 +23,7 @@ from worm_ros import topics
 from worm_ros.backends.base import BackendReading, PumpBackend, ResetOutcome
 from worm_ros.params import declare_float
 from worm_ros.qos import CONTROL_QOS, LOCKSTEP_CONTROL_QOS
+from worm_ros.stall import StallGuard
 
 
 class SimBackend(PumpBackend):
@@ -35,6 +38,7 @@ class SimBackend(PumpBackend):
         self._state: WormState | None = None
         self._stamp_s: float | None = None
         self._answered_s: float | None = None  # lockstep: when the latest state was answered
+        self._stall = StallGuard()  # readings are taken every control step
         self._duty = 0.0
         self._valve = ActuatorCommand.VALVE_VENT
         self._node = node
@@ -79,10 +83,13 @@ class SimBackend(PumpBackend):
         if state is None:
             return BackendReading(0.0, duty, valve, link_ok=False, fault=PumpStatus.FAULT_LINK,
                                   fault_text='no state from the twin yet')
+        now_s = time.monotonic()
+        self._stall.tick(now_s)
         if self._lockstep:  # a twin waiting for our answer is not late
-            fresh = answered_s is None or time.monotonic() - answered_s <= self._state_timeout_s
+            fresh = answered_s is None or \
+                now_s - max(answered_s, self._stall.resumed_s) <= self._state_timeout_s
         else:
-            fresh = time.monotonic() - stamp_s <= self._state_timeout_s
+            fresh = now_s - max(stamp_s, self._stall.resumed_s) <= self._state_timeout_s
         fault, text = 0, ''
         if not fresh:
             fault, text = PumpStatus.FAULT_LINK, 'twin state is stale'
