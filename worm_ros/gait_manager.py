@@ -336,9 +336,13 @@ class GaitManagerNode(Node):
                 return f'not started within {self._start_timeout_s:g} s: {why}'
             return None
         if status is None:  # lockstep: the controller has not answered the first state yet
-            if now_s - run.accepted_s > self._feedback_timeout_s:
+            # The first answer closes a loop of three just-started processes, as the start
+            # does elsewhere: it gets the start's time, not the feedback timeout (a loaded
+            # machine took over 1 s).
+            if now_s - run.accepted_s > self._start_timeout_s:
                 return (f'no {self.resolve_topic_name(topics.PUMP_STATUS)} for '
-                        f'{now_s - run.accepted_s:.1f} s: the valve controller is lost')
+                        f'{now_s - run.accepted_s:.1f} s (more than start_timeout_s '
+                        f'{self._start_timeout_s:g} s): the valve controller is lost')
             return None
         if status.fault:
             return self._fault_cause(status)

@@ -9,6 +9,10 @@ on the steady clock, so it still fires when sim time or the commanding node stop
 An INFLATE's ``target_pressure`` is obeyed at the controller's own readings: from the first
 reading at the target the pump is off (HOLD) until a command without it (``worm_sim.cutoff``);
 the target is handed on to a plant that can cut at its own rate (the twin, a protocol 2 board).
+A fresh reading runs a control step at once, unless the plant cuts its own pump and a step ran
+within half a control period: a twin far above real time sends more states than a step per
+period needs (1,000 per second at factor 5), and answering each one published a status and an
+actuator command per state.
 With ``lockstep`` the controller answers each twin state once, when it has the commander's
 command stamped with that state's sim time (see README, lockstep).
 
@@ -119,6 +123,7 @@ class ValveControllerNode(LifecycleNode):
             'fault that changes the pump or valve')
         self._pending: ValveCommand | None = None  # lockstep: the newest command, by its stamp
         self._answered_ns: int | None = None  # lockstep: sim time of the state last answered
+        self._stepped_s = -float('inf')  # steady clock of the last control step
         self._published: tuple | None = (0.0, Valve.VENT, 0.0)  # lockstep: last (duty, valve,
         # cut-off) sent; the twin starts vented
         self._supervisor = SafetySupervisor(limits)
@@ -226,6 +231,9 @@ class ValveControllerNode(LifecycleNode):
     def _on_reading(self) -> None:
         if self._lockstep:
             self._answer()
+        elif self._backend.plant_cuts_at_target and \
+                time.monotonic() - self._stepped_s < 0.5 * self._control_period_s:
+            return  # a twin far above real time sends states faster than they need answers
         self._control_step()
 
     def _answer(self) -> None:
@@ -309,7 +317,8 @@ class ValveControllerNode(LifecycleNode):
         published: anything else would advance the twin past a state the gait has not seen."""
         with self._lock:
             reading = self._backend.reading()
-            decision = self._supervisor.decide(time.monotonic(), reading.pressure_pa,
+            self._stepped_s = time.monotonic()
+            decision = self._supervisor.decide(self._stepped_s, reading.pressure_pa,
                                                reading.link_ok, reading.fault,
                                                reading.fault_text, reading.target_reached)
             cutoff_pa = decision.target_pa if decision.action == Action.INFLATE else 0.0
