@@ -112,6 +112,18 @@ class RosHarness:
         self.wait_for(future.done, timeout_s, what)
         return future.result()
 
+    def on_probe(self, fn: Callable, *args, **kwargs):
+        """Run ``fn(*args, **kwargs)`` on the probe's executor thread; return what it returns.
+
+        For rclpy's ActionClient calls (``send_goal_async``, ``cancel_goal_async``,
+        ``get_result_async``): they register the request only after sending it, without a
+        lock, so from another thread a reply the executor takes in between is dropped
+        ("Ignoring unexpected goal response") and its future never completes. A soak's
+        ``make test`` beside two busy loops hit it."""
+        task = self._spinners[self.probe].executor.create_task(fn, *args, **kwargs)
+        self.wait_for(task.done, DEFAULT_TIMEOUT_S, f'{fn.__name__} on the probe thread')
+        return task.result()
+
     def wait_discovered_by(self, peer: str, timeout_s: float = DEFAULT_TIMEOUT_S) -> None:
         """Wait until ``peer``, a node in another process, answers the probe: only then are
         the replies to the probe's clients made before this call sure to arrive."""

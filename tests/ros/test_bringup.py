@@ -18,6 +18,7 @@ from worm_msgs.msg import ActuatorCommand, CycleReport, GaitStatus, PumpStatus, 
 from tests.children import alive, command_line, live_descendants, wait_gone
 from tests.report.html_tables import PageContents
 from tests.ros.crawl_checks import assert_anchoring_and_progress, assert_phase_sequence
+from worm_ros import topics
 from worm_ros.bag import WORM_TOPICS
 from worm_ros.bringup import NodeProcesses, apply_discovery_range
 from worm_ros.qos import RECORD_QOS, REPORT_QOS
@@ -106,7 +107,8 @@ def test_two_robots_in_namespaces_crawl_at_once_each_on_its_own_clock(ros_domain
         assert [c['cycle'] for c in summary['cycles']] == [1, 2]
         assert all(c['displacement_mm'] > 1.0 for c in summary['cycles']), summary['cycles']
         bag = read_bag(tmp_path / name / 'bag')
-        assert set(bag) == {f'/{name}/{topic}' for topic in WORM_TOPICS}, set(bag)
+        published = set(WORM_TOPICS) - {topics.SHADOW_DEVIATION}  # no shadow beside a twin
+        assert set(bag) == {f'/{name}/{topic}' for topic in published}, set(bag)
         stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
                   for m in bag[f'/{name}/worm/state']]
         assert all(b >= a for a, b in zip(stamps, stamps[1:])), 'sim time went back'
@@ -147,14 +149,14 @@ def test_serving_bringup_gives_feedback_cancels_and_stops_on_sigint(ros, tmp_pat
         ros.wait_for(client.server_is_ready, 60.0, 'the crawl action server')
         ros.wait_discovered_by('worm_gait_manager')
         feedback = []
-        goal = ros.wait_future(client.send_goal_async(Crawl.Goal(cycles=5),
-                                                      feedback_callback=feedback.append),
+        goal = ros.wait_future(ros.on_probe(client.send_goal_async, Crawl.Goal(cycles=5),
+                                            feedback_callback=feedback.append),
                                30.0, 'goal acceptance')
         assert goal.accepted
         ros.wait_for(lambda: any(f.feedback.phase == GaitStatus.ELONGATED for f in feedback),
                      60.0, 'feedback of the largest elongation')
-        ros.wait_future(goal.cancel_goal_async(), 30.0, 'the cancel reply')
-        result = ros.wait_future(goal.get_result_async(), 30.0, 'the cancelled result')
+        ros.wait_future(ros.on_probe(goal.cancel_goal_async), 30.0, 'the cancel reply')
+        result = ros.wait_future(ros.on_probe(goal.get_result_async), 30.0, 'the cancelled result')
         assert result.status == GoalStatus.STATUS_CANCELED
         assert result.result.cycles_completed < 5
         ros.wait_for(lambda: status and status[-1].action == ValveCommand.DEFLATE, 30.0,

@@ -26,11 +26,11 @@ def test_two_cycles_on_executors(ros):
     client = ActionClient(ros.probe, Crawl, '/worm/crawl')
     ros.wait_for(client.server_is_ready, 20.0, 'the crawl action server')
     feedback = []
-    goal = ros.wait_future(client.send_goal_async(
-        Crawl.Goal(cycles=CYCLES, pressure=3000.0), feedback_callback=feedback.append),
-        20.0, 'goal acceptance')
+    goal = ros.wait_future(ros.on_probe(
+        client.send_goal_async, Crawl.Goal(cycles=CYCLES, pressure=3000.0),
+        feedback_callback=feedback.append), 20.0, 'goal acceptance')
     assert goal.accepted
-    result = ros.wait_future(goal.get_result_async(), 120.0, 'the crawl result')
+    result = ros.wait_future(ros.on_probe(goal.get_result_async), 120.0, 'the crawl result')
     assert result.status == GoalStatus.STATUS_SUCCEEDED, result.result.message
     assert result.result.cycles_completed == CYCLES
     assert result.result.distance > 0.5 * CYCLES * 9.55e-3

@@ -43,8 +43,9 @@ class Crawler:
         ros.wait_for(self.client.server_is_ready, what='the crawl action server')
 
     def start(self, cycles: int = 20, pressure: float = 3000.0):
-        handle = self.ros.wait_future(self.client.send_goal_async(
-            Crawl.Goal(cycles=cycles, pressure=pressure)), what='the goal response')
+        handle = self.ros.wait_future(self.ros.on_probe(
+            self.client.send_goal_async, Crawl.Goal(cycles=cycles, pressure=pressure)),
+            what='the goal response')
         return handle
 
     def wait_pumping(self) -> None:
@@ -52,7 +53,7 @@ class Crawler:
                           what='the pump on')
 
     def result(self, handle):
-        return self.ros.wait_future(handle.get_result_async(), what='the result')
+        return self.ros.wait_future(self.ros.on_probe(handle.get_result_async), what='the result')
 
     def call(self, name: str) -> Trigger.Response:
         client = self.ros.probe.create_client(Trigger, name)
@@ -163,7 +164,8 @@ def test_a_goal_waits_for_the_link_to_come_up_before_its_first_command(ros):
     ros.add(GaitManagerNode, parameter_overrides=[SIM_TIME])
     client = ActionClient(ros.probe, Crawl, '/worm/crawl')
     ros.wait_for(client.server_is_ready, what='the crawl action server')
-    handle = ros.wait_future(client.send_goal_async(Crawl.Goal(cycles=1, pressure=3000.0)),
+    handle = ros.wait_future(ros.on_probe(client.send_goal_async,
+                                          Crawl.Goal(cycles=1, pressure=3000.0)),
                              what='the goal response')
     assert handle.accepted
     sent_at_accept = faulted_sent[0]
@@ -172,7 +174,7 @@ def test_a_goal_waits_for_the_link_to_come_up_before_its_first_command(ros):
     status.fault, status.fault_text = 0, ''
     ros.wait_for(lambda: any(c.action == ValveCommand.INFLATE for c in commands),
                  what='the first INFLATE once the link is up')
-    result = handle.get_result_async()
+    result = ros.on_probe(handle.get_result_async)
     assert not result.done() or result.result().status != GoalStatus.STATUS_ABORTED, \
         result.result().result.message
 

@@ -53,5 +53,5 @@ def test_bad_goals_are_rejected(ros, goal):
     ros.add(GaitManagerNode)
     client = ActionClient(ros.probe, Crawl, '/worm/crawl')
     ros.wait_for(client.server_is_ready, 20.0, 'the crawl action server')
-    handle = ros.wait_future(client.send_goal_async(goal), 20.0, 'the goal response')
+    handle = ros.wait_future(ros.on_probe(client.send_goal_async, goal), 20.0, 'the goal response')
     assert not handle.accepted

@@ -103,10 +103,11 @@ def test_a_shadow_error_aborts_the_crawl_of_the_gait_manager(ros):
         Parameter('scene_overrides', value=['pneumatics.leak_m3_per_s_pa=3e-9'])])
     client = ActionClient(ros.probe, Crawl, '/worm/crawl')
     ros.wait_for(client.server_is_ready, 20.0, 'the crawl action server')
-    goal = ros.wait_future(client.send_goal_async(Crawl.Goal(cycles=5, pressure=3000.0)), 20.0,
+    goal = ros.wait_future(ros.on_probe(client.send_goal_async,
+                                        Crawl.Goal(cycles=5, pressure=3000.0)), 20.0,
                            'goal acceptance')
     assert goal.accepted
-    result = ros.wait_future(goal.get_result_async(), 120.0, 'the crawl result')
+    result = ros.wait_future(ros.on_probe(goal.get_result_async), 120.0, 'the crawl result')
     assert result.status == GoalStatus.STATUS_ABORTED, result.result.message
     assert 'shadow twin ERROR' in result.result.message, result.result.message
     assert result.result.cycles_completed < 5
