@@ -27,6 +27,10 @@ SPIN_PERIOD_S = 0.1
 #: s a stopped node's teardown (destroy_node, rclpy shutdown) may take before the process ends
 #: without it: within worm_bringup's grace of 1.5 s per stage
 TEARDOWN_BUDGET_S = 1.0
+#: s after which a teardown that holds the GIL (a call into rclpy's C extension that blocks)
+#: ends the process all the same: faulthandler's watchdog is a C thread, it prints every
+#: thread's stack and exits with status 1, still within the grace
+TEARDOWN_BACKSTOP_S = 1.3
 #: The signals that stop a node (and bringup): Ctrl-C, supervisors' stop, a closed terminal.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 #: Dumps the Python stack of every thread to stderr, for a node that seems stuck.
@@ -144,8 +148,10 @@ def _spin_node(make_node: Callable[..., Node], args: Sequence[str] | None) -> in
             # Fast DDS's teardown can block for seconds on a loaded machine (seen: a twin still
             # in destroy_node when bringup's grace ran out). The node's last command is out by
             # now (the controller vents first thing in destroy_node), so the process ends after
-            # TEARDOWN_BUDGET_S whether or not the teardown has finished.
+            # TEARDOWN_BUDGET_S whether or not the teardown has finished (the timer needs the
+            # GIL; TEARDOWN_BACKSTOP_S does not).
             threading.Timer(TEARDOWN_BUDGET_S, end_process, args=(0,)).start()
+            faulthandler.dump_traceback_later(TEARDOWN_BACKSTOP_S, exit=True)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

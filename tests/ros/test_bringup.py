@@ -20,7 +20,7 @@ from tests.report.html_tables import PageContents
 from tests.ros.crawl_checks import assert_anchoring_and_progress, assert_phase_sequence
 from worm_ros import topics
 from worm_ros.bag import WORM_TOPICS
-from worm_ros.bringup import NodeProcesses, apply_discovery_range
+from worm_ros.bringup import STAGE_GRACE_S, NodeProcesses, apply_discovery_range
 from worm_ros.qos import RECORD_QOS, REPORT_QOS
 from worm_ros.runtime import DISCOVERY_RANGE_ENV, STACK_DUMP_SIGNAL, SUPERVISOR_PID_ENV
 
@@ -179,6 +179,7 @@ STOPS = {
     'SIGKILL': [signal.SIGKILL],
 }
 STOP_DEADLINE_S = 5.0  # every node gone after a stop signal to bringup, or after its death
+REPO = Path(__file__).resolve().parents[2]
 
 
 def is_vent(msg: ActuatorCommand) -> bool:
@@ -349,6 +350,43 @@ def started_controller():
     finally:
         node.kill()
         node.wait()
+
+
+#: A node whose teardown blocks in C with the GIL held (ctypes.PyDLL keeps it, as a call into
+#: rclpy's extension that waits on Fast DDS does), for longer than any grace.
+GIL_HOLDING_NODE = """
+import ctypes, sys
+from rclpy.node import Node
+from worm_ros.runtime import run_node
+
+class Stuck(Node):
+    def __init__(self, **kwargs):
+        super().__init__('stuck_teardown', **kwargs)
+        print('started', file=sys.stderr, flush=True)
+
+    def destroy_node(self):
+        ctypes.PyDLL(None).sleep(30)
+
+run_node(Stuck)
+"""
+
+
+def test_a_teardown_that_holds_the_gil_still_ends_within_the_grace(ros_domain):
+    """The node's own budget timer is a Python thread and cannot run while the GIL is held; a
+    soak's twin hung so in rclpy's destroy_service and was killed by bringup."""
+    node = subprocess.Popen([sys.executable, "-c", GIL_HOLDING_NODE], cwd=REPO,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert node.stderr.readline().strip() == 'started'
+        stopped = time.monotonic()
+        node.send_signal(signal.SIGINT)
+        code = node.wait(timeout=STOP_DEADLINE_S)
+        took_s = time.monotonic() - stopped
+    finally:
+        node.kill()
+        node.wait()
+    assert code == 1 and took_s < STAGE_GRACE_S, (code, took_s)
+    assert 'destroy_node' in node.stderr.read()     # the stacks at the backstop
 
 
 def test_a_node_dumps_its_threads_stacks_on_sigusr1_and_goes_on(ros_domain):
