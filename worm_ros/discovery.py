@@ -3,9 +3,10 @@
 A client sees a service as ready once *its* process has discovered the server. The server's
 process discovers the client's reply reader on its own schedule, and a reply sent before that
 is dropped (rmw_fastrtps waits only briefly for the match), so the request is
-served and its answer never comes. A goal sent to a just-started gait manager on a loaded
-machine once waited out its whole 30 s for an acceptance that never came (a fresh clone's
-``make test``); a lifecycle transition sent to the valve controller is exposed the same way.
+served and its answer never comes. A goal sent to a just-started gait manager, or a lifecycle
+transition sent to the valve controller, is exposed to that. (A test's goal that once waited
+its whole 30 s for an acceptance was another race, in rclpy's ActionClient: see
+``tests/ros/harness.py``, ``on_probe``.)
 
 ``PeerHandshake`` asks the peer for no parameters, an idempotent request, and asks again each
 ``RETRY_S`` until an answer comes. An answer means that the peer has matched the reply reader of
