@@ -355,7 +355,8 @@ class GaitManagerNode(Node):
                                        (topics.STATE, self._state_s, 'twin')):
             if now_s - stamp_s > timeout_s:
                 return (f'no {self.resolve_topic_name(topic)} for {now_s - stamp_s:.1f} s '
-                        f'(more than feedback_timeout_s {timeout_s:g} s): the {source} is lost')
+                        f'(more than feedback_timeout_s {timeout_s:g} s): the {source} is lost'
+                        f'{self._lockstep_position(run, status)}')
         if now_s - self._clock_moved_s > timeout_s:
             return (f'the ROS clock has not advanced for {now_s - self._clock_moved_s:.1f} s '
                     f'(more than feedback_timeout_s {timeout_s:g} s): is /clock stopped?')
@@ -365,6 +366,16 @@ class GaitManagerNode(Node):
             return (f'timeout in phase {run.phase.name} after {phase_limit_s:g} s on the steady '
                     'clock')
         return None
+
+    def _lockstep_position(self, run: _Run, status: PumpStatus) -> str:
+        """Where a stalled lockstep loop stands: the state this node answered last and the
+        state the controller answered last (its status carries that state's sim time), so a
+        stall names the hop that did not happen."""
+        if not self._lockstep or run.answered_ns is None:
+            return ''
+        controller_s = Time.from_msg(status.header.stamp).nanoseconds * 1e-9
+        return (f' (lockstep: the gait answered the state of t={run.answered_ns * 1e-9:.3f} s, '
+                f'the controller the state of t={controller_s:.3f} s)')
 
     @staticmethod
     def _fault_cause(status: PumpStatus) -> str:

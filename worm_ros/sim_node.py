@@ -132,10 +132,20 @@ class WormSimNode(Node):
             return
         self._duty, self._valve, self._cutoff_pa = float(msg.pump_duty), int(msg.valve), cutoff_pa
         self._actuator_stamp_s = time.monotonic()
-        if self._lockstep and Time.from_msg(msg.header.stamp).nanoseconds == self._sample_ns():
+        if not self._lockstep:
+            return
+        stamp_ns = Time.from_msg(msg.header.stamp).nanoseconds
+        if stamp_ns == self._sample_ns():
             self._answered = True
             if self._real_time_factor == 0:
                 self._tick()
+        elif not self._answered:
+            # Obeyed (a vent or a fault's stop) but no answer: if the loop stalls, this says
+            # that the controller spoke, and of which state.
+            self.get_logger().info(
+                f'lockstep: an {self.resolve_topic_name(topics.ACTUATOR)} of t={stamp_ns * 1e-9:.3f} s'
+                f' while the state of t={self._twin.state.time_s:.3f} s waits for its answer',
+                throttle_duration_sec=1.0)
 
     def _sample_ns(self) -> int:
         """Sim time (ns) of the current state: the stamp of what it publishes, and of the
