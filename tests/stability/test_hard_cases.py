@@ -62,14 +62,7 @@ def test_friction_exactly_at_the_stick_slip_threshold(tier):
     over = {"friction.mu_static_pad": "0.15", "friction.mu_kinetic_pad": "0.125"}
     twin = worm_sim.Twin(worm_sim.load_scene("flat3d", over), tier)
     states = drive(twin, SCHEDULE, 3)
-    if not states[-1].stable:
-        # L3 swaps the pads over the CS lag, and with equal friction the anchor slides while
-        # they swap: it must say that it is not valid here, and stop, rather than ratchet
-        assert tier == "L3" and "L3 is not valid here" in states[-1].unstable_reason
-        bad = next(i for i, s in enumerate(states) if not s.stable)
-        assert_physical(states[:bad])
-        assert states[-1] == states[bad]
-        return
+    assert states[-1].stable, states[-1].unstable_reason
     assert_physical(states)
     flips = sum(a.front_slipping != b.front_slipping for a, b in zip(states, states[1:]))
     assert flips < 20 * 3                                      # no chatter at the threshold

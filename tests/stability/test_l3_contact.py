@@ -54,23 +54,41 @@ def test_l3_agrees_with_the_hand_balance_across_the_bellows_range(pressure_pa):
     assert per_cycle_mm(l3) == pytest.approx(per_cycle_mm(l1), abs=anchor_tolerance_mm(scene))
 
 
-@pytest.mark.parametrize("angle", [-5.0, 2.0, 5.0, 10.0, 15.0, 20.0, 25.0])
-def test_l3_slope_sweep_matches_the_hand_balance_or_says_it_cannot(angle):
-    # hand balance: on a slope each phase's sliding end also lifts its weight m g sin(a), so
-    # the stroke shrinks by 2 m g sin(a) / k per cycle (k = p A / e_free); 25 deg is past the
-    # critical slope. L3 either agrees with L1 at the same slope within the anchor slip it
-    # accepts (two phases per cycle) or reports stable false with the reason.
+def slope_loss_mm(scene, angle):
+    """The hand balance's loss per cycle on a slope [mm]: each phase's sliding end also lifts
+    its weight, 2 m g sin(a) / k (k = p A / e_free)."""
+    plant = worm_sim.Twin(scene, "L1").plant
+    weight = plant.mass_front * scene.robot["gravity_m_s2"]
+    return 2 * weight * math.sin(math.radians(angle)) / stack_stiffness(plant) * 1e3
+
+
+@pytest.mark.parametrize("angle", [-5.0, 2.0, 5.0, 10.0, 15.0])
+def test_l3_slope_sweep_matches_the_hand_balance(angle):
+    # below the critical slope (20.6 deg in the static balance) L3 computes: it agrees with L1
+    # at the same slope within the anchor slip it accepts (two phases per cycle), and loses
+    # to the slope what the hand balance loses, 2 m g sin(a) / k per cycle
+    scene = worm_sim.load_scene("flat3d", {"incline.angle_deg": str(angle)})
+    l1, l3 = run(scene, "L1", 3), run(scene, "L3", 3)
+    assert l3["stable"], l3["unstable_reason"]
+    tolerance_mm = anchor_tolerance_mm(scene)
+    assert per_cycle_mm(l3) == pytest.approx(per_cycle_mm(l1), abs=tolerance_mm)
+    flat = run(worm_sim.load_scene("flat3d"), "L3", 3)
+    assert per_cycle_mm(flat) - per_cycle_mm(l3) == pytest.approx(slope_loss_mm(scene, angle),
+                                                                 abs=tolerance_mm)
+
+
+@pytest.mark.parametrize("angle", [20.0, 25.0])
+def test_l3_at_and_past_the_critical_slope_matches_or_says_it_cannot(angle):
+    # within a degree or two of the critical slope (and past it, where the anchor cannot hold)
+    # the anchor's margin is a few percent: L3's soft friction, kinetic once the anchor
+    # creeps, and the ends' momentum break it (L2 too: its critical slope is 18.6 deg). L3
+    # either agrees with L1 or reports stable false with the reason
     scene = worm_sim.load_scene("flat3d", {"incline.angle_deg": str(angle)})
     l1, l3 = run(scene, "L1", 3), run(scene, "L3", 3)
     if not l3["stable"]:
         assert_refused_as_invalid(l3)
         return
-    tolerance_mm = anchor_tolerance_mm(scene)
-    assert per_cycle_mm(l3) == pytest.approx(per_cycle_mm(l1), abs=tolerance_mm)
-    plant = worm_sim.Twin(scene, "L2").plant
-    lift_mm = 2 * plant.mass_front * 9.81 * math.sin(math.radians(angle)) / stack_stiffness(plant) * 1e3
-    flat = run(worm_sim.load_scene("flat3d"), "L3", 3)
-    assert per_cycle_mm(flat) - per_cycle_mm(l3) == pytest.approx(lift_mm, abs=tolerance_mm)
+    assert per_cycle_mm(l3) == pytest.approx(per_cycle_mm(l1), abs=anchor_tolerance_mm(scene))
 
 
 @pytest.mark.parametrize("case, overrides", [
@@ -82,13 +100,45 @@ def test_l3_slope_sweep_matches_the_hand_balance_or_says_it_cannot(angle):
 def test_l3_makes_no_distance_from_nothing(case, overrides):
     # the reference gives no net motion beyond a first-cycle transient: without weight
     # nothing presses the pads; with equal friction at both ends the push and the pull slide
-    # them alike; friction above the bellows force (5 x 0.49 N > 2.1 N) holds both
+    # them alike; friction above the bellows force (5 x 0.49 N > 2.1 N) holds both. L3
+    # computes these cases and agrees with L1 from the second cycle on
     scene = worm_sim.load_scene("flat3d", overrides)
-    result = run(scene, "L3", 3)
-    if result["stable"]:
-        assert abs(per_cycle_mm(result)) < anchor_tolerance_mm(scene), case
-    else:
-        assert_refused_as_invalid(result)
+    l1, l3 = run(scene, "L1", 3), run(scene, "L3", 3)
+    assert l3["stable"], (case, l3["unstable_reason"])
+    tolerance_mm = anchor_tolerance_mm(scene)
+    assert abs(per_cycle_mm(l1)) < 1e-6, case
+    assert per_cycle_mm(l3) == pytest.approx(per_cycle_mm(l1), abs=tolerance_mm), case
+    assert l3["cycles"][-2]["displacement_mm"] == pytest.approx(0.0, abs=tolerance_mm), case
+
+
+@pytest.mark.parametrize("angle", [0.0, 15.0])
+def test_l3_pads_land_without_a_spike_or_a_hop(angle):
+    # the pads change over with the phase (the CS's instantaneous transit) with each end's
+    # load handed from one surface to the other: no end is thrown off the ground (the 20 ms
+    # CS lag used to lift the front 2.3 mm off it at the vent's pad swap) and no end's ground
+    # load rises far above its weight (it peaked at about five times it)
+    scene = worm_sim.load_scene("flat3d", {"incline.angle_deg": str(angle)})
+    twin = worm_sim.Twin(scene, "L3")
+    tier = twin.tier
+    m, d = tier.model, tier.data
+    front_geoms = {m.geom("front_casing").id, m.geom("front_pad").id}
+    weight = twin.plant.normal_front
+    peak, airborne = [0.0, 0.0], 0.0
+    force = np.zeros(6)
+    for phase_s, duty, valve in ((0.6, 1.0, 0), (0.6, 0.0, 1)) * 2:
+        for _ in range(round(phase_s / 0.002)):
+            state = twin.step(0.002, duty, valve)
+            assert state.stable, state.unstable_reason
+            load = [0.0, 0.0]
+            for i in range(d.ncon):
+                geom = d.contact[i].geom2 if d.contact[i].geom1 == 0 else d.contact[i].geom1
+                mujoco.mj_contactForce(m, d, i, force)
+                load[0 if geom in front_geoms else 1] += force[0]
+            peak = [max(a, b) for a, b in zip(peak, load)]
+            heights = tier.heights()
+            airborne = max(airborne, min(heights[:2]), min(heights[2:]))
+    assert airborne < 0.05e-3
+    assert max(peak) < 2 * weight
 
 
 def test_l3_pad_load_comes_from_the_weight_through_the_cs_stiffness():

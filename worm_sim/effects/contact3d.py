@@ -16,8 +16,10 @@ driven by a MuJoCo position actuator of finite gain: the CS's FE vertical stiffn
 kN/m, CS1 16.4 kN/m for the 2x2 structures with 1.5 mm struts) pulls the pad toward the CS
 output the tier asks for, with damping critical for the extreme standing on it,
 ``2 sqrt(k m)``. So the load a pad puts on the ground is what the weight gives through the CS
-spring (the CS compressed by load / k), not a prescribed overlap: at zero gravity a pad that
-reaches the ground pushes the end off once and carries nothing after. The CS joint has an
+spring (the CS compressed by load / k), not a prescribed overlap. The tier swaps the pads at
+once when the phase turns, handing each end's load from one surface to the other with the new
+pad already compressed by weight / k (``MujocoTier._swap_pads``): driven there through the
+actuator instead, the pad would land at speed and throw its end off the ground. The CS joint has an
 armature equal to the extreme's mass, a numerical inertia of the CS's own motion (it adds no
 weight): MuJoCo's soft contact scales its stiffness with the effective mass it sees, and
 with the 2 g pad alone the pad contact was far softer than the CS and hopped; with it the
@@ -43,8 +45,10 @@ PARAMS = ParamGroup("contact3d", (
           "contact stiffness as MuJoCo solref time constant (>= 2 steps)", lo=1e-4, hi=0.1),
     Param("integrator", "-", "implicitfast", "MuJoCo integrator", kind=str,
           choices=("Euler", "implicit", "implicitfast", "RK4")),
-    Param("cs_time_constant_s", "s", 0.02,
-          "the pads follow the CS output through this lag (a CS does not jump; assumption)",
+    Param("cs_time_constant_s", "s", 0.0,
+          "0: the CS transit is instantaneous (as L1/L2), each end's load handed from one "
+          "surface to the other; > 0: the pads follow the CS output through this lag (it throws "
+          "the landing end off the ground: L3 then refuses slopes)",
           lo=0.0),
     Param("noslip_iterations", "1", 10,
           "MuJoCo noslip iterations: remove the soft friction cone's creep (0 = creep)",

@@ -5,8 +5,13 @@ elongation); the bellows are a tendon spring between the extremes, whose rest le
 is set to the free elongation ``e_free(p)`` and whose stiffness includes the sealed chamber's
 air spring (so the pressure follows the elongation within the step, as in L2); the phase
 drives each CS to its casing stop (the anchoring role's pad targets, as in L1 and L2), and the CS
-outputs (through the CS lag) are the targets of the CS position actuators, compliant with the
-CS's stiffness, that carry the pads; each end's friction is its static coefficient while it
+outputs are the targets of the CS position actuators, compliant with the CS's stiffness, that
+carry the pads. The CS transit is instantaneous, as in L1 and L2: when the phase turns, each
+pad is put at its new output with each end's load handed over from one surface to the other
+(:meth:`MujocoTier._swap_pads`), so no pad is driven into the ground through its actuator and
+no end is dropped; a ``contact3d.cs_time_constant_s`` above 0 instead drives the pads through
+that lag (the former model: the landing pad's normal force spiked to five times the end's
+weight and threw the end off the ground, and the released end fell freely). Each end's friction is its static coefficient while it
 is at rest and its kinetic one while it slides. MuJoCo integrates the rest: contact,
 friction, gravity along the tilted ground, the casings lifting when a pad carries them, the
 load each pad takes from the weight through its CS spring.
@@ -38,9 +43,11 @@ PENETRATION_LIMIT_M = 1e-3
 LIFT_OFF_LIMIT_M = 5e-3
 #: backward slide of the anchoring end within one phase, as a fraction of the free elongation
 #: at the gait's target pressure, beyond which L3 contradicts the hand balance (in which the
-#: anchor does not move): MuJoCo swaps the pads over the CS lag, and the anchor slides while
-#: they swap (3.4 % on flat ground at the defaults, 0.32 mm of 9.4 mm); beyond 4 % per phase,
-#: 8 % of the stroke per cycle, L3 says it is not valid instead of reporting a distance
+#: anchor does not move), in a phase whose anchor the hand balance holds by friction contrast
+#: (:attr:`MujocoTier.anchor_held`). With the pads swapped at once the anchor does not move on
+#: flat ground and slides 0.19 mm at 15 deg; within a degree or two of the critical slope the
+#: soft friction and the ends' momentum break it, and beyond 4 % per phase, 8 % of the stroke
+#: per cycle, L3 says it is not valid instead of reporting a distance
 ANCHOR_SLIP_FRACTION = 0.04
 
 
@@ -66,10 +73,19 @@ class MujocoTier(Tier):
         self._z = tuple(d.joint(f"{n}_z").qpos for n in ends)        # casing bottom height [m]
         self._cs = tuple(d.joint(f"{n}_cs").qpos for n in ends)      # pad height on its extreme [m]
         self._cs_ctrl = tuple(d.actuator(f"{n}_cs").ctrl for n in ends)
+        self._vz = tuple(d.joint(f"{n}_z").qvel for n in ends)
+        self._vcs = tuple(d.joint(f"{n}_cs").qvel for n in ends)
         # MuJoCo 4's tendon views name their fields with a leading underscore: index by name's id
         self._spring = m.tendon("bellows").id
-        self._cs_target = [0.0, 0.0]        # CS (front lift, rear output) through the lag [m]
+        self._cs_target = [0.0, 0.0]        # CS (front lift, rear output) the pads follow [m]
         self._cs_tau = contact.cs_time_constant_s
+        self._cs_set = 0                    # the CS direction the pads were last set for
+        # how far each pad is pushed up its CS when it carries its end [m]: the weight above
+        # the CS (casing and body, normal to the ground) over the CS stiffness
+        g_normal = -float(m.opt.gravity[2])
+        self._cs_load = tuple(
+            (float(m.body(n).subtreemass[0]) - float(m.body(f"{n}_cs_body").mass[0])) * g_normal
+            / float(m.actuator(f"{n}_cs").gainprm[0]) for n in ends)
         self._gap = plant.anchoring.gap_m
         fr = plant.ground
         # (casing, pad) friction of each end, and (static, kinetic) of (casing, pad)
@@ -92,6 +108,19 @@ class MujocoTier(Tier):
         #: the anchor slip [m] per phase beyond which L3 is not valid (:data:`ANCHOR_SLIP_FRACTION`)
         self.anchor_slip_limit_m = ANCHOR_SLIP_FRACTION * plant.actuator.free_elongation(
             plant.scene.gait["target_pressure_pa"])
+        #: per CS direction (+1 pushing: the rear anchors; -1 pulling: the front), whether the
+        #: hand balance anchors that phase by friction contrast: the anchor's pad holds more
+        #: than the other end's casing. Only then does the reference keep the anchor still, so
+        #: only then is its slide L3's own error; with equal friction at both ends or no weight
+        #: to press them the reference slides both ends alike, and L3 is compared with it
+        #: instead (tests). The slope is left out on purpose: past the critical slope the
+        #: anchor cannot hold and L3, whose ends keep their momentum, says so
+        ground = plant.ground
+        holds = {}
+        for direction, anchor, other in ((1, plant.normal_rear, plant.normal_front),
+                                         (-1, plant.normal_front, plant.normal_rear)):
+            holds[direction] = ground.limits(True, anchor)[0] > ground.limits(False, other)[0]
+        self.anchor_held = holds
         self._mj_time = float(self.data.time)
 
     def _set_friction(self, end: int, stuck: bool) -> None:
@@ -113,6 +142,27 @@ class MujocoTier(Tier):
         """MuJoCo steps at a fixed ``h`` [s]."""
         self.model.opt.timestep = h
         self.default_step_s = h
+
+    def _swap_pads(self, front_lift: float, rear_output: float) -> None:
+        """The CS at its new stop at once (the instantaneous transit of L1 and L2): each pad at
+        its CS output, a pad that now carries its end compressed by the end's weight over the CS
+        stiffness, and each end's lowest surface at the depth its old one had, at rest
+        vertically, so the load changes over from one surface to the other without a drop or
+        a push (no impact, no hop)."""
+        self._cs_set = self._cs_direction
+        self._cs_target[:] = (front_lift, rear_output)
+        self._cs_ctrl[0][0] = front_lift
+        self._cs_ctrl[1][0] = -rear_output
+        before = self.heights()
+        for end, (ctrl, offset) in enumerate(((front_lift, 0.0), (-rear_output, self._gap))):
+            old_low = min(before[2 * end], before[2 * end + 1])
+            q = ctrl
+            if offset + q < 0.0:            # the pad carries the end: its CS takes the weight
+                q += self._cs_load[end]
+            self._cs[end][0] = q
+            self._z[end][0] = old_low - min(0.0, offset + q)
+            self._vz[end][0] = 0.0
+            self._vcs[end][0] = 0.0
 
     def heights(self) -> tuple[float, float, float, float]:
         """Bottoms [m] above the ground of (front casing, front pad, rear casing, rear pad)."""
@@ -141,12 +191,16 @@ class MujocoTier(Tier):
         e_free = bellows.free_elongation(p_star)
         air = k * bellows.free_elongation_slope(p_star) * beta       # air-spring stiffness [N/m]
         self.force = k * (e_free - e) - bellows.damping * u
-        # the phase drives the CS to its stop; the pads follow through a backward-Euler lag
+        # the phase drives the CS to its stop; the pads are set there at once (or, with a
+        # CS time constant, follow through a backward-Euler lag)
         front_lift, rear_output = plant.anchoring.pad_targets(self._cs_direction)
-        alpha = h / (self._cs_tau + h)
         target = self._cs_target
-        target[0] += alpha * (front_lift - target[0])
-        target[1] += alpha * (rear_output - target[1])
+        if self._cs_tau > 0.0:
+            alpha = h / (self._cs_tau + h)
+            target[0] += alpha * (front_lift - target[0])
+            target[1] += alpha * (rear_output - target[1])
+        elif self._cs_direction != self._cs_set:
+            self._swap_pads(front_lift, rear_output)
         self._cs_ctrl[0][0] = target[0]
         self._cs_ctrl[1][0] = -target[1]
         stuck = self._stuck
@@ -193,12 +247,12 @@ class MujocoTier(Tier):
             return self.refuse(f"an end is {airborne * 1e3:.1f} mm above the ground (limit "
                                f"{LIFT_OFF_LIMIT_M * 1e3:g} mm): no weight holds it on the ground")
         slip = self._anchor_slip()
-        if slip > self.anchor_slip_limit_m:
+        if slip > self.anchor_slip_limit_m and self.anchor_held[self._cs_direction]:
             return self.refuse(
                 f"the anchoring end slid back {slip * 1e3:.2f} mm in one phase (limit "
-                f"{self.anchor_slip_limit_m * 1e3:.2f} mm): the pads swapping over the CS lag let "
-                "it slide, which the hand balance does not; L3 is not valid here (slope, pad "
-                "friction near the casing's, or no weight: use L1/L2)")
+                f"{self.anchor_slip_limit_m * 1e3:.2f} mm), where the hand balance holds it; L3 is "
+                "not valid here (at or past the critical slope its soft friction, kinetic once "
+                "the anchor creeps, and the ends' momentum break the anchor: use L1/L2)")
         if abs(d.time - self._mj_time) > 0.5 * self.model.opt.timestep:
             return self.fail("MuJoCo found invalid accelerations and reset its state")
         if lowest < -PENETRATION_LIMIT_M:
