@@ -54,6 +54,16 @@ def test_l3_agrees_with_the_hand_balance_across_the_bellows_range(pressure_pa):
     assert per_cycle_mm(l3) == pytest.approx(per_cycle_mm(l1), abs=anchor_tolerance_mm(scene))
 
 
+def test_l3_agrees_with_the_hand_balance_with_heavy_payloads():
+    # 0.1 kg on each extreme (2.6x the default weight): the first pad swap hands over a load
+    # the ends have settled under (an unsettled start fell freely for a step and broke the
+    # energy check)
+    scene = worm_sim.load_scene("flat3d", {"payload.front_kg": "0.1", "payload.rear_kg": "0.1"})
+    l1, l3 = (run(scene, tier, 3) for tier in ("L1", "L3"))
+    assert l3["stable"], l3["unstable_reason"]
+    assert per_cycle_mm(l3) == pytest.approx(per_cycle_mm(l1), abs=anchor_tolerance_mm(scene))
+
+
 def slope_loss_mm(scene, angle):
     """The hand balance's loss per cycle on a slope [mm]: each phase's sliding end also lifts
     its weight, 2 m g sin(a) / k (k = p A / e_free)."""
@@ -115,30 +125,32 @@ def test_l3_makes_no_distance_from_nothing(case, overrides):
 def test_l3_pads_land_without_a_spike_or_a_hop(angle):
     # the pads change over with the phase (the CS's instantaneous transit) with each end's
     # load handed from one surface to the other: no end is thrown off the ground (the 20 ms
-    # CS lag used to lift the front 2.3 mm off it at the vent's pad swap) and no end's ground
-    # load rises far above its weight (it peaked at about five times it)
+    # CS lag lifted an end 2.5 mm off it at a pad swap) and no end's ground load, over 5 ms,
+    # rises far above its weight (with the lag it reached 2.8 to 6.5 times it). Over single
+    # steps a sliding casing's contact chatters about its weight, so the load is averaged
     scene = worm_sim.load_scene("flat3d", {"incline.angle_deg": str(angle)})
     twin = worm_sim.Twin(scene, "L3")
     tier = twin.tier
     m, d = tier.model, tier.data
     front_geoms = {m.geom("front_casing").id, m.geom("front_pad").id}
-    weight = twin.plant.normal_front
-    peak, airborne = [0.0, 0.0], 0.0
+    loads, airborne = [], 0.0
     force = np.zeros(6)
     for phase_s, duty, valve in ((0.6, 1.0, 0), (0.6, 0.0, 1)) * 2:
-        for _ in range(round(phase_s / 0.002)):
-            state = twin.step(0.002, duty, valve)
+        for _ in range(round(phase_s / 0.001)):
+            state = twin.step(0.001, duty, valve)
             assert state.stable, state.unstable_reason
             load = [0.0, 0.0]
             for i in range(d.ncon):
                 geom = d.contact[i].geom2 if d.contact[i].geom1 == 0 else d.contact[i].geom1
                 mujoco.mj_contactForce(m, d, i, force)
                 load[0 if geom in front_geoms else 1] += force[0]
-            peak = [max(a, b) for a, b in zip(peak, load)]
+            loads.append(load)
             heights = tier.heights()
             airborne = max(airborne, min(heights[:2]), min(heights[2:]))
     assert airborne < 0.05e-3
-    assert max(peak) < 2 * weight
+    loads = np.array(loads)
+    over_5_ms = loads[: len(loads) // 5 * 5].reshape(-1, 5, 2).mean(axis=1)
+    assert over_5_ms.max() < 1.5 * twin.plant.normal_front
 
 
 def test_l3_pad_load_comes_from_the_weight_through_the_cs_stiffness():

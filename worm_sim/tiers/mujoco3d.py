@@ -28,6 +28,8 @@ the potential energy gravity has released since the start).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .base import Tier
@@ -41,6 +43,8 @@ PENETRATION_LIMIT_M = 1e-3
 #: rear by at most its 3.2 mm pad lift when CS2 retracts, so only a hop or a missing weight
 #: goes higher
 LIFT_OFF_LIMIT_M = 5e-3
+#: time [s] the ends settle onto the ground before the run starts: 12 contact time constants
+SETTLE_TIME_S = 0.05
 #: backward slide of the anchoring end within one phase, as a fraction of the free elongation
 #: at the gait's target pressure, beyond which L3 contradicts the hand balance (in which the
 #: anchor does not move), in a phase whose anchor the hand balance holds by friction contrast
@@ -121,7 +125,26 @@ class MujocoTier(Tier):
                                          (-1, plant.normal_front, plant.normal_rear)):
             holds[direction] = ground.limits(True, anchor)[0] > ground.limits(False, other)[0]
         self.anchor_held = holds
+        self._settle()
         self._mj_time = float(self.data.time)
+
+    def _settle(self) -> None:
+        """Start at rest on the ground: the model is built with every bottom at the ground's
+        level, where the soft contact carries nothing yet; let the ends sink, at rest and with
+        the CS undeformed, to the depth that carries their weight (:data:`SETTLE_TIME_S`), then
+        put them back at their x at rest, so the first pad swap hands over a settled load (an
+        unsettled one fell freely for a step, and with 0.1 kg payloads that broke the energy
+        check)."""
+        m, d = self.model, self.data
+        x0 = [float(x[0]) for x in self._x]
+        for _ in range(math.ceil(SETTLE_TIME_S / m.opt.timestep)):
+            for x, start in zip(self._x, x0):
+                x[0] = start
+            self._mj_step(m, d)
+        for x, start in zip(self._x, x0):
+            x[0] = start
+        d.qvel[:] = 0.0
+        d.time = 0.0
 
     def _set_friction(self, end: int, stuck: bool) -> None:
         """Static (``stuck``) or kinetic coefficients on end ``end`` (0 front, 1 rear)."""
