@@ -14,7 +14,6 @@ without us. Faults the board latched come back as PumpStatus bits with FAULT_BOA
 """
 from __future__ import annotations
 
-import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -24,7 +23,9 @@ from worm_msgs.msg import ActuatorCommand, PumpStatus
 from worm_ros.backends.base import (BackendDiagnostics, BackendReading, PumpBackend,
                                     ResetOutcome)
 from worm_ros.params import ParameterError, declare_float, declare_int, declare_string
-from worm_ros.pump_link import BoardFault, LinkConfig, PumpLink, State
+from worm_ros.priority import raise_priority
+from worm_ros.pump_link import BoardFault, LinkConfig, State
+from worm_ros.pump_link.process import LinkProcess
 from worm_ros.pump_link.link import fault_names
 
 #: The serial backend's numeric parameters: (name, default, description with unit, low, high,
@@ -46,10 +47,15 @@ SERIAL_PARAMETERS = (
     ('serial_pump_on_time_limit_s', 10.0,
      's: the board stops a pump that ran continuously for longer', 0.1, 60.0,
      'serial_pump_on_time_limit'),
+    ('serial_host_timeout_s', 1.0,
+     's: the link process (which feeds the board\'s watchdog) stops the pump and vents when '
+     'this node, alive, has not spoken for this long (a hung executor)', 0.2, 10.0, None),
+    ('serial_niceness', -10,
+     'nice value the controller takes for all its threads, so that on a busy machine the link '
+     'to the board is served first (the board vents after serial_arm_timeout_s of silence); '
+     'below 0 needs CAP_SYS_NICE or root, else the priority is kept with a warning; 0: unchanged',
+     -20, 0, None),
 )
-
-#: s: the most the link's I/O thread waits for the GIL after each system call.
-GIL_SWITCH_INTERVAL_S = 0.0005
 
 BOARD_FAULT_BITS = {
     BoardFault.LINK: PumpStatus.FAULT_LINK,
@@ -82,13 +88,11 @@ class SerialBackend(PumpBackend):
     #: s: how long ``reset`` waits for telemetry showing the board's faults cleared.
     RESET_CONFIRM_S = 1.0
 
-    def __init__(self, config: LinkConfig, logger=None) -> None:
-        # The link's I/O thread takes the GIL back after every select, read and write. While
-        # the executor thread is busy (a loaded machine, a backlog of messages), each of those
-        # waits one switch interval (5 ms by default): at 50 telemetry frames per second that
-        # starved the link for up to a second, and the board's 500 ms watchdog tripped.
-        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL_S))
-        self._link = PumpLink(config, logger, on_telemetry=lambda _: self.notify_reading())
+    def __init__(self, config: LinkConfig, logger=None, host_timeout_s: float = 1.0) -> None:
+        # The link runs in a process of its own (worm_ros.pump_link.process): in this one its
+        # I/O thread waited for the GIL behind the executor, and the board's watchdog vented.
+        self._link = LinkProcess(config, logger, on_telemetry=lambda _: self.notify_reading(),
+                                 host_timeout_s=host_timeout_s)
         self._link.set_output(0.0, ActuatorCommand.VALVE_VENT)
         self._link.start()
 
@@ -102,7 +106,13 @@ class SerialBackend(PumpBackend):
 
     @classmethod
     def from_node(cls, node: Node) -> SerialBackend:
-        return cls(cls.link_config(node), _RosLog(node.get_logger()))
+        niceness = node.get_parameter('serial_niceness').value
+        refused = raise_priority(niceness) if niceness < 0 else None
+        if refused:
+            node.get_logger().warning(f'serial_niceness {niceness}: not taken, {refused}; on a '
+                                      'busy machine the board may vent for host silence')
+        return cls(cls.link_config(node), _RosLog(node.get_logger()),
+                   node.get_parameter('serial_host_timeout_s').value)
 
     @staticmethod
     def link_config(node: Node) -> LinkConfig:
@@ -159,7 +169,8 @@ class SerialBackend(PumpBackend):
         if not link_ok:
             fault |= PumpStatus.FAULT_LINK
             age = time.monotonic() - stamp_s
-            text = '; '.join(filter(None, [text, f'board link down (last telemetry {age:.1f} s ago)']))
+            text = '; '.join(filter(None, [text, self._link.why_not_ok()
+                                            or f'board link down (last telemetry {age:.1f} s ago)']))
         return BackendReading(float(tlm.pressure_pa), tlm.duty / 1000.0, tlm.valve, link_ok,
                               fault, text, stamp_s,
                               target_reached=link_ok and self._link.stopped_at_target)

@@ -16,6 +16,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import serial
 
@@ -25,7 +26,8 @@ from worm_ros.pump_link.codec import BoardFault, State
 from worm_ros.pump_link.session import (Level, LinkSession, LogRecord, Phase, SessionConfig,
                                         fault_names, target_on_wire)
 
-__all__ = ['LinkConfig', 'PumpLink', 'RateLimitedLog', 'WRITE_TIMEOUT_S', 'fault_names']
+__all__ = ['Companion', 'LinkConfig', 'PumpLink', 'RateLimitedLog', 'WRITE_TIMEOUT_S',
+           'fault_names']
 
 
 #: s a write may block before the port counts as lost. pyserial also raises when the thread
@@ -75,6 +77,19 @@ class RateLimitedLog:
             self._logger.error(text)
 
 
+class Companion(Protocol):
+    """Work that shares the link's I/O thread (``PumpLink.serve``): a file descriptor waited on
+    beside the port's, and a step after every wake. It must never block."""
+
+    def fileno(self) -> int: ...
+
+    def deadline_s(self, now: float) -> float:
+        """How long (s) the thread may wait before ``service`` is due again."""
+
+    def service(self, now: float, readable: bool) -> None:
+        """Called after every wake; ``readable``: its descriptor has data."""
+
+
 class PumpLink:
     """Keeps one pump-driver board in the state its owner asks for."""
 
@@ -94,13 +109,30 @@ class PumpLink:
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)
         self._stop = False
+        self._companion: Companion | None = None
         self._thread = threading.Thread(target=self._run, name='pump-link', daemon=True)
 
     # ---- owner API (any thread, non-blocking unless stated) -------------------------------
 
     def start(self) -> PumpLink:
+        """Run the I/O in a thread of its own."""
         self._thread.start()
         return self
+
+    def serve(self, companion: Companion) -> None:
+        """Run the I/O in this thread, with ``companion``'s work, until ``stop`` (instead of
+        ``start``: one thread, so nothing waits for another's GIL); the port is closed on
+        return."""
+        self._companion = companion
+        try:
+            self._run()
+        finally:
+            self._disconnect()
+
+    def stop(self) -> None:
+        """End ``serve`` after the current step (callable from the companion)."""
+        self._stop = True
+        self._wake()
 
     def arm(self) -> None:
         self._wish(lambda s: s.set_wish(armed=True))
@@ -212,18 +244,17 @@ class PumpLink:
                     self._idle(max(0.0, self._next_connect_s - time.monotonic()))
                     continue
             try:
-                fds = [self._ser.fileno(), self._wake_r]
+                fds = [self._ser.fileno()]
                 with self._lock:
                     timeout_s = self._session.next_deadline_s(time.monotonic())
-                ready, _, _ = select.select(fds, [], [], timeout_s)
-                if self._wake_r in ready:
-                    self._drain_wake()
+                ready = self._select(fds, timeout_s)
                 data = b''
                 if fds[0] in ready:
                     data = os.read(fds[0], 4096)
                     if not data:
                         raise OSError('port closed')
                 self._step(data)
+                self._service_companion(ready)
             except (OSError, serial.SerialException) as error:
                 self._lost(error)
             except Exception as error:  # a bug here must not end the link for good
@@ -244,8 +275,23 @@ class PumpLink:
                 self._on_telemetry(event)
 
     def _idle(self, seconds: float) -> None:
-        select.select([self._wake_r], [], [], seconds)
-        self._drain_wake()
+        self._service_companion(self._select([], seconds))
+
+    def _select(self, fds: list[int], timeout_s: float) -> list[int]:
+        """Wait for ``fds``, the wake pipe or the companion, at most ``timeout_s``."""
+        fds = fds + [self._wake_r]
+        if self._companion is not None:
+            fds.append(self._companion.fileno())
+            timeout_s = min(timeout_s, self._companion.deadline_s(time.monotonic()))
+        ready, _, _ = select.select(fds, [], [], max(0.0, timeout_s))
+        if self._wake_r in ready:
+            self._drain_wake()
+        return ready
+
+    def _service_companion(self, ready: list[int]) -> None:
+        companion = self._companion
+        if companion is not None:
+            companion.service(time.monotonic(), companion.fileno() in ready)
 
     def _drain_wake(self) -> None:
         try:
