@@ -27,7 +27,7 @@ from worm_ros.pump_link.session import (Level, LinkSession, LogRecord, Phase, Se
                                         fault_names, target_on_wire)
 
 __all__ = ['Companion', 'LinkConfig', 'PumpLink', 'RateLimitedLog', 'WRITE_TIMEOUT_S',
-           'fault_names']
+           'fault_names', 'log_at']
 
 
 #: s a write may block before the port counts as lost. pyserial also raises when the thread
@@ -66,15 +66,20 @@ class RateLimitedLog:
             return
         held = self._held.pop(key, 0)
         self._last[key] = now
-        text = message + (f' ({held} similar messages held back)' if held else '')
-        # One call site per severity: rclpy's logger refuses a site that changes severity.
-        level = Level(level)
-        if level is Level.INFO:
-            self._logger.info(text)
-        elif level is Level.WARNING:
-            self._logger.warning(text)
-        else:
-            self._logger.error(text)
+        log_at(self._logger, level, message + (f' ({held} similar messages held back)'
+                                               if held else ''))
+
+
+def log_at(logger, level: Level | str, text: str) -> None:
+    """``text`` to ``logger`` (``info``/``warning``/``error`` methods) at ``level``."""
+    # One call site per severity: rclpy's logger refuses a site that changes severity.
+    level = Level(level)
+    if level is Level.INFO:
+        logger.info(text)
+    elif level is Level.WARNING:
+        logger.warning(text)
+    else:
+        logger.error(text)
 
 
 class Companion(Protocol):

@@ -40,7 +40,7 @@ from multiprocessing.connection import Connection
 from worm_sim.vocabulary import Valve
 from worm_ros.pump_link import codec
 from worm_ros.pump_link.codec import BoardFault, State
-from worm_ros.pump_link.link import LinkConfig, PumpLink
+from worm_ros.pump_link.link import LinkConfig, PumpLink, log_at
 from worm_ros.pump_link.session import Level
 
 __all__ = ['LinkProcess', 'LinkSnapshot', 'KEEPALIVE_S', 'SNAPSHOT_PERIOD_S']
@@ -68,7 +68,6 @@ class LinkSnapshot:
     link_ok: bool = False
     boot: codec.Boot | None = None
     stats: dict[str, float] = field(default_factory=dict)
-    armed_wanted: bool = False
     #: the child stopped the pump because the owner fell silent (cleared by its next wish)
     owner_silent_s: float = 0.0
 
@@ -242,15 +241,7 @@ class LinkProcess:
                     and self._on_telemetry is not None:
                 self._on_telemetry(tlm)
         elif kind == 'log':
-            _, level, text = message
-            # One call site per severity: rclpy's logger refuses a site that changes severity.
-            level = Level(level)
-            if level is Level.INFO:
-                self._logger.info(text)
-            elif level is Level.WARNING:
-                self._logger.warning(text)
-            else:
-                self._logger.error(text)
+            log_at(self._logger, *message[1:])
 
     def _child_ended(self) -> None:
         if self._ended is None:
@@ -387,7 +378,6 @@ class _OwnerRelay:
                             stopped_at_target=link.stopped_at_target,
                             board_state=link.board_state, telemetry=tlm, telemetry_s=tlm_s,
                             link_ok=link.link_ok(), boot=link.boot, stats=link.stats(),
-                            armed_wanted=self._armed_wanted,
                             owner_silent_s=self._owner_silent_s)
 
 
