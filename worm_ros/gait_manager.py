@@ -444,10 +444,13 @@ class GaitManagerNode(Node):
         self._cycle_pub.publish(msg)
 
     def destroy_node(self) -> None:
-        """Deflate, and end a running goal so that its client gets a result."""
+        """Deflate, and end a running goal so that its client gets a result. The DEFLATE goes
+        out only as a change: after a finished crawl the last command already deflates, and a
+        message sent as the node goes away may or may not reach a recorder, which made two
+        lockstep runs' bags differ by one valve command."""
         if self._run is not None:
             self._finish(self._run, 'abort', 'the gait manager is shutting down')
-        self._send(Action.DEFLATE)
+        self._command(Action.DEFLATE)
         self._action_server.destroy()
         super().destroy_node()
 

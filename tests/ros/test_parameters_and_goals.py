@@ -4,6 +4,7 @@ from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
 from worm_msgs.action import Crawl
 
+from worm_sim.vocabulary import Action
 from worm_ros.gait_manager import GaitManagerNode
 from worm_ros.params import ParameterError
 from worm_ros.sim_node import WormSimNode
@@ -55,3 +56,14 @@ def test_bad_goals_are_rejected(ros, goal):
     ros.wait_for(client.server_is_ready, 20.0, 'the crawl action server')
     handle = ros.wait_future(ros.on_probe(client.send_goal_async, goal), 20.0, 'the goal response')
     assert not handle.accepted
+
+
+@pytest.mark.parametrize('last, sent_at_exit', [(Action.DEFLATE, []),
+                                                (Action.INFLATE, [Action.DEFLATE])])
+def test_the_gait_manager_deflates_at_exit_only_as_a_change(ros, last, sent_at_exit):
+    node = ros.add(GaitManagerNode)
+    node._command(last)
+    sent = []
+    node._valve_pub.publish = lambda msg: sent.append(Action(msg.action))
+    ros.remove(node)
+    assert sent == sent_at_exit
