@@ -71,7 +71,8 @@ def test_the_owner_arms_inflates_and_vents_through_the_link_process(make_board,
     wait_tlm(link, lambda t: t.valve == VENT and t.pressure_pa < 300)
     assert safe(board.wait_status(safe))
     assert link.link_ok() and link.why_not_ok() == ''
-    assert link.stats()['telemetry_hz_board'] > 40
+    assert link.wait_for(lambda: link.stats().get('telemetry_hz_board', 0) > 40, WAIT_S), \
+        link.stats()  # statistics come once a second
     assert frames and frames[-1].uptime_ms >= frames[0].uptime_ms  # handed on, in order
     assert link.safe_stop() and link.board_state[0] == State.DISARMED
 

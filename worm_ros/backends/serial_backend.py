@@ -23,7 +23,6 @@ from worm_msgs.msg import ActuatorCommand, PumpStatus
 from worm_ros.backends.base import (BackendDiagnostics, BackendReading, PumpBackend,
                                     ResetOutcome)
 from worm_ros.params import ParameterError, declare_float, declare_int, declare_string
-from worm_ros.priority import raise_priority
 from worm_ros.pump_link import BoardFault, LinkConfig, State
 from worm_ros.pump_link.process import LinkProcess
 from worm_ros.pump_link.link import fault_names
@@ -50,11 +49,6 @@ SERIAL_PARAMETERS = (
     ('serial_host_timeout_s', 1.0,
      's: the link process (which feeds the board\'s watchdog) stops the pump and vents when '
      'this node, alive, has not spoken for this long (a hung executor)', 0.2, 10.0, None),
-    ('serial_niceness', -10,
-     'nice value the controller takes for all its threads, so that on a busy machine the link '
-     'to the board is served first (the board vents after serial_arm_timeout_s of silence); '
-     'below 0 needs CAP_SYS_NICE or root, else the priority is kept with a warning; 0: unchanged',
-     -20, 0, None),
 )
 
 BOARD_FAULT_BITS = {
@@ -106,11 +100,6 @@ class SerialBackend(PumpBackend):
 
     @classmethod
     def from_node(cls, node: Node) -> SerialBackend:
-        niceness = node.get_parameter('serial_niceness').value
-        refused = raise_priority(niceness) if niceness < 0 else None
-        if refused:
-            node.get_logger().warning(f'serial_niceness {niceness}: not taken, {refused}; on a '
-                                      'busy machine the board may vent for host silence')
         return cls(cls.link_config(node), _RosLog(node.get_logger()),
                    node.get_parameter('serial_host_timeout_s').value)
 

@@ -30,10 +30,12 @@ __all__ = ['Companion', 'LinkConfig', 'PumpLink', 'RateLimitedLog', 'WRITE_TIMEO
            'fault_names', 'log_at']
 
 
-#: s a write may block before the port counts as lost. pyserial also raises when the thread
-#: was merely descheduled that long mid-write (the bytes were written), so it is kept well
-#: above a busy machine's stalls; the board's own watchdog (``ARM`` timeout) bounds the harm
-#: of a port that really stopped taking bytes.
+#: s the port may take none of the bytes waiting for it before it counts as lost. Writes never
+#: block: pyserial's blocking write waited for the port to be writable, and a pty is not while
+#: its reader lags (a board emulator descheduled on a busy machine), so the link thread stood
+#: still for 0.5 s with no CPU used, neither reading telemetry nor sending its heartbeat, and the
+#: board's 500 ms watchdog vented. The board's own watchdog bounds the harm of a port that
+#: really stopped taking bytes.
 WRITE_TIMEOUT_S = 2.0
 
 
@@ -110,6 +112,8 @@ class PumpLink:
         self._ser: serial.Serial | None = None
         self._next_connect_s = 0.0
         self._connect_failures = 0
+        self._tx = bytearray()  # framed bytes the port has not taken yet
+        self._tx_stuck_s: float | None = None  # since when it has taken none of them
         self._wake_r, self._wake_w = os.pipe()
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)
@@ -272,12 +276,32 @@ class PumpLink:
             out = self._session.step(time.monotonic(), data)
             self._changed.notify_all()
         for frame in out.frames:
-            self._ser.write(frame)
+            self._tx += frame
+        self._write_pending()
         for event in out.events:
             if isinstance(event, LogRecord):
                 self._log(event.key, event.level, event.message)
             elif isinstance(event, codec.Telemetry) and self._on_telemetry is not None:
                 self._on_telemetry(event)
+
+    def _write_pending(self) -> None:
+        """Write what the port takes now, never waiting; OSError if it took nothing for
+        ``WRITE_TIMEOUT_S``."""
+        wrote = False
+        while self._tx:
+            try:
+                written = os.write(self._ser.fileno(), self._tx)
+            except BlockingIOError:
+                break
+            del self._tx[:written]
+            wrote = True
+        now = time.monotonic()
+        if not self._tx or wrote:
+            self._tx_stuck_s = now if self._tx else None
+        elif self._tx_stuck_s is not None and now - self._tx_stuck_s > WRITE_TIMEOUT_S:
+            raise OSError(f'the port took no bytes for {WRITE_TIMEOUT_S:g} s')
+        elif self._tx_stuck_s is None:
+            self._tx_stuck_s = now
 
     def _idle(self, seconds: float) -> None:
         self._service_companion(self._select([], seconds))
@@ -311,9 +335,9 @@ class PumpLink:
             return
         self._next_connect_s = now + self.config.reconnect_s
         try:
-            ser = serial.Serial(self.config.port, self.config.baud, timeout=0,
-                                write_timeout=WRITE_TIMEOUT_S, exclusive=True)
+            ser = serial.Serial(self.config.port, self.config.baud, timeout=0, exclusive=True)
             ser.reset_input_buffer()
+            os.set_blocking(ser.fileno(), False)  # writes go through _write_pending
         except (OSError, serial.SerialException) as error:
             self._connect_failures += 1
             with self._changed:
@@ -337,6 +361,8 @@ class PumpLink:
 
     def _disconnect(self) -> None:
         ser, self._ser = self._ser, None
+        self._tx.clear()
+        self._tx_stuck_s = None
         if ser is not None:
             try:
                 ser.close()

@@ -28,13 +28,15 @@ from __future__ import annotations
 
 import logging
 import os
+import pickle
 import socket
+import struct
 import subprocess
 import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from multiprocessing.connection import Connection
 
 from worm_sim.vocabulary import Valve
@@ -49,6 +51,10 @@ __all__ = ['LinkProcess', 'LinkSnapshot', 'KEEPALIVE_S', 'SNAPSHOT_PERIOD_S']
 KEEPALIVE_S = 0.1
 #: s: the child sends a snapshot at least this often.
 SNAPSHOT_PERIOD_S = 0.05
+#: s: the link's statistics go with a snapshot at most this often (they are for diagnostics).
+STATS_PERIOD_S = 1.0
+#: bytes the child queues for an owner that does not read; beyond it log lines are dropped
+OUT_LIMIT_BYTES = 1 << 20
 #: s the owner waits for the child to start and for it to end on ``close``.
 CHILD_START_S = 10.0
 CHILD_EXIT_S = 2.0
@@ -67,7 +73,8 @@ class LinkSnapshot:
     telemetry_s: float | None = None
     link_ok: bool = False
     boot: codec.Boot | None = None
-    stats: dict[str, float] = field(default_factory=dict)
+    #: the link's statistics, sent at most every ``STATS_PERIOD_S`` (None: unchanged)
+    stats: dict[str, float] | None = None
     #: the child stopped the pump because the owner fell silent (cleared by its next wish)
     owner_silent_s: float = 0.0
 
@@ -90,6 +97,7 @@ class LinkProcess:
         self._changed = threading.Condition(self._lock)
         self._send_lock = threading.Lock()
         self._snapshot = LinkSnapshot(taken_s=time.monotonic())
+        self._stats: dict[str, float] = {}
         self._ended: str | None = None  # why the child is gone
         self._sent_s = 0.0
         self._output: tuple | None = None  # the last output wish sent
@@ -192,7 +200,9 @@ class LinkProcess:
         return self._now().boot
 
     def stats(self) -> dict[str, float]:
-        return dict(self._now().stats)
+        with self._lock:
+            self._drained()
+            return dict(self._stats)
 
     def why_not_ok(self) -> str:
         """Why ``link_ok`` is false beyond the board's own link: the child gone or the owner
@@ -235,6 +245,8 @@ class LinkProcess:
         kind = message[0]
         if kind == 'snapshot':
             old, self._snapshot = self._snapshot, message[1]
+            if self._snapshot.stats is not None:
+                self._stats = self._snapshot.stats
             self._changed.notify_all()
             tlm = self._snapshot.telemetry
             if tlm is not None and self._snapshot.telemetry_s != old.telemetry_s \
@@ -297,6 +309,11 @@ class _OwnerRelay:
 
     def __init__(self, conn: Connection, host_timeout_s: float) -> None:
         self._conn = conn
+        # Sent without blocking (MSG_DONTWAIT) from a buffer of framed messages: an owner
+        # slow to read must never stop this thread, which feeds the board's watchdog.
+        self._sock = socket.socket(fileno=os.dup(conn.fileno()))
+        self._out = bytearray()
+        self._stats_s = float('-inf')
         self._host_timeout_s = host_timeout_s
         self.link: PumpLink | None = None
         self._armed_wanted = False
@@ -307,12 +324,28 @@ class _OwnerRelay:
         self._stop_by: float | None = None  # ending: the deadline for the board's disarm
 
     def send(self, message: tuple) -> None:
-        if self._stop_by is not None:
+        """Queue ``message`` in ``Connection``'s framing (a 4-byte big-endian length, then
+        the pickle) and send what the socket takes now."""
+        if self._stop_by is not None or len(self._out) > OUT_LIMIT_BYTES:
             return
-        try:
-            self._conn.send(message)
-        except OSError:
-            self._end(time.monotonic())
+        data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+        self._out += struct.pack('!i', len(data)) + data
+        self._flush()
+
+    def _flush(self) -> None:
+        while self._out:
+            try:
+                sent = self._sock.send(self._out, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                return  # the owner is behind: the rest goes on a later wake
+            except OSError:
+                self._out.clear()
+                self._end(time.monotonic())
+                return
+            del self._out[:sent]
+
+    def close(self) -> None:
+        self._sock.close()
 
     def telemetry_arrived(self, _tlm: codec.Telemetry) -> None:
         self._news = True
@@ -340,9 +373,10 @@ class _OwnerRelay:
                 and now - self._heard_s > self._host_timeout_s:
             self._owner_silent_s, self._news = now - self._heard_s, True
             link.set_output(0.0, Valve.VENT)
-        # An owner silent that long is not reading either: its end is not filled further.
-        if (self._news or now - self._snapshot_s >= SNAPSHOT_PERIOD_S) \
-                and now - self._heard_s <= 2 * self._host_timeout_s:
+        self._flush()
+        # A snapshot is queued only behind an empty buffer: one the owner has not read yet is
+        # superseded by the next, not piled up.
+        if (self._news or now - self._snapshot_s >= SNAPSHOT_PERIOD_S) and not self._out:
             self._news, self._snapshot_s = False, now
             self.send(('snapshot', self._snapshot(now)))
 
@@ -377,8 +411,14 @@ class _OwnerRelay:
         return LinkSnapshot(taken_s=now, ready=link.ready, cuts_at_target=link.cuts_at_target,
                             stopped_at_target=link.stopped_at_target,
                             board_state=link.board_state, telemetry=tlm, telemetry_s=tlm_s,
-                            link_ok=link.link_ok(), boot=link.boot, stats=link.stats(),
+                            link_ok=link.link_ok(), boot=link.boot, stats=self._stats(now),
                             owner_silent_s=self._owner_silent_s)
+
+    def _stats(self, now: float) -> dict[str, float] | None:
+        if now - self._stats_s < STATS_PERIOD_S:
+            return None
+        self._stats_s = now
+        return self.link.stats()
 
 
 def serve(conn: Connection) -> int:
@@ -395,6 +435,7 @@ def serve(conn: Connection) -> int:
         link.serve(relay)
     finally:
         link.close()
+        relay.close()
     return 0
 
 
