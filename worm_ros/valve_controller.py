@@ -156,9 +156,8 @@ class ValveControllerNode(LifecycleNode):
         self._status_pub = self.create_publisher(PumpStatus, topics.PUMP_STATUS, stream_qos)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        # A fresh reading (from the serial link's I/O thread, or the twin's state) wakes the
-        # executor, and the control step runs there: the I/O thread only ever waits on its
-        # port, never on this node's lock or on a publish, so the board's watchdog is fed.
+        # A fresh reading (a snapshot from the serial link's process, or the twin's state)
+        # wakes the executor, and the control step runs there.
         guard = self.create_guard_condition(self._on_reading)
         self._entities = [
             self._actuator_pub, self._status_pub, self._diagnostics_pub, guard,

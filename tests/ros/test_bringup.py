@@ -166,7 +166,8 @@ def test_serving_bringup_gives_feedback_cancels_and_stops_on_sigint(ros, tmp_pat
         out, err = serving.communicate(timeout=20.0)
     assert serving.returncode == 0, err[-3000:]
     summary = json.loads((tmp_path / 'run' / 'summary.json').read_text())
-    assert all(code == 0 for code in summary['node_exit_codes'].values()), summary
+    assert all(code == 0 for code in summary['node_exit_codes'].values()), \
+        (summary['node_exit_codes'], err[-3000:])  # which node, and bringup's log of its stop
 
 
 #: How bringup is stopped: the signals sent, and whether it may still write its summary.
