@@ -55,8 +55,7 @@ SNAPSHOT_PERIOD_S = 0.05
 STATS_PERIOD_S = 1.0
 #: bytes the child queues for an owner that does not read; beyond it log lines are dropped
 OUT_LIMIT_BYTES = 1 << 20
-#: s the owner waits for the child to start and for it to end on ``close``.
-CHILD_START_S = 10.0
+#: s the owner waits for the child to end on ``close`` before it kills it.
 CHILD_EXIT_S = 2.0
 
 
@@ -267,8 +266,7 @@ class LinkProcess:
     def _read(self) -> None:
         while True:
             try:
-                if not self._conn.poll(None):
-                    continue
+                self._conn.poll(None)  # until something arrives, or the child's end closes
             except (OSError, EOFError, ValueError):
                 with self._lock:
                     self._child_ended()
