@@ -32,7 +32,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
-        (f'share/{PACKAGE}/config', ['config/worm.yaml', 'config/robot.yaml']),
+        (f'share/{PACKAGE}/config', ['config/worm.yaml', 'config/robot.yaml', 'config/fastdds.xml']),
         (f'share/{PACKAGE}/config/scenes', sorted(glob('config/scenes/*.yaml'))),
     ],
     install_requires=['numpy', 'scipy', 'pyserial', 'rosbags', 'pyyaml'],

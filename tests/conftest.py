@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from tests import children
+from worm_ros.runtime import use_dds_profile
 
 #: A test's own finalizers stop what it started; this is how long they may take to be obeyed.
 EXIT_GRACE_S = 5.0
@@ -28,6 +29,7 @@ _LOCK_DIR = Path(tempfile.gettempdir()) / 'worm-ros-test-domains'
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
+use_dds_profile()  # the harness's probe, and every process a test starts, as the nodes do
 
 
 def _claim_domain():

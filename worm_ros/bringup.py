@@ -69,7 +69,7 @@ from worm_ros.real_time import RealTimeFactorMeter
 from worm_ros.safety import (DEFAULT_MAX_GOAL_PRESSURE_PA, DEFAULT_MAX_PRESSURE_PA,
                              check_goal_pressure_margin)
 from worm_ros.runtime import (DISCOVERY_RANGE_ENV, STACK_DUMP_SIGNAL, STOP_SIGNALS,
-                              SUPERVISOR_PID_ENV, limit_discovery)
+                              SUPERVISOR_PID_ENV, limit_discovery, use_dds_profile)
 
 #: Node groups in the order they are stopped: vent first (the valve controller vents on exit),
 #: close the bag last.
@@ -163,9 +163,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def apply_discovery_range(choice: str | None) -> str:
-    """Set the discovery range of bringup and of the nodes it starts; return it."""
+    """Set the discovery range of bringup and of the nodes it starts, and their Fast DDS
+    profile (``use_dds_profile``); return the range."""
     if choice is not None:
         os.environ[DISCOVERY_RANGE_ENV] = choice.upper()
+    use_dds_profile()
     return limit_discovery()
 
 

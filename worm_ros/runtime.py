@@ -1,7 +1,8 @@
 """The one ``main()`` every node shares: init, build, spin, and a clean, fail-safe exit.
 
 Also what every process of the system does before it joins ROS: discovery is limited to this
-host unless the environment opens it (``limit_discovery``), and a node started by
+host unless the environment opens it (``limit_discovery``), Fast DDS loads the worm's profile
+unless the environment names another (``use_dds_profile``), and a node started by
 ``worm_bringup`` stops on its own when bringup dies (``SUPERVISOR_PID_ENV``).
 """
 from __future__ import annotations
@@ -20,6 +21,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from worm_ros.config import config_dir
 from worm_ros.params import ParameterError
 
 
@@ -39,6 +41,8 @@ STACK_DUMP_SIGNAL = signal.SIGUSR1
 #: bringup is gone. A node started by hand has no such variable and runs until it is stopped.
 SUPERVISOR_PID_ENV = 'WORM_BRINGUP_PID'
 DISCOVERY_RANGE_ENV = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
+#: Where Fast DDS looks for a profiles file: the name of Fast DDS 2 (Jazzy's) and of 3.
+DDS_PROFILE_ENVS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
@@ -50,6 +54,18 @@ def limit_discovery() -> str:
     """Keep DDS discovery on this host (``LOCALHOST``) unless the environment already chose a
     range; return the range in force. Must run before ``rclpy.init``."""
     return os.environ.setdefault(DISCOVERY_RANGE_ENV, 'LOCALHOST')
+
+
+def use_dds_profile() -> str:
+    """Have Fast DDS load ``config/fastdds.xml`` (reliable writers' heartbeat every 50 ms)
+    unless the environment already names a profiles file; return the file in force. Must run
+    before ``rclpy.init``; the processes this one starts inherit it."""
+    for name in DDS_PROFILE_ENVS:
+        if os.environ.get(name):
+            return os.environ[name]
+    path = str(config_dir() / 'fastdds.xml')
+    os.environ[DDS_PROFILE_ENVS[0]] = path
+    return path
 
 
 def supervisor_pid() -> int | None:
@@ -124,6 +140,7 @@ def _spin_node(make_node: Callable[..., Node], args: Sequence[str] | None) -> in
               file=sys.stderr)
         return 1
     limit_discovery()
+    use_dds_profile()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:

@@ -71,8 +71,9 @@ VALID_ACTIONS = {int(a) for a in Action}
 WRITER_CHECK_PERIOD_S = 0.1
 #: What rmw reports as the node of an endpoint whose node it does not know yet.
 UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
-#: s: how long the last vent may take to be acknowledged by the plant's subscribers at exit.
-EXIT_ACK_TIMEOUT_S = 0.3
+#: s: how long the last vent may take to be acknowledged by the plant's subscribers at exit
+#: (about one heartbeat period of config/fastdds.xml, 50 ms, on a quiet machine).
+EXIT_ACK_TIMEOUT_S = 0.5
 
 
 class ValveControllerNode(LifecycleNode):
@@ -372,9 +373,10 @@ class ValveControllerNode(LifecycleNode):
                 else Time(nanoseconds=self._answered_ns or 0).to_msg()
             self._actuator_pub.publish(command)
         if not self._actuator_pub.wait_for_all_acked(Duration(seconds=EXIT_ACK_TIMEOUT_S)):
-            # Fast DDS acknowledges on its heartbeat period, often later than this: the
-            # vent has been sent all the same, and the twin's own watchdog is the backstop.
-            self.get_logger().info(f'exit: vent sent on {self._actuator_pub.topic_name}, not yet '
+            # A reader acknowledges on the writer's heartbeat (config/fastdds.xml) and asks
+            # then for a lost sample; a reader too busy to answer in time may miss the vent.
+            # The twin's own watchdog is the backstop.
+            self.get_logger().warning(f'exit: vent sent on {self._actuator_pub.topic_name}, not yet '
                                    f'acknowledged after {EXIT_ACK_TIMEOUT_S:g} s')
         self._backend.close()
         self._backend = None

@@ -22,7 +22,8 @@ from worm_ros import topics
 from worm_ros.bag import WORM_TOPICS
 from worm_ros.bringup import STAGE_GRACE_S, NodeProcesses, apply_discovery_range
 from worm_ros.qos import RECORD_QOS, REPORT_QOS
-from worm_ros.runtime import DISCOVERY_RANGE_ENV, STACK_DUMP_SIGNAL, SUPERVISOR_PID_ENV
+from worm_ros.runtime import (DDS_PROFILE_ENVS, DISCOVERY_RANGE_ENV, STACK_DUMP_SIGNAL,
+                              SUPERVISOR_PID_ENV, use_dds_profile)
 
 pytestmark = pytest.mark.ros
 CYCLES = 3
@@ -423,6 +424,20 @@ def test_discovery_stays_on_this_host_unless_opened(monkeypatch):
     assert apply_discovery_range(None) == 'SUBNET'  # the environment's choice is kept
     monkeypatch.delenv(DISCOVERY_RANGE_ENV)
     assert apply_discovery_range('subnet') == os.environ[DISCOVERY_RANGE_ENV] == 'SUBNET'
+
+
+def test_every_process_loads_the_worms_dds_profile_unless_told_another(monkeypatch, tmp_path):
+    def forget_profiles():
+        for name in DDS_PROFILE_ENVS:
+            monkeypatch.delenv(name, raising=False)
+    forget_profiles()
+    ours = use_dds_profile()
+    assert os.environ[DDS_PROFILE_ENVS[0]] == ours
+    assert '<heartbeatPeriod>' in Path(ours).read_text()
+    for name in DDS_PROFILE_ENVS:  # a user's own profile, by either name, is kept
+        forget_profiles()
+        monkeypatch.setenv(name, str(tmp_path / 'mine.xml'))
+        assert use_dds_profile() == str(tmp_path / 'mine.xml')
 
 
 @pytest.mark.parametrize('extra', [

@@ -156,7 +156,8 @@ def test_destroy_node_publishes_the_vent_last(ros, controller):
 @pytest.mark.parametrize('signum', [signal.SIGTERM, signal.SIGINT, signal.SIGHUP])
 def test_a_signalled_controller_vents_before_it_exits(ros, signum):
     """A controller process stopped by a signal mid-inflation: its last /worm/actuator
-    message, the one the twin keeps obeying, is pump off and vent."""
+    message, the one the twin keeps obeying, is pump off and vent, and every subscriber
+    acknowledged it before the process ended."""
     ScriptedTwin(ros)
     actuator = ros.record(ActuatorCommand, '/worm/actuator')
     commands = ros.probe.create_publisher(ValveCommand, '/worm/valve_command', STATE_QOS)
@@ -181,6 +182,9 @@ def test_a_signalled_controller_vents_before_it_exits(ros, signum):
     ros.wait_for(lambda: last(actuator).pump_duty == 0.0, TIMEOUT_S, 'the final command')
     assert last(actuator).valve == ActuatorCommand.VALVE_VENT
     assert 1 <= stderr.count('unknown action 7') <= 2, stderr
+    # Every reader acknowledged the vent before the process ended, so none can have lost it
+    # (a sample lost on its first send is sent again only when a reader asks for it).
+    assert 'not yet acknowledged' not in stderr, stderr
 
 
 def test_a_second_writer_is_refused_and_named(ros, controller):
