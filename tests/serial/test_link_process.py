@@ -19,7 +19,7 @@ import pytest
 from tests.serial.board import ROOT, WAIT_S
 from tests.serial.test_link import CLOSED, VENT, VENT_DEADLINE_S, armed_with, safe, wait_tlm
 from worm_ros.pump_link import BoardFault, LinkConfig, State
-from worm_ros.pump_link.process import LinkProcess
+from worm_ros.pump_link.process import RT_PRIORITY_MAX, LinkProcess, take_real_time_priority
 
 HOST_TIMEOUT_S = 0.4
 
@@ -128,3 +128,25 @@ def test_a_killed_link_process_is_reported_and_the_board_watchdog_vents(make_boa
     vented = board.wait_status(safe, VENT_DEADLINE_S)
     assert vented['faults'] == BoardFault.LINK
     link.set_output(1.0, CLOSED)  # an owner still commanding does not fail
+
+
+def test_the_link_process_runs_on_the_real_time_scheduler_when_asked(make_board,
+                                                                   make_process_link):
+    """Beside busy loops a process on the normal scheduler can oversleep past the board's
+    watchdog; one on SCHED_FIFO preempts them. Asked for none, it stays on the normal one."""
+    real_time = make_process_link(make_board('emu').link, rt_priority=10)
+    normal = make_process_link(make_board('emu').link, rt_priority=0)
+    for link in (real_time, normal):  # each has taken its scheduler before it opens its port
+        assert link.wait_for(lambda: link.ready, WAIT_S)
+    assert os.sched_getscheduler(real_time.pid) == os.SCHED_FIFO
+    assert os.sched_getparam(real_time.pid).sched_priority == 10
+    assert os.sched_getscheduler(normal.pid) == os.SCHED_OTHER
+
+
+def test_a_refused_real_time_priority_is_reported_not_fatal():
+    assert take_real_time_priority(0) is None
+    why = take_real_time_priority(RT_PRIORITY_MAX + 1)  # refused as a user without rtprio is
+    assert why.startswith(f'real-time priority {RT_PRIORITY_MAX + 1} (SCHED_FIFO) refused: '), why
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
+    with pytest.raises(ValueError, match='rt_priority: must be an integer in 0..99'):
+        LinkProcess(LinkConfig(port='/dev/null'), rt_priority=RT_PRIORITY_MAX + 1)

@@ -24,7 +24,7 @@ from worm_ros.backends.base import (BackendDiagnostics, BackendReading, PumpBack
                                     ResetOutcome)
 from worm_ros.params import ParameterError, declare_float, declare_int, declare_string
 from worm_ros.pump_link import BoardFault, LinkConfig, State
-from worm_ros.pump_link.process import LinkProcess
+from worm_ros.pump_link.process import RT_PRIORITY_MAX, LinkProcess
 from worm_ros.pump_link.link import fault_names
 
 #: The serial backend's numeric parameters: (name, default, description with unit, low, high,
@@ -49,6 +49,10 @@ SERIAL_PARAMETERS = (
     ('serial_host_timeout_s', 1.0,
      's: the link process (which feeds the board\'s watchdog) stops the pump and vents when '
      'this node, alive, has not spoken for this long (a hung executor)', 0.2, 10.0, None),
+    ('serial_link_rt_priority', 10,
+     'SCHED_FIFO priority of the link process, which feeds the board\'s watchdog (0: the '
+     'normal scheduler; refused without CAP_SYS_NICE or an rtprio limit: a warning says so)',
+     0, RT_PRIORITY_MAX, None),
 )
 
 BOARD_FAULT_BITS = {
@@ -82,11 +86,12 @@ class SerialBackend(PumpBackend):
     #: s: how long ``reset`` waits for telemetry showing the board's faults cleared.
     RESET_CONFIRM_S = 1.0
 
-    def __init__(self, config: LinkConfig, logger=None, host_timeout_s: float = 1.0) -> None:
+    def __init__(self, config: LinkConfig, logger=None, host_timeout_s: float = 1.0,
+                 rt_priority: int = 0) -> None:
         # The link runs in a process of its own (worm_ros.pump_link.process): in this one its
         # I/O thread waited for the GIL behind the executor, and the board's watchdog vented.
         self._link = LinkProcess(config, logger, on_telemetry=lambda _: self.notify_reading(),
-                                 host_timeout_s=host_timeout_s)
+                                 host_timeout_s=host_timeout_s, rt_priority=rt_priority)
         self._link.set_output(0.0, ActuatorCommand.VALVE_VENT)
         self._link.start()
 
@@ -101,7 +106,8 @@ class SerialBackend(PumpBackend):
     @classmethod
     def from_node(cls, node: Node) -> SerialBackend:
         return cls(cls.link_config(node), _RosLog(node.get_logger()),
-                   node.get_parameter('serial_host_timeout_s').value)
+                   node.get_parameter('serial_host_timeout_s').value,
+                   node.get_parameter('serial_link_rt_priority').value)
 
     @staticmethod
     def link_config(node: Node) -> LinkConfig:

@@ -22,6 +22,13 @@ late still sees the link as it is now. Fail safe:
   executor): the child stops the pump and vents, and the snapshot says so until the owner's
   next wish, which the owner's reading reports as a lost link;
 - the child gone: the owner's ``link_ok`` is false, and the board's own watchdog vents.
+
+The child asks for the real-time scheduler (``SCHED_FIFO`` at ``rt_priority``): beside two
+busy loops a process on the normal scheduler overslept a 10 ms sleep by up to 0.27 s, and the
+link process by 0.7 s, past the board's 0.5 s watchdog; on ``SCHED_FIFO`` the same sleeper
+never overslept by 0.1 s. Where the user may not have it (no ``CAP_SYS_NICE``, no ``rtprio``
+limit) the child says so in a warning and runs on the normal scheduler. It sleeps in ``select``
+between frames, so it takes a few per cent of a core.
 No ROS in here.
 """
 from __future__ import annotations
@@ -57,6 +64,8 @@ STATS_PERIOD_S = 1.0
 OUT_LIMIT_BYTES = 1 << 20
 #: s the owner waits for the child to end on ``close`` before it kills it.
 CHILD_EXIT_S = 2.0
+#: the highest SCHED_FIFO priority on Linux
+RT_PRIORITY_MAX = 99
 
 
 @dataclass(frozen=True)
@@ -85,10 +94,13 @@ class LinkProcess:
 
     def __init__(self, config: LinkConfig, logger=None,
                  on_telemetry: Callable[[codec.Telemetry], None] | None = None,
-                 host_timeout_s: float = 1.0) -> None:
+                 host_timeout_s: float = 1.0, rt_priority: int = 0) -> None:
         if not host_timeout_s > KEEPALIVE_S:
             raise ValueError(f'host_timeout_s: must exceed the {KEEPALIVE_S:g} s keepalive, '
                              f'got {host_timeout_s!r}')
+        if not (isinstance(rt_priority, int) and 0 <= rt_priority <= RT_PRIORITY_MAX):
+            raise ValueError(f'rt_priority: must be an integer in 0..{RT_PRIORITY_MAX}, '
+                             f'got {rt_priority!r}')
         self.config = config
         self._logger = logger or logging.getLogger('pump_link')
         self._on_telemetry = on_telemetry
@@ -110,7 +122,7 @@ class LinkProcess:
                 pass_fds=(child_fd,))
         finally:
             os.close(child_fd)
-        self._send(('config', config, host_timeout_s))
+        self._send(('config', config, host_timeout_s, rt_priority))
         self._reader = threading.Thread(target=self._read, name='pump-link-owner', daemon=True)
 
     # ---- owner API, as PumpLink's -----------------------------------------------------------
@@ -419,14 +431,31 @@ class _OwnerRelay:
         return self.link.stats()
 
 
+def take_real_time_priority(priority: int) -> str | None:
+    """Put this process on ``SCHED_FIFO`` at ``priority`` (0: leave it as it is); None when
+    done, else why it could not be."""
+    if priority == 0:
+        return None
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as error:  # EPERM without CAP_SYS_NICE or an rtprio limit
+        return f'real-time priority {priority} (SCHED_FIFO) refused: {error.strerror}'
+    return None
+
+
 def serve(conn: Connection) -> int:
     """Run a ``PumpLink`` for the owner at the other end of ``conn``, in this thread, until the
     owner closes it or says 'close'; 0 on a clean end."""
-    kind, config, host_timeout_s = conn.recv()
+    kind, config, host_timeout_s, rt_priority = conn.recv()
     if kind != 'config':
         raise ValueError(f'pump link process: expected its configuration first, got {kind!r}')
     relay = _OwnerRelay(conn, host_timeout_s)
-    link = PumpLink(config, _RelayLog(relay.send), on_telemetry=relay.telemetry_arrived)
+    log = _RelayLog(relay.send)
+    refused = take_real_time_priority(rt_priority)
+    if refused:
+        log.warning(f'pump link: {refused}; on the normal scheduler a busy machine can delay '
+                    "the link past the board's watchdog")
+    link = PumpLink(config, log, on_telemetry=relay.telemetry_arrived)
     relay.link = link
     link.set_output(0.0, Valve.VENT)
     try:
