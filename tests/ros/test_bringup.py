@@ -167,8 +167,9 @@ def test_serving_bringup_gives_feedback_cancels_and_stops_on_sigint(ros, tmp_pat
         out, err = serving.communicate(timeout=20.0)
     assert serving.returncode == 0, err[-3000:]
     summary = json.loads((tmp_path / 'run' / 'summary.json').read_text())
+    stop_log = err[err.rfind('\n', 0, err.find('stopping the nodes')) + 1:]  # all of the stop
     assert all(code == 0 for code in summary['node_exit_codes'].values()), \
-        (summary['node_exit_codes'], err[-3000:])  # which node, and bringup's log of its stop
+        (summary['node_exit_codes'], stop_log)  # which node, and bringup's log of its stop
 
 
 #: How bringup is stopped: the signals sent, and whether it may still write its summary.
