@@ -145,6 +145,7 @@ def test_serving_bringup_gives_feedback_cancels_and_stops_on_sigint(ros, tmp_pat
     status = ros.record(PumpStatus, '/worm/pump_status')
     serving = subprocess.Popen(bringup(tmp_path, '--cycles', '0', '--real-time-factor', '2'),
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    failure = None
     try:
         client = ActionClient(ros.probe, Crawl, '/worm/crawl')
         ros.wait_for(client.server_is_ready, 60.0, 'the crawl action server')
@@ -162,9 +163,13 @@ def test_serving_bringup_gives_feedback_cancels_and_stops_on_sigint(ros, tmp_pat
         assert result.result.cycles_completed < 5
         ros.wait_for(lambda: status and status[-1].action == ValveCommand.DEFLATE, 30.0,
                      'the valve venting after the cancel')
+    except Exception as error:  # what the nodes said is the clue: keep it with the failure
+        failure = error
     finally:
         serving.send_signal(signal.SIGINT)
         out, err = serving.communicate(timeout=20.0)
+    if failure is not None:
+        raise AssertionError(f'{failure}\nbringup said:\n{err[-4000:]}') from failure
     assert serving.returncode == 0, err[-3000:]
     summary = json.loads((tmp_path / 'run' / 'summary.json').read_text())
     stop_log = err[err.rfind('\n', 0, err.find('stopping the nodes')) + 1:]  # all of the stop
