@@ -6,6 +6,8 @@ Both speak the protocol on a pty reached through a symlink, take test controls o
 """
 from __future__ import annotations
 
+import contextlib
+import os
 import pathlib
 import subprocess
 import threading
@@ -19,6 +21,11 @@ KINDS = ('emu', 'simavr')
 #: How long a wait on a condition may take: met normally within milliseconds, generous for a
 #: loaded machine. Safety deadlines (the board vents within N s) are asserted separately.
 WAIT_S = 30.0
+#: SCHED_FIFO priority of the host-built emulator, above the link process's: it stands for a
+#: microcontroller, which no load on the host delays. It sleeps between its 1 ms ticks. On the
+#: normal scheduler, beside two busy loops, its telemetry once stopped for 0.5 s and the host
+#: took the link for lost. (Not simavr's harness, which runs the AVR flat out.)
+EMULATOR_RT_PRIORITY = 20
 _built: set[str] = set()
 
 
@@ -43,6 +50,10 @@ class Board:
         self._cond = threading.Condition()
         self.proc = subprocess.Popen([*cmd, '--link', str(link), *args], stdin=subprocess.PIPE,
                                      stdout=subprocess.PIPE, text=True, bufsize=1)
+        if kind == 'emu':
+            with contextlib.suppress(PermissionError):  # without CAP_SYS_NICE: as it is
+                os.sched_setscheduler(self.proc.pid, os.SCHED_FIFO,
+                                      os.sched_param(EMULATOR_RT_PRIORITY))
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
         try:
