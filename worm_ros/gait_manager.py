@@ -48,7 +48,7 @@ from worm_sim.vocabulary import Action
 from worm_ros import topics
 from worm_ros.params import ParameterError, declare_bool, declare_float
 from worm_ros.qos import (CONTROL_QOS, LOCKSTEP_CONTROL_QOS, LOCKSTEP_QOS, REPORT_QOS,
-                          STATE_QOS)
+                          STATE_QOS, LockstepEntities)
 from worm_ros.runtime import run_node
 from worm_ros.safety import (DEFAULT_MAX_GOAL_PRESSURE_PA, GOAL_PRESSURE_MARGIN, Fault,
                              fault_names)
@@ -95,7 +95,7 @@ class _Run:
         self.answered_ns: int | None = None  # lockstep: sim time of the state last answered
 
 
-class GaitManagerNode(Node):
+class GaitManagerNode(LockstepEntities, Node):
     """Action server that sequences the inflate / hold / deflate / rest phases."""
 
     def __init__(self, **node_kwargs) -> None:
@@ -137,6 +137,7 @@ class GaitManagerNode(Node):
             'drive the gait from /worm/state: answer each state once, with the valve command '
             'stamped with its sim time, and publish nothing on the steady clock '
             '(worm_bringup --lockstep)')
+        self._lockstep_entities = self._lockstep
         abort_on_shadow_error = declare_bool(
             self, 'abort_on_shadow_error', False,
             'abort the crawl while /worm/shadow/deviation reports ERROR (worm_shadow, beside '

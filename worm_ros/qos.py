@@ -1,4 +1,5 @@
 """QoS profiles shared by every publisher and subscriber of the worm's topics (all reliable)."""
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 
@@ -28,3 +29,29 @@ LOCKSTEP_QOS = _reliable(LOCKSTEP_HISTORY, DurabilityPolicy.TRANSIENT_LOCAL)
 
 #: A lockstep loop input: the newest message, also one sent before this subscription matched.
 LOCKSTEP_CONTROL_QOS = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class LockstepEntities:
+    """A node mixin for lockstep: publishers and subscriptions made without rclpy's default QoS
+    event handlers (the incompatible-QoS and incompatible-type warnings, two per publisher and
+    subscription).
+
+    The executor builds its wait set anew for every wake and enters each of them, so they were
+    most of the entities a lockstep step waits on, in each node, for warnings about a peer
+    whose QoS or type does not match: in lockstep every stream's QoS is this module's. A node
+    sets ``_lockstep_entities`` before it creates any; free-running nodes keep the warnings.
+    """
+
+    _lockstep_entities = False
+
+    def create_publisher(self, *args, **kwargs):
+        if self._lockstep_entities:
+            kwargs.setdefault('event_callbacks',
+                              PublisherEventCallbacks(use_default_callbacks=False))
+        return super().create_publisher(*args, **kwargs)
+
+    def create_subscription(self, *args, **kwargs):
+        if self._lockstep_entities:
+            kwargs.setdefault('event_callbacks',
+                              SubscriptionEventCallbacks(use_default_callbacks=False))
+        return super().create_subscription(*args, **kwargs)

@@ -20,7 +20,7 @@ from worm_ros.bag import (DEFAULT_FLUSH_PERIOD_S, STORAGE_PLUGINS, WORM_TOPICS, 
                           worm_typestore)
 from worm_ros.params import (ParameterError, declare_bool, declare_choice, declare_float,
                              declare_string, declare_string_list)
-from worm_ros.qos import LOCKSTEP_QOS, RECORD_QOS, REPORT_QOS
+from worm_ros.qos import LOCKSTEP_QOS, RECORD_QOS, REPORT_QOS, LockstepEntities
 from worm_ros.runtime import run_node
 
 
@@ -30,7 +30,7 @@ def message_class(msgtype: str):
     return getattr(import_module(f'{package}.msg'), name)
 
 
-class RecorderNode(Node):
+class RecorderNode(LockstepEntities, Node):
     """Writes every message of the chosen topics to one bag."""
 
     def __init__(self, **node_kwargs) -> None:
@@ -47,6 +47,7 @@ class RecorderNode(Node):
             self, 'lockstep', False,
             'subscribe as a late joiner of the lockstep streams, so that every message sent '
             'before this recorder matched is recorded too (worm_bringup --lockstep)')
+        self._lockstep_entities = lockstep
         names = declare_string_list(self, 'topics', list(WORM_TOPICS),
                                     'topics to record (relative to the namespace)')
         unknown = [t for t in names if t.lstrip('/') not in WORM_TOPICS]

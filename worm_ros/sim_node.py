@@ -39,7 +39,8 @@ from worm_ros.config import scene_reference
 from worm_ros.markers import RobotView
 from worm_ros.params import (ParameterError, declare_bool, declare_choice, declare_float,
                              declare_string, declare_string_list)
-from worm_ros.qos import CONTROL_QOS, LOCKSTEP_CONTROL_QOS, LOCKSTEP_QOS, STATE_QOS
+from worm_ros.qos import (CONTROL_QOS, LOCKSTEP_CONTROL_QOS, LOCKSTEP_QOS, STATE_QOS,
+                          LockstepEntities)
 from worm_ros.real_time import RealTimeFactorMeter
 from worm_ros.runtime import run_node
 from worm_ros.stall import StallGuard
@@ -51,7 +52,7 @@ RTF_WARN_FRACTION = 0.9
 WARN_THROTTLE_S = 5.0
 
 
-class WormSimNode(Node):
+class WormSimNode(LockstepEntities, Node):
     """Integrates the twin under the latest actuator command and publishes its state."""
 
     def __init__(self, **node_kwargs) -> None:
@@ -71,6 +72,7 @@ class WormSimNode(Node):
             self, 'lockstep', False,
             'advance one step only once the valve controller has answered the state of the step '
             '(an /worm/actuator stamped with its sim time): deterministic, worm_bringup --lockstep')
+        self._lockstep_entities = self._lockstep
         if self._real_time_factor < 0.01 and not (self._lockstep and self._real_time_factor == 0):
             raise ParameterError(f'real_time_factor: {self._real_time_factor:g} is below 0.01; '
                                  '0 (as fast as the answers come) needs lockstep:=true')

@@ -62,7 +62,7 @@ from worm_ros.backends import BACKEND_NAMES, backend_class
 from worm_ros.backends.base import PumpBackend
 from worm_ros.params import (ParameterError, declare_bool, declare_choice, declare_float,
                              declare_string)
-from worm_ros.qos import LOCKSTEP_CONTROL_QOS, LOCKSTEP_QOS, STATE_QOS
+from worm_ros.qos import LOCKSTEP_CONTROL_QOS, LOCKSTEP_QOS, STATE_QOS, LockstepEntities
 from worm_ros.runtime import TransitionFailed, run_node
 from worm_ros.safety import DEFAULT_MAX_PRESSURE_PA, SafetyLimits, SafetySupervisor
 
@@ -75,7 +75,7 @@ UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
 EXIT_ACK_TIMEOUT_S = 0.3
 
 
-class ValveControllerNode(LifecycleNode):
+class ValveControllerNode(LockstepEntities, LifecycleNode):
     """Turns valve commands into pump duty and valve state, under the safety policy."""
 
     def __init__(self, **node_kwargs) -> None:
@@ -121,6 +121,7 @@ class ValveControllerNode(LifecycleNode):
             'answer each twin state once, with the commander\'s command stamped with that '
             'state\'s sim time (worm_bringup --lockstep); other control steps publish only a '
             'fault that changes the pump or valve')
+        self._lockstep_entities = self._lockstep
         self._pending: ValveCommand | None = None  # lockstep: the newest command, by its stamp
         self._answered_ns: int | None = None  # lockstep: sim time of the state last answered
         self._stepped_s = -float('inf')  # steady clock of the last control step

@@ -5,10 +5,16 @@ import subprocess
 
 import pytest
 import yaml
+from rclpy.event_handler import EventHandler
+from rclpy.parameter import Parameter
 
 from tests.ros.test_bringup import bringup, read_bag
 from worm_ros.bringup import node_overrides, parse_args
 from worm_ros.config import default_params_file
+from worm_ros.gait_manager import GaitManagerNode
+from worm_ros.recorder import RecorderNode
+from worm_ros.sim_node import WormSimNode
+from worm_ros.valve_controller import ValveControllerNode
 from worm_sim import load_scene
 from worm_sim.runner import learned_settle_time_s, run
 
@@ -72,3 +78,24 @@ def test_on_real_hardware_every_node_runs_on_wall_time_and_the_gait_on_a_learned
     simulated = node_overrides(parse_args(['--cycles', '1']), None)
     assert not any(a.startswith('sensorless') for a in simulated['worm_gait_manager'])
     assert 'publish_clock:=true' in simulated['worm_sim_node']
+
+
+
+@pytest.mark.parametrize('make_node', [WormSimNode, GaitManagerNode, ValveControllerNode,
+                                       RecorderNode])
+def test_in_lockstep_the_streams_have_no_qos_event_handlers(ros, tmp_path, make_node):
+    """rclpy makes two QoS event handlers (incompatible QoS, incompatible type) per publisher
+    and subscription, and its executor enters each on every wake. In lockstep the node's own
+    streams have none; what remains is rclpy's own publishers', made before the node reads
+    its parameters: the two of /parameter_events. Free-running nodes keep them all, and their
+    warnings."""
+    def event_handlers(lockstep: bool) -> int:
+        overrides = [Parameter('lockstep', value=lockstep)]
+        if make_node is RecorderNode:
+            overrides.append(Parameter('output', value=str(tmp_path / str(lockstep) / 'bag')))
+        node = ros.add(make_node, parameter_overrides=overrides)
+        count = sum(isinstance(waitable, EventHandler) for waitable in node.waitables)
+        ros.remove(node)
+        return count
+    assert event_handlers(True) == 2
+    assert event_handlers(False) > 2
