@@ -1,7 +1,7 @@
 """Benchmark of the closed loop through ROS: what speed costs in accuracy and reproducibility.
 
     .venv/bin/python bench/ros_loop.py [--cycles N] [--repeats R] [--factors 1,5,20]
-                                       [--step-periods 0.005,0.01] [--json]
+                                       [--step-periods 0.005,0.01,0.02,0.05] [--json]
 
 For each mode it runs ``worm_bringup`` ``R`` times (each on a ROS domain of its own) and prints:
   - free-running at each requested real-time factor, and lockstep as fast as the messages go
@@ -11,12 +11,18 @@ For each mode it runs ``worm_bringup`` ``R`` times (each on a ROS domain of its 
   - the overshoot: the highest peak of any cycle against the 3 kPa target, in %;
   - the run-to-run spread: the largest difference between two runs of the same cycle's
     displacement, in mm (lockstep: 0 to the last digit);
-  - the loop's rate: twin steps per wall second, and messages per wall second over the bag.
+  - the loop's rate: twin steps per wall second, and messages per wall second over the bag;
+  - what the control step costs in accuracy: each cycle's displacement against the offline
+    runner's with the same control step and the pump's own cut-off (``worm_sim.runner.run``,
+    ``plant_cutoff``: the lockstep system computes exactly that), in %, and against the
+    offline runner at the finest control step (``FINEST_STEP_S``), in mm, with the mean
+    cycle's duration in sim time.
 It prints numbers; it asserts nothing. A run takes 10-30 s.
 """
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import pathlib
@@ -26,11 +32,16 @@ import tempfile
 
 from rosbags.highlevel import AnyReader
 
+from worm_sim import load_scene
+from worm_sim.runner import run
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 TARGET_KPA = 3.0
 #: a ROS domain per run, away from the test suite's (tests/conftest.py claims from 100)
 FIRST_DOMAIN = 180
+#: s, the control step of the offline run every control step is compared with
+FINEST_STEP_S = 0.001
 
 
 def run_once(mode: dict, cycles: int, domain: int, folder: pathlib.Path) -> dict:
@@ -51,6 +62,13 @@ def run_once(mode: dict, cycles: int, domain: int, folder: pathlib.Path) -> dict
     return summary
 
 
+@functools.cache
+def offline_displacements_mm(cycles: int, step_s: float) -> list[float]:
+    """Each cycle's displacement (mm) of the offline runner at control step ``step_s``."""
+    done = run(load_scene('flat'), 'L2', cycles, control_dt_s=step_s, plant_cutoff=True)
+    return [c['displacement_mm'] for c in done['cycles']]
+
+
 def measure(mode: dict, cycles: int, repeats: int, domain: int) -> dict:
     runs = []
     for repeat in range(repeats):
@@ -61,6 +79,8 @@ def measure(mode: dict, cycles: int, repeats: int, domain: int) -> dict:
     peaks = [c['peak_pressure_kpa'] for run in runs for c in run['cycles']]
     sim_s = [sum(c['duration_s'] for c in run['cycles']) for run in runs]
     crawl_wall_s = [s / run['achieved_real_time_factor'] for s, run in zip(sim_s, runs)]
+    offline = offline_displacements_mm(cycles, mode['step_s'])
+    finest = offline_displacements_mm(cycles, FINEST_STEP_S)
     return {
         'mode': mode['name'], 'requested_rtf': mode['factor'], 'step_period_s': mode['step_s'],
         'reached_rtf': [run['achieved_real_time_factor'] for run in runs],
@@ -70,6 +90,11 @@ def measure(mode: dict, cycles: int, repeats: int, domain: int) -> dict:
         'identical_runs': all(run['cycles'] == runs[0]['cycles'] for run in runs),
         'steps_per_wall_s': [s / mode['step_s'] / w for s, w in zip(sim_s, crawl_wall_s)],
         'messages_per_wall_s': [run['messages'] / w for run, w in zip(runs, crawl_wall_s)],
+        'vs_offline_pct': max(100.0 * abs(d / o - 1.0) for run_d in displacements
+                              for d, o in zip(run_d, offline, strict=True)),
+        'vs_finest_mm': max(abs(d - f) for run_d in displacements
+                            for d, f in zip(run_d, finest, strict=True)),
+        'cycle_s': sum(sim_s) / len(sim_s) / cycles,
     }
 
 
@@ -86,7 +111,7 @@ def main() -> None:
     parser.add_argument('--repeats', type=int, default=2)
     parser.add_argument('--factors', type=floats, default=[1.0, 5.0, 20.0],
                         help='free-running real-time factors to request')
-    parser.add_argument('--step-periods', type=floats, default=[0.005, 0.01],
+    parser.add_argument('--step-periods', type=floats, default=[0.005, 0.01, 0.02, 0.05],
                         help='twin step periods (s) of the lockstep runs')
     parser.add_argument('--json', action='store_true')
     args = parser.parse_args()
@@ -101,7 +126,8 @@ def main() -> None:
         return
     print(f'{args.cycles} cycles, {args.repeats} runs per mode, target {TARGET_KPA:g} kPa')
     print(f'{"mode":>8} {"step s":>6} {"asked":>5} {"reached":>13} {"over %":>6} '
-          f'{"under %":>7} {"spread mm":>9} {"same":>4} {"steps/s":>13} {"msgs/s":>13}')
+          f'{"under %":>7} {"spread mm":>9} {"same":>4} {"steps/s":>13} {"msgs/s":>13} '
+          f'{"vs off %":>8} {f"vs {FINEST_STEP_S * 1e3:g}ms mm":>9} {"cycle s":>7}')
     for r in rows:
         def span(values, fmt):
             return f'{min(values):{fmt}}-{max(values):{fmt}}'
@@ -110,7 +136,8 @@ def main() -> None:
               f'{span(r["reached_rtf"], ".2f"):>13} {r["overshoot_pct"]:>6.2f} '
               f'{r["undershoot_pct"]:>7.2f} {r["spread_mm"]:>9.4f} '
               f'{"yes" if r["identical_runs"] else "no":>4} '
-              f'{span(r["steps_per_wall_s"], ".0f"):>13} {span(r["messages_per_wall_s"], ".0f"):>13}')
+              f'{span(r["steps_per_wall_s"], ".0f"):>13} {span(r["messages_per_wall_s"], ".0f"):>13} '
+              f'{r["vs_offline_pct"]:>8.4f} {r["vs_finest_mm"]:>9.4f} {r["cycle_s"]:>7.3f}')
 
 
 if __name__ == '__main__':
