@@ -1,9 +1,11 @@
 """Benchmark of the closed loop through ROS: what speed costs in accuracy and reproducibility.
 
     .venv/bin/python bench/ros_loop.py [--cycles N] [--repeats R] [--factors 1,5,20]
-                                       [--step-periods 0.005,0.01,0.02,0.05] [--json]
+                                       [--step-periods 0.005,0.01,0.02,0.05]
+                                       [--first-domain 180] [--json]
 
-For each mode it runs ``worm_bringup`` ``R`` times (each on a ROS domain of its own) and prints:
+For each mode it runs ``worm_bringup`` ``R`` times, each on a ROS domain of its own (from
+``--first-domain`` on, one after another), and prints:
   - free-running at each requested real-time factor, and lockstep as fast as the messages go
     (``--lockstep --real-time-factor 0``) at each twin step period;
   - the requested and the reached real-time factor (``achieved_real_time_factor``: /clock
@@ -38,8 +40,10 @@ from worm_sim.runner import run
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 TARGET_KPA = 3.0
-#: a ROS domain per run, away from the test suite's (tests/conftest.py claims from 100)
+#: the first ROS domain of the runs, away from the test suite's (tests/conftest.py: from 100)
 FIRST_DOMAIN = 180
+#: the highest ROS domain Fast DDS's port mapping allows
+LAST_DOMAIN = 232
 #: s, the control step of the offline run every control step is compared with
 FINEST_STEP_S = 0.001
 
@@ -113,13 +117,19 @@ def main() -> None:
                         help='free-running real-time factors to request')
     parser.add_argument('--step-periods', type=floats, default=[0.005, 0.01, 0.02, 0.05],
                         help='twin step periods (s) of the lockstep runs')
+    parser.add_argument('--first-domain', type=int, default=FIRST_DOMAIN,
+                        help='ROS domain of the first run; each run takes the next one')
     parser.add_argument('--json', action='store_true')
     args = parser.parse_args()
     modes = [{'name': 'free', 'factor': f, 'lockstep': False, 'step_s': 0.005}
              for f in args.factors]
     modes += [{'name': 'lockstep', 'factor': 0.0, 'lockstep': True, 'step_s': s}
               for s in args.step_periods]
-    rows = [measure(mode, args.cycles, args.repeats, FIRST_DOMAIN + 10 * i)
+    last = args.first_domain + len(modes) * args.repeats - 1
+    if not 0 <= args.first_domain <= last <= LAST_DOMAIN:
+        parser.error(f'--first-domain {args.first_domain}: the runs would take domains '
+                     f'{args.first_domain} to {last}, outside 0 to {LAST_DOMAIN}')
+    rows = [measure(mode, args.cycles, args.repeats, args.first_domain + args.repeats * i)
             for i, mode in enumerate(modes)]
     if args.json:
         print(json.dumps(rows, indent=2))
