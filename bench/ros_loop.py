@@ -34,8 +34,7 @@ import tempfile
 
 from rosbags.highlevel import AnyReader
 
-from worm_sim import load_scene
-from worm_sim.runner import run
+from worm_sim import load_scene, runner
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -69,7 +68,7 @@ def run_once(mode: dict, cycles: int, domain: int, folder: pathlib.Path) -> dict
 @functools.cache
 def offline_displacements_mm(cycles: int, step_s: float) -> list[float]:
     """Each cycle's displacement (mm) of the offline runner at control step ``step_s``."""
-    done = run(load_scene('flat'), 'L2', cycles, control_dt_s=step_s, plant_cutoff=True)
+    done = runner.run(load_scene('flat'), 'L2', cycles, control_dt_s=step_s, plant_cutoff=True)
     return [c['displacement_mm'] for c in done['cycles']]
 
 
