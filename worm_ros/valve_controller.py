@@ -13,6 +13,9 @@ A fresh reading runs a control step at once, unless the plant cuts its own pump 
 within half a control period: a twin far above real time sends more states than a step per
 period needs (1,000 per second at factor 5), and answering each one published a status and an
 actuator command per state.
+``/worm/pump_status`` is stamped with the time of the reading's sample where the backend knows
+it (a board's uptime on the host's clock, ``pump_link.session.BoardClock``), else with the
+control step's, as ``/worm/actuator`` always is.
 With ``lockstep`` the controller answers each twin state once, when it has the commander's
 command stamped with that state's sim time (see README, lockstep).
 
@@ -121,6 +124,7 @@ class ValveControllerNode(LifecycleNode):
             'answer each twin state once, with the commander\'s command stamped with that '
             'state\'s sim time (worm_bringup --lockstep); other control steps publish only a '
             'fault that changes the pump or valve')
+        self._sample_stamp = (None, None)  # (the last reading's sample time, its stamp)
         self._pending: ValveCommand | None = None  # lockstep: the newest command, by its stamp
         self._answered_ns: int | None = None  # lockstep: sim time of the state last answered
         self._stepped_s = -float('inf')  # steady clock of the last control step
@@ -327,7 +331,8 @@ class ValveControllerNode(LifecycleNode):
                                                             or not decision.fault):
                 return  # the twin waits for answers; between them only a fault is news
             self._published = sent
-            stamp = answer_stamp or self.get_clock().now().to_msg()
+            now, now_s = self.get_clock().now(), time.monotonic()
+            stamp = answer_stamp or now.to_msg()
             command = ActuatorCommand(pump_duty=decision.pump_duty, valve=decision.valve,
                                       pump_cutoff_pressure=cutoff_pa)
             command.header.stamp = stamp
@@ -339,7 +344,16 @@ class ValveControllerNode(LifecycleNode):
                 max_pressure=self._limits.max_pressure_pa, active=self._active,
                 target_pressure=decision.target_pa, target_reached=decision.target_reached,
                 plant_cuts_at_target=self._backend.plant_cuts_at_target)
-            status.header.stamp = stamp
+            # the reading's own time where the plant tells it (a board's sample): the control
+            # step's stamp is later by the telemetry's age, tens of ms that jitter under load
+            # (one stamp per sample: a reading published again keeps it)
+            if answer_stamp is None and reading.sample_s is not None:
+                if self._sample_stamp[0] != reading.sample_s:
+                    age = Duration(seconds=max(0.0, now_s - reading.sample_s))
+                    self._sample_stamp = (reading.sample_s, (now - age).to_msg())
+                status.header.stamp = self._sample_stamp[1]
+            else:
+                status.header.stamp = stamp
             self._status_pub.publish(status)
 
     def _publish_diagnostics(self) -> None:

@@ -164,10 +164,14 @@ def cut_times(recording: Recording) -> np.ndarray:
         if ended.size:
             k = ended[0]
             cut = t[k]
-            if k >= 2 and t[k - 2] >= r.command_time_s[i] and p[k - 1] > p[k - 2]:
-                rate = (p[k - 1] - p[k - 2]) / (t[k - 1] - t[k - 2])
+            # the two samples before it, at distinct times (a reading published twice shares
+            # its sample's stamp)
+            k1 = int(np.searchsorted(t, t[k], side="left")) - 1
+            k2 = int(np.searchsorted(t, t[k1], side="left")) - 1 if k1 >= 0 else -1
+            if k2 >= 0 and t[k2] >= r.command_time_s[i] and p[k1] > p[k2]:
+                rate = (p[k1] - p[k2]) / (t[k1] - t[k2])
                 peak = max(target, p[k])        # a plant cuts at a reading above the target
-                cut = min(max(t[k - 1] + (peak - p[k - 1]) / rate, t[k - 1]), t[k])
+                cut = min(max(t[k1] + (peak - p[k1]) / rate, t[k1]), t[k])
             cuts.append(cut)
         i = j + 1
     return np.array(cuts)

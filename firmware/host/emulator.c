@@ -23,6 +23,7 @@
 
 #define HW_WDT_S 0.25
 #define TICK_S 0.001
+#define STALL_REPLAY_S 0.5 /* the longest stall whose ticks are replayed */
 
 struct board {
     struct app app;
@@ -144,13 +145,13 @@ int main(int argc, char **argv)
         }
         if (b.hung && now - b.hung_at >= HW_WDT_S)
             reset(&b, RC_WDT, now);
-        uint8_t rx[256];
-        ssize_t n;
-        while ((n = pty_read(&b.port, rx, sizeof rx)) > 0) /* the bootloader drops bytes */
-            for (ssize_t i = 0; b.running && i < n; i++)
-                app_rx(&b.app, rx[i], (uint32_t)board_ms(&b, now));
-        if (now - next_tick > 0.05)
-            next_tick = now - 0.05; /* descheduled for long: do not replay all of it */
+        /* The ticks up to now first, then the bytes that came: a process descheduled for a
+         * while (a loaded host) replays the ticks it missed, with the outputs then in force, so
+         * the plant's time stays the board's uptime that telemetry reports, and a command that
+         * arrived meanwhile acts from now on, not in the past. A stall beyond STALL_REPLAY_S
+         * (a suspended process) is not replayed. */
+        if (now - next_tick > STALL_REPLAY_S)
+            next_tick = now - STALL_REPLAY_S;
         while (next_tick <= now) {
             double duty;
             int vent;
@@ -160,6 +161,11 @@ int main(int argc, char **argv)
                 app_tick(&b.app, (uint32_t)board_ms(&b, next_tick), plant_adc(&b.plant));
             next_tick += TICK_S;
         }
+        uint8_t rx[256];
+        ssize_t n;
+        while ((n = pty_read(&b.port, rx, sizeof rx)) > 0) /* the bootloader drops bytes */
+            for (ssize_t i = 0; b.running && i < n; i++)
+                app_rx(&b.app, rx[i], (uint32_t)board_ms(&b, now));
         struct pollfd pf[2] = {{hostctl_fd(), POLLIN, 0}, {b.port.master, POLLIN, 0}};
         int nfds = b.port.connected ? 2 : 1;
         int wait_ms = (int)((next_tick - host_now_s()) * 1000.0) + 1;

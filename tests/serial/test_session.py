@@ -11,9 +11,9 @@ from worm_sim.vocabulary import Valve
 from worm_ros.pump_link import codec
 from worm_ros.pump_link.codec import BoardFault, State, Verb
 from worm_ros.pump_link.link import RateLimitedLog
-from worm_ros.pump_link.session import (FaultLatched, BoardReset, Level, LinkSession, LogRecord,
-                                        Phase, Replied, SessionConfig, UPTIME_WRAP_WINDOW_MS,
-                                        uptime_went_back)
+from worm_ros.pump_link.session import (BOARD_CLOCK_WINDOW_S, BoardClock, FaultLatched,
+                                        BoardReset, Level, LinkSession, LogRecord, Phase, Replied,
+                                        SessionConfig, UPTIME_WRAP_WINDOW_MS, uptime_went_back)
 
 CONFIG = SessionConfig(arm_timeout_ms=500, heartbeat_s=0.1, reply_timeout_s=0.2, max_retries=3,
                        telemetry_hz=50, max_pressure_pa=12000, max_on_ms=8000, max_duty=900)
@@ -195,6 +195,41 @@ def test_the_uptime_wrap_is_no_reset():
     assert not uptime_went_back(top, UPTIME_WRAP_WINDOW_MS - 11)
     assert uptime_went_back(top, UPTIME_WRAP_WINDOW_MS)
     assert uptime_went_back(2_000_000_000, 300)  # a reset after 23 days
+
+
+def test_a_sample_is_stamped_at_the_boards_uptime_on_the_host_clock_not_at_its_arrival():
+    """Lines that arrive 2..40 ms after their sample (a host late by up to two periods) are
+    stamped at their sample plus the shortest delay seen, 2 ms; across the uptime's wrap too,
+    and a new boot's clock is learnt afresh."""
+    rig = Rig()
+    rig.ready()                           # the handshake's lines, 1 ms apart, leave the window
+    rig.now += BOARD_CLOCK_WINDOW_S
+    delays_s = [0.002, 0.031, 0.017, 0.040, 0.009, 0.025] * 4
+    board_s, stamps = rig.now, []         # the host time of the board's samples
+    for delay_s in delays_s:
+        board_s += 0.020
+        rig.now = board_s + delay_s - 0.001   # telemetry() adds 1 ms to the clock
+        rig.telemetry(state=State.ARMED)
+        assert rig.session.telemetry_s == pytest.approx(board_s + delay_s)
+        stamps.append(rig.session.telemetry_sample_s - board_s)
+    assert stamps[0] == pytest.approx(0.002) and max(stamps) == pytest.approx(0.002)
+    rig.now += 0.001
+    rig.telemetry(state=State.ARMED, uptime_ms=codec.UPTIME_MODULUS_MS - 5)  # jumps: the offset
+    rig.telemetry(state=State.ARMED, uptime_ms=15, dt=0.020)                 # too, then wraps
+    assert rig.session.telemetry_sample_s == pytest.approx(rig.session.telemetry_s, abs=1e-9)
+    rig.telemetry(state=State.DISARMED, uptime_ms=100, dt=0.020)            # a reset
+    assert rig.session.telemetry_sample_s == pytest.approx(rig.session.telemetry_s, abs=1e-9)
+
+
+def test_the_board_clock_follows_a_drift_within_its_window():
+    clock, uptime_s = BoardClock(), 0.0
+    for i in range(2000):                  # the board's crystal 1000 ppm slow, 20 ms lines
+        uptime_s += 0.020 * (1 - 1e-3)
+        arrival_s = 0.020 * i + (0.001 if i % 7 == 0 else 0.015)
+        sample_s = clock.sample_s(uptime_s, arrival_s)
+        assert sample_s <= arrival_s
+    # the stamp trails the sample by the offset's change over one window at most
+    assert 0.020 * 1999 + 0.001 - sample_s <= 1e-3 * BOARD_CLOCK_WINDOW_S + 1e-9
 
 
 def test_a_link_only_fault_is_cleared_and_the_board_rearmed():

@@ -24,6 +24,8 @@ class BackendReading:
     ``target_reached``: the plant reports that it cut its pump at the INFLATE target.
     ``sample_time_ns``: the plant's own clock at the sample (the twin's sim time), where it has
     one; a lockstep answer carries it.
+    ``sample_s``: the monotonic time (s) the plant took the sample, where the backend knows it
+    (a board's uptime mapped onto the host's clock); ``/worm/pump_status`` is stamped with it.
     """
 
     pressure_pa: float
@@ -35,6 +37,7 @@ class BackendReading:
     stamp_s: float | None = None
     target_reached: bool = False
     sample_time_ns: int | None = None
+    sample_s: float | None = None
 
 
 @dataclass(frozen=True)

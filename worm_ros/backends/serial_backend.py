@@ -147,7 +147,7 @@ class SerialBackend(PumpBackend):
         return self._link.cuts_at_target
 
     def reading(self) -> BackendReading:
-        tlm, stamp_s = self._link.latest()
+        tlm, stamp_s, sample_s = self._link.latest_sampled()
         if tlm is None:
             return BackendReading(0.0, 0.0, ActuatorCommand.VALVE_VENT, link_ok=False,
                                   fault=PumpStatus.FAULT_LINK,
@@ -162,7 +162,8 @@ class SerialBackend(PumpBackend):
                                             or f'board link down (last telemetry {age:.1f} s ago)']))
         return BackendReading(float(tlm.pressure_pa), tlm.duty / 1000.0, tlm.valve, link_ok,
                               fault, text, stamp_s,
-                              target_reached=link_ok and self._link.stopped_at_target)
+                              target_reached=link_ok and self._link.stopped_at_target,
+                              sample_s=sample_s)
 
     def estop(self) -> None:
         self._link.estop()

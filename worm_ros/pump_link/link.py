@@ -219,6 +219,13 @@ class PumpLink:
         with self._lock:
             return self._session.telemetry, self._session.telemetry_s
 
+    def latest_sampled(self) -> tuple[codec.Telemetry | None, float | None, float | None]:
+        """The latest telemetry, the monotonic time it arrived and the monotonic time of its
+        sample (the board's uptime on the host's clock, ``session.BoardClock``)."""
+        with self._lock:
+            session = self._session
+            return session.telemetry, session.telemetry_s, session.telemetry_sample_s
+
     def link_ok(self) -> bool:
         with self._lock:
             return self._session.link_ok(time.monotonic())

@@ -70,6 +70,7 @@ class LinkSnapshot:
     board_state: tuple[State, BoardFault] | None = None
     telemetry: codec.Telemetry | None = None
     telemetry_s: float | None = None
+    telemetry_sample_s: float | None = None
     link_ok: bool = False
     boot: codec.Boot | None = None
     #: the link's statistics, sent at most every ``STATS_PERIOD_S`` (None: unchanged)
@@ -186,6 +187,10 @@ class LinkProcess:
     def latest(self) -> tuple[codec.Telemetry | None, float | None]:
         snapshot = self._now()
         return snapshot.telemetry, snapshot.telemetry_s
+
+    def latest_sampled(self) -> tuple[codec.Telemetry | None, float | None, float | None]:
+        snapshot = self._now()
+        return snapshot.telemetry, snapshot.telemetry_s, snapshot.telemetry_sample_s
 
     def link_ok(self) -> bool:
         """The child's verdict, if the child is alive, spoke within the link's staleness limit
@@ -405,10 +410,11 @@ class _OwnerRelay:
 
     def _snapshot(self, now: float) -> LinkSnapshot:
         link = self.link
-        tlm, tlm_s = link.latest()
+        tlm, tlm_s, sample_s = link.latest_sampled()
         return LinkSnapshot(taken_s=now, ready=link.ready, cuts_at_target=link.cuts_at_target,
                             stopped_at_target=link.stopped_at_target,
                             board_state=link.board_state, telemetry=tlm, telemetry_s=tlm_s,
+                            telemetry_sample_s=sample_s,
                             link_ok=link.link_ok(), boot=link.boot, stats=self._stats(now),
                             owner_silent_s=self._owner_silent_s)
 

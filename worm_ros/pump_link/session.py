@@ -78,6 +78,39 @@ LOST_IN_ROW_LIMIT = 3
 #: ms: an uptime that goes backwards by less than this past 2**32 ms is the counter's wrap
 #: (every 49.7 days), not a reset; a telemetry gap longer than this across a wrap reads as one.
 UPTIME_WRAP_WINDOW_MS = 60_000
+#: s of telemetry over which the board's clock is mapped onto the host's (:class:`BoardClock`)
+BOARD_CLOCK_WINDOW_S = 10.0
+
+
+class BoardClock:
+    """The host's monotonic time [s] at which the board took a sample, from the board's uptime.
+
+    A telemetry line arrives some time after its sample: the board's transmit queue, the wire,
+    the host's scheduling, and the telemetry period when the host reads the newest line later.
+    Its arrival minus the uptime it reports is the two clocks' offset plus that delay; the
+    smallest over the last ``window_s`` of arrivals is the offset plus the link's shortest
+    delay (a line sent at once and read at once), so ``uptime + that minimum`` is the sample's
+    host time within the shortest delay, free of the jitter of the rest. The window follows a
+    board crystal's drift (100 ppm is 1 ms in 10 s). ``reset`` at a new boot.
+    """
+
+    def __init__(self, window_s: float = BOARD_CLOCK_WINDOW_S) -> None:
+        self.window_s = window_s
+        self._offsets: deque[tuple[float, float]] = deque()  # (arrival, offset), offsets rising
+
+    def reset(self) -> None:
+        self._offsets.clear()
+
+    def sample_s(self, uptime_s: float, arrival_s: float) -> float:
+        """The host time [s] of the sample the board stamped ``uptime_s`` [s] (unwrapped),
+        whose line arrived at ``arrival_s`` [s]; never after the arrival."""
+        offsets, offset = self._offsets, arrival_s - uptime_s
+        while offsets and offsets[-1][1] >= offset:
+            offsets.pop()
+        offsets.append((arrival_s, offset))
+        while offsets[0][0] < arrival_s - self.window_s:
+            offsets.popleft()
+        return min(uptime_s + offsets[0][1], arrival_s)
 
 
 @dataclass(frozen=True)
@@ -201,6 +234,9 @@ class LinkSession:
         self.board_known = False
         self.telemetry: codec.Telemetry | None = None
         self.telemetry_s: float | None = None
+        #: the host's monotonic time of the latest telemetry's sample (:class:`BoardClock`)
+        self.telemetry_sample_s: float | None = None
+        self._board_clock = BoardClock()
         self.boot: codec.Boot | None = None
         self.proto: int | None = None  # the version of the current session, once HELLO is answered
         self._offer = codec.PROTO_VERSION  # the version the next HELLO offers
@@ -362,12 +398,14 @@ class LinkSession:
             if self.phase is not Phase.HELLO:
                 self._board_reset('board uptime went backwards', out)
             self._tlm_uptimes_ms.clear()  # a new boot: its clock starts again
+            self._board_clock.reset()
             self._uptime_wraps = 0
         elif previous is not None and tlm.uptime_ms < previous.uptime_ms:
             self._uptime_wraps += 1
         self.telemetry, self.telemetry_s = tlm, now
         self._tlm_times.append(now)
         self._tlm_uptimes_ms.append(tlm.uptime_ms + self._uptime_wraps * codec.UPTIME_MODULUS_MS)
+        self.telemetry_sample_s = self._board_clock.sample_s(self._tlm_uptimes_ms[-1] * 1e-3, now)
         self.counts['telemetry'] += 1
         sent = self._set_sent.pop(tlm.last_seq, None)
         if sent is not None:
