@@ -9,7 +9,9 @@ cycles) and OUT_DIR/plant.yaml (+ .json, .png), and prints the recovered-paramet
 second runs ``worm_bringup --backend serial`` against ``wormpump-emu --plant chamber`` with the
 same hidden pneumatics (two cycles with 3 s holds), calibrates that bag into OUT_DIR/board.yaml
 (+ .json, .png), then crawls three cycles with the shadow loading the overlay, and prints the
-shadow's RMS deviation on them with the defaults (replayed) and with the overlay (live).
+recovered parameters against the board's, the two ratios a pressure trace of moving bellows
+identifies (tests/serial/test_calibration_loop.py), and the shadow's RMS deviation on the new
+cycles with the defaults (replayed) and with the overlay (live).
 """
 import sys
 from pathlib import Path
@@ -30,7 +32,7 @@ import json  # noqa: E402  (the board example's own imports)
 from tests.ros.test_bringup import read_bag as read_messages  # noqa: E402
 from tests.serial.board import Board  # noqa: E402
 from tests.serial.test_calibration_loop import (EMULATOR_OPTIONS, HOLD_S, SETTLE_S, crawl,  # noqa: E402
-                                                rms)
+                                                rms, what_the_pressure_says)
 from tests.sim.test_shadow import _replay  # noqa: E402
 from worm_sim.recording import read_bag  # noqa: E402
 from worm_sim.shadow import Shadow  # noqa: E402
@@ -44,7 +46,8 @@ try:
         sys.exit(f'the calibration crawl failed:\n{done.stderr[-2000:]}')
     overlay = out / 'board.yaml'
     cli.main(["calibrate", "--bag", str(bag), "--out", str(overlay)])
-    delay_s = json.loads(overlay.with_suffix('.json').read_text())['fitted'].get('command_delay_s', 0.0)
+    fitted = json.loads(overlay.with_suffix('.json').read_text())['fitted']
+    delay_s = fitted.get('command_delay_s', 0.0)
     done, _, bag = crawl(board, out, 'shadowed', 3, SETTLE_S,
                          f"worm_shadow:scene_overrides:=['@{overlay.resolve()}']",
                          f'worm_shadow:command_delay_s:={delay_s}')
@@ -54,6 +57,13 @@ finally:
     board.close()
 live = rms([d.deviation for d in read_messages(bag)['/worm/shadow/deviation']])
 default = rms([r.deviation_pa for r in _replay(Shadow('flat'), read_bag(bag))])
-print(f'the board: {", ".join(f"{k} = {v:.4g}" for k, v in truth.items())}')
+print('| parameter | board | recovered | error |\n|---|---|---|---|')
+for key, value in truth.items():
+    got = fitted.get(key)
+    print(f'| {key} | {value:.4g} | ' + (f'{got:.4g} | {(got / value - 1) * 100:+.1f} % |'
+                                         if got is not None else 'not fitted | |'))
+says = what_the_pressure_says({k: v for k, v in fitted.items() if k in truth})
+for name, value in what_the_pressure_says(truth).items():
+    print(f'| {name} | {value:.4g} | {says[name]:.4g} | {(says[name] / value - 1) * 100:+.1f} % |')
 print(f'shadow RMS deviation over three new cycles: {default:.0f} Pa with the defaults, '
       f'{live:.0f} Pa with the overlay ({default / live:.1f}x less)')

@@ -1,22 +1,25 @@
 """The twin learns from the robot (issue 13), on the serial backend against the emulated board.
 
-The board's plant is the twin's pneumatics (``wormpump-emu --plant chamber``) with its flow,
-volume, orifice and leak 20-50 % off the twin's defaults. A bag of a crawl with long holds is
-calibrated with ``python -m worm_sim calibrate``; a new crawl's shadow twin, given the overlay,
-deviates several times less than a shadow with the defaults would on the same run; and a leak
-opened in the board's chamber mid-crawl makes the shadow report WARN and then ERROR, which
-aborts the crawl of a gait manager told to.
+The board's plant is the twin's pneumatics in the twin's L2 body (``wormpump-emu --plant
+chamber``, firmware/host/plant.c) with its flow, volume, orifice and leak 20-50 % off the twin's
+defaults. A bag of a crawl with long holds is calibrated with ``python -m worm_sim calibrate``;
+a new crawl's shadow twin, given the overlay, deviates at least ten times less than a shadow
+with the defaults would on the same run (the issue's 10x); and a leak opened in the board's
+chamber mid-crawl makes the shadow report WARN and then ERROR, which aborts the crawl of a
+gait manager told to.
 
-What the bag cannot say is not asserted as recovered. The board's bellows follow its pressure
-quasi-statically, so its pressure depends on the flows only through flow / capacity: the rest
-volume and the flow are one valley of the fit, which ``calibrate`` reports (correlation at
-0.995 or more) instead of fitting. The values it does fit absorb what the twin's bellows do
-and the board's do not (the stack's lag and creep, a few hundred Pa-s over a hold), so they are
-the board's within a few per cent, not within its sensor's noise. The shadow predicts its own
-cut-offs, and after each its L2 stack creeps on and the pressure falls by ~180 Pa, where the
-board's does not: measured, 4.5x less deviation (539 -> 119 Pa), short of the issue's 10x.
-The test asks for 2x on the fit and on the shadow: the bag's stamps are the host's, and beside
-two busy loops the fit itself reached 4.3x.
+What the bag says is asserted, not more. The free bellows hold most of the chamber's air
+capacity: ``pa * A * c`` = 2.28e-4 m^3 against the rest volume's 8.4e-5, so the pressure
+follows the flows through ``capacity = V0 + pa A c`` while the bellows move (the fill: the
+pump's flow / capacity; the vent: the orifice's area / capacity), and the rest volume shows
+alone only where the bellows stick (a hold, the overshoot after the cut). Those two ratios are
+asserted within 5 % of the board's. The rest volume, and with it the flow, slides along a
+valley of the fit (correlation ~0.98) by what the twin does not model of the board's
+reading: its sensor's 4 ms filter and 54 Pa counts; the leak, 60-120 Pa over a 3 s hold, is
+biased by the same, and by the twin's own step in stick-slip (its default step decays a
+hold ~10 % faster than a fine one, which the board's plant is). Measured: flow, orifice,
+volume, leak +0.1, +0.0, -0.8, -26 % on one bag, +8.5, +4.8, +33, -9 % on another
+(4.5 s holds, three cycles); the ratios within 0.3 and 1 % on both.
 """
 from __future__ import annotations
 
@@ -76,6 +79,25 @@ def rms(values) -> float:
     return float(np.sqrt(np.mean(np.square(values))))
 
 
+def capacity_m3(values: dict, scene_name: str = 'flat') -> float:
+    """The chamber's air capacity [m^3] while its bellows follow the pressure freely:
+    ``V0 + pa A c`` (the rest volume of ``values`` or the scene's, and the scene's bellows)."""
+    scene = load_scene(scene_name)
+    bellows, pneumatics = scene.effects['bellows'], scene.effects['pneumatics']
+    volume = values.get('pneumatics.chamber_volume_m3', pneumatics['chamber_volume_m3'])
+    return volume + (pneumatics['atmosphere_pa'] * bellows['effective_area_m2']
+                     * bellows['count'] * bellows['compliance_m_per_pa'])
+
+
+def what_the_pressure_says(values: dict) -> dict:
+    """The ratios a pressure trace of moving bellows identifies: {the fill's, the vent's}."""
+    scene = load_scene('flat').effects['pneumatics']
+    capacity = capacity_m3(values)
+    flow = values.get('pneumatics.pump_free_flow_m3_s', scene['pump_free_flow_m3_s'])
+    orifice = values.get('pneumatics.orifice_diameter_m', scene['orifice_diameter_m'])
+    return {'flow / capacity': flow / capacity, 'orifice area / capacity': orifice ** 2 / capacity}
+
+
 def test_a_bag_of_the_board_calibrates_the_shadow(ros_domain, make_board, tmp_path):
     _, truth = _hidden(PNEUMATIC_FACTORS)
     board = chamber_board(make_board, truth)
@@ -88,8 +110,13 @@ def test_a_bag_of_the_board_calibrates_the_shadow(ros_domain, make_board, tmp_pa
                          cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert fit.returncode == 0, fit.stderr[-3000:]
     report = json.loads(fit.stdout)
-    assert report['rms_after']['pressure'] <= report['rms_before']['pressure'] / 2.0, report
-    assert 'pneumatics.pump_free_flow_m3_s' in report['fitted'], report['unidentifiable']
+    assert report['rms_after']['pressure'] <= report['rms_before']['pressure'] / 10.0, report
+    fitted = {k: v for k, v in report['fitted'].items() if k in truth}
+    assert {'pneumatics.pump_free_flow_m3_s', 'pneumatics.orifice_diameter_m'} <= set(fitted), \
+        report['unidentifiable']
+    recovered, board_says = what_the_pressure_says(fitted), what_the_pressure_says(truth)
+    for name, value in recovered.items():
+        assert value == pytest.approx(board_says[name], rel=0.05), (name, fitted, truth)
 
     delay_s = report['fitted'].get('command_delay_s', 0.0)
     done, summary, bag = crawl(board, tmp_path, 'shadowed', 3, SETTLE_S,
@@ -99,7 +126,7 @@ def test_a_bag_of_the_board_calibrates_the_shadow(ros_domain, make_board, tmp_pa
     live = [d.deviation for d in read_messages(bag)['/worm/shadow/deviation']]
     default = _replay(Shadow('flat'), read_bag(bag))
     assert len(live) > 100 and len(default) > 100
-    assert rms(live) <= rms([r.deviation_pa for r in default]) / 2.0, \
+    assert rms(live) <= rms([r.deviation_pa for r in default]) / 10.0, \
         (rms(live), rms([r.deviation_pa for r in default]))
 
 
