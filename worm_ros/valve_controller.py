@@ -325,13 +325,15 @@ class ValveControllerNode(LifecycleNode):
                                                reading.link_ok, reading.fault,
                                                reading.fault_text, reading.target_reached)
             cutoff_pa = decision.target_pa if decision.action == Action.INFLATE else 0.0
+            # the command's time is when it goes to the plant: a node preempted in the send (a
+            # loaded machine) would otherwise stamp it after the plant had acted on it
+            now, now_s = self.get_clock().now(), time.monotonic()
             self._backend.apply(decision.pump_duty, decision.valve, cutoff_pa)
             sent = (decision.pump_duty, decision.valve, cutoff_pa)
             if self._lockstep and answer_stamp is None and (sent == self._published
                                                             or not decision.fault):
                 return  # the twin waits for answers; between them only a fault is news
             self._published = sent
-            now, now_s = self.get_clock().now(), time.monotonic()
             stamp = answer_stamp or now.to_msg()
             command = ActuatorCommand(pump_duty=decision.pump_duty, valve=decision.valve,
                                       pump_cutoff_pressure=cutoff_pa)

@@ -132,9 +132,10 @@ def test_a_bag_of_the_board_calibrates_the_shadow(ros_domain, make_board, tmp_pa
 
 def test_a_leak_in_the_board_raises_warn_then_error_and_aborts_the_crawl(
         ros_domain, make_board, tmp_path):
-    """The thresholds sit above what the host's own timing makes of a healthy plant on a loaded
-    machine (the readings are stamped by the host: beside two busy loops, a default shadow
-    reached ERROR with no leak), and the leak far above them."""
+    """The thresholds sit above what a loaded machine makes of a healthy plant (beside two busy
+    loops, when the readings were stamped at the control step, a default shadow reached ERROR
+    with no leak; they are stamped at the board's sample now, and the thresholds were kept),
+    and the leak far above them."""
     board = chamber_board(make_board)        # the twin's own plant: the shadow agrees at first
 
     def open_leak_after_two_inflations() -> None:
