@@ -3,7 +3,9 @@
 Subscribes ``/worm/actuator`` (worm_msgs/ActuatorCommand, what the valve controller commanded)
 and ``/worm/pump_status`` (worm_msgs/PumpStatus, what it measured); a twin of its own is fed
 the commands at their stamps, and every fresh pressure reading (``link_ok``) is compared with
-the twin's. Publishes ``/worm/shadow/deviation`` (worm_msgs/ShadowDeviation) per reading and a
+the twin's, each once a message stamped ``reorder_s`` later has come (the two topics arrive in
+any order under load: a command must not reach the twin after the readings it preceded).
+Publishes ``/worm/shadow/deviation`` (worm_msgs/ShadowDeviation) per reading and a
 ``/diagnostics`` status (OK / WARN / ERROR on the RMS deviation's thresholds
 ``warn_rms_pa`` / ``error_rms_pa``) every ``diagnostics_period_s`` and at every change of
 level. The gait manager aborts its crawl on ERROR when its ``abort_on_shadow_error`` is set.
@@ -19,6 +21,7 @@ from typing import NoReturn
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.time import Time
 from worm_msgs.msg import ActuatorCommand, PumpStatus, ShadowDeviation
 
 import worm_sim
@@ -50,6 +53,10 @@ class ShadowNode(Node):
                               tuple(worm_sim.tiers.TIERS))
         delay = declare_float(self, 'command_delay_s', 0.0,
                               's from a command stamp to its effect (calibrate fits it)', 0.0, 1.0)
+        reorder = declare_float(
+            self, 'reorder_s', 0.1,
+            's a reading waits for a command stamped before it (the two topics arrive in any '
+            'order under load); each deviation comes this much later', 0.0, 5.0)
         window = declare_float(self, 'window_s', WINDOW_S, 's of readings in the RMS', 0.01, 600.0)
         warn = declare_float(self, 'warn_rms_pa', WARN_RMS_PA,
                              'Pa: RMS deviation from which the status is WARN', 0.0, 1e6)
@@ -60,7 +67,7 @@ class ShadowNode(Node):
         try:
             scene = worm_sim.load_scene(scene_reference(scene_name),
                                         overrides=parse_overrides(override_items))
-            self._shadow = Shadow(scene, tier, window, warn, error, delay)
+            self._shadow = Shadow(scene, tier, window, warn, error, delay, reorder)
         except ValueError as exc:
             raise ParameterError(f'scene: {exc}') from None
         self._reading = None
@@ -85,16 +92,17 @@ class ShadowNode(Node):
     def _on_status(self, msg: PumpStatus) -> None:
         if not msg.link_ok:                  # no fresh reading: nothing measured
             return
-        reading = self._shadow.measure(_seconds(msg.header.stamp), msg.pressure)
-        if reading is None:
-            return
+        for reading in self._shadow.observe(_seconds(msg.header.stamp), msg.pressure):
+            self._publish(reading, Time(nanoseconds=round(reading.time_s * 1e9)).to_msg())
+
+    def _publish(self, reading, stamp) -> None:
         self._reading = reading
         out = ShadowDeviation(measured_pressure=reading.measured_pa,
                               predicted_pressure=reading.predicted_pa,
                               deviation=reading.deviation_pa, rms_deviation=reading.rms_pa,
                               window=self._shadow.window_s, horizon=reading.horizon_s,
                               level=int(reading.level))
-        out.header.stamp = msg.header.stamp
+        out.header.stamp = stamp
         self._deviation_pub.publish(out)
         if reading.level != self._level:
             self._on_level(reading)

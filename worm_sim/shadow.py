@@ -12,11 +12,15 @@ pressure away from the model's and raises the level; a calibrated scene (an over
 ``python -m worm_sim calibrate``) lowers the deviation of a healthy robot.
 
 Times are the commands' and measurements' stamps [s] (any origin, increasing); no ROS here
-(the node is ``worm_ros.shadow_node``).
+(the node is ``worm_ros.shadow_node``). Commands and measurements that come on two streams may
+arrive out of stamp order (a command after readings stamped later): :meth:`observe` holds each
+reading back until something stamped ``reorder_s`` later has arrived, so a command late by less
+than that still acts at its stamp (:meth:`measure` compares at once).
 """
 
 from __future__ import annotations
 
+import bisect
 import collections
 import enum
 import math
@@ -64,12 +68,12 @@ def _positive(name: str, value: float) -> float:
 
 
 class Shadow:
-    """``Shadow(scene, tier, window_s, warn_rms_pa, error_rms_pa, command_delay_s)``; see the
-    module doc."""
+    """``Shadow(scene, tier, window_s, warn_rms_pa, error_rms_pa, command_delay_s, reorder_s)``;
+    see the module doc."""
 
     def __init__(self, scene: Scene | str, tier: str = "L2", window_s: float = WINDOW_S,
                  warn_rms_pa: float = WARN_RMS_PA, error_rms_pa: float = ERROR_RMS_PA,
-                 command_delay_s: float = 0.0) -> None:
+                 command_delay_s: float = 0.0, reorder_s: float = 0.0) -> None:
         self.window_s = _positive("window_s", window_s)
         self.warn_rms_pa = _positive("warn_rms_pa", warn_rms_pa)
         self.error_rms_pa = _positive("error_rms_pa", error_rms_pa)
@@ -79,6 +83,11 @@ class Shadow:
         if not (isinstance(command_delay_s, (int, float)) and 0.0 <= command_delay_s < math.inf):
             raise ValueError(f"command_delay_s: must be a number of seconds >= 0, got {command_delay_s!r}")
         self.delay_s = float(command_delay_s)
+        if not (isinstance(reorder_s, (int, float)) and 0.0 <= reorder_s < math.inf):
+            raise ValueError(f"reorder_s: must be a number of seconds >= 0, got {reorder_s!r}")
+        self.reorder_s = float(reorder_s)
+        self._held_back: collections.deque = collections.deque()   # (stamp, pressure) to compare
+        self._newest_s = -math.inf              # the latest stamp of anything received
         self.twin = Twin(scene, tier=tier)
         self._start_s: float | None = None      # stamp of the first command: the twin's t = 0
         self._held = (0.0, int(Valve.VENT), 0.0)    # before any command: pump off, venting
@@ -96,7 +105,13 @@ class Shadow:
         cutoff = check_target(pump_cutoff_pa)
         if self._start_s is None:
             self._start_s = float(time_s)
-        self._pending.append((float(time_s) + self.delay_s, (float(pump_duty), int(valve), cutoff)))
+        self._newest_s = max(self._newest_s, float(time_s))
+        entry = (float(time_s) + self.delay_s, (float(pump_duty), int(valve), cutoff))
+        if self._pending and entry[0] < self._pending[-1][0]:     # arrived out of order
+            self._pending.insert(bisect.bisect_right([e[0] for e in self._pending], entry[0]),
+                                 entry)
+        else:
+            self._pending.append(entry)
 
     @property
     def time_s(self) -> float:
@@ -114,6 +129,19 @@ class Shadow:
         dt = time_s - self.time_s
         if dt > 0.0:
             self.twin.step(dt, *self._held)
+
+    def observe(self, time_s: float, pressure_pa: float) -> list[ShadowReading]:
+        """Hold the pressure measured at ``time_s`` [s] back, and compare every held reading
+        stamped ``reorder_s`` or more before the latest stamp received (this one or a
+        command's), in stamp order: the readings compared now (see :meth:`measure`)."""
+        self._newest_s = max(self._newest_s, float(time_s))
+        bisect.insort(self._held_back, (float(time_s), float(pressure_pa)))
+        readings = []
+        while self._held_back and self._held_back[0][0] <= self._newest_s - self.reorder_s:
+            reading = self.measure(*self._held_back.popleft())
+            if reading is not None:
+                readings.append(reading)
+        return readings
 
     def measure(self, time_s: float, pressure_pa: float) -> ShadowReading | None:
         """Compare the pressure measured at ``time_s`` [s] with the shadow's; None before the

@@ -18,8 +18,10 @@ valley of the fit (correlation ~0.98) by what the twin does not model of the boa
 reading: its sensor's 4 ms filter and 54 Pa counts; the leak, 60-120 Pa over a 3 s hold, is
 biased by the same, and by the twin's own step in stick-slip (its default step decays a
 hold ~10 % faster than a fine one, which the board's plant is). Measured: flow, orifice,
-volume, leak +0.1, +0.0, -0.8, -26 % on one bag, +8.5, +4.8, +33, -9 % on another
-(4.5 s holds, three cycles); the ratios within 0.3 and 1 % on both.
+volume, leak +0.1, +0.0, -0.8, -26 % on one bag, -5.7, -2.5, -21, -26 % on another, +8.5,
++4.8, +33, -9 % on a third (4.5 s holds, three cycles); the ratios within 1 % on all three. The
+shadow's deviation fell 14-34x in the runs of scripts/calibration_example.py --board, and 7.7x
+in one run of this test before the controller stamped its commands ahead of their send.
 """
 from __future__ import annotations
 

@@ -91,6 +91,40 @@ def test_thresholds_are_checked():
     assert Shadow("flat").measure(0.0, 100.0) is None     # nothing commanded yet
 
 
+def test_a_command_that_arrives_after_later_readings_still_acts_at_its_stamp():
+    """Readings every 10 ms, an INFLATE at 0.1 s and a vent at 0.6 s that each arrive 50 ms
+    late (after five readings stamped later): held back 0.1 s, the shadow compares every
+    reading as one fed in stamp order does; compared at once, it predicts no pump until the
+    INFLATE arrives."""
+    commands = [(0.0, 0.0, 1), (0.1, 1.0, 0), (0.6, 0.0, 1)]
+    times = [0.01 * i for i in range(1, 100)]
+    in_order, held, at_once = Shadow("flat"), Shadow("flat", reorder_s=0.1), Shadow("flat")
+    reference = []
+    for stamp, kind, item in sorted([(c[0], 1, c) for c in commands]
+                                    + [(t, 0, t) for t in times]):   # stamp order
+        if kind:
+            in_order.command(*item)
+        else:
+            reference.append(in_order.measure(item, 1000.0))
+    arrivals = sorted([(c[0] + (0.05 if c[0] else 0.0), 1, c) for c in commands]
+                      + [(t, 0, t) for t in times])
+    got_held, got_at_once = [], []
+    for arrival, kind, item in arrivals:          # each command 50 ms late
+        if kind:
+            held.command(*item)
+            at_once.command(*item)
+        else:
+            got_held += held.observe(item, 1000.0)
+            got_at_once += at_once.observe(item, 1000.0)
+    expected = {r.time_s: r.predicted_pa for r in reference if r is not None}
+    assert len(got_held) == len([t for t in times if t <= times[-1] - 0.1 + 1e-12])
+    assert all(r.predicted_pa == pytest.approx(expected[r.time_s]) for r in got_held)
+    late = [r for r in got_at_once if 0.1 < r.time_s < 0.15]
+    assert late and all(r.predicted_pa < expected[r.time_s] - 10.0 for r in late)
+    with pytest.raises(ValueError, match="reorder_s"):
+        Shadow("flat", reorder_s=-1.0)
+
+
 def test_calibrated_overlay_cuts_the_shadow_deviation_tenfold(tmp_path):
     """The loop: a hidden plant's bag, calibrated; the shadow with the overlay deviates >= 10x
     less on a new run of that plant than the shadow with the defaults."""
