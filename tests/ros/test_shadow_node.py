@@ -61,7 +61,10 @@ def _drive(ros, deviations, cycles=4, dt=0.01, stop=lambda: False):
 def test_shadow_reports_the_leak_as_warn_then_error(ros):
     deviations = ros.record(ShadowDeviation, '/worm/shadow/deviation')
     diagnostics = ros.record(DiagnosticArray, '/diagnostics')
-    ros.add(ShadowNode, parameter_overrides=[Parameter('window_s', value=1.0)])
+    # reorder_s 0: _drive waits for each reading's deviation before it sends the next message,
+    # so nothing arrives out of order and nothing stamped later would release a held reading
+    ros.add(ShadowNode, parameter_overrides=[Parameter('window_s', value=1.0),
+                                             Parameter('reorder_s', value=0.0)])
     _drive(ros, deviations, stop=lambda: deviations and deviations[-1].level == ShadowDeviation.ERROR)
     levels = [d.level for d in deviations]
     times = [d.header.stamp.sec + 1e-9 * d.header.stamp.nanosec - START_S for d in deviations]
