@@ -21,7 +21,8 @@ hold ~10 % faster than a fine one, which the board's plant is). Measured: flow, 
 volume, leak +0.1, +0.0, -0.8, -26 % on one bag, -5.7, -2.5, -21, -26 % on another, +8.5,
 +4.8, +33, -9 % on a third (4.5 s holds, three cycles); the ratios within 1 % on all three. The
 shadow's deviation fell 14-34x in the runs of scripts/calibration_example.py --board, and 7.7x
-in one run of this test before the controller stamped its commands ahead of their send.
+and 7.9x in two runs of this test before the shadow held its readings back for late commands
+(``reorder_s``); 24.5x in the example's run since.
 """
 from __future__ import annotations
 
