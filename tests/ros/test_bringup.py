@@ -5,7 +5,9 @@ import os
 import signal
 import subprocess
 import sys
+import re
 import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -141,7 +143,46 @@ def test_a_bad_namespace_is_refused_by_name(tmp_path):
     assert not (tmp_path / 'run').exists()
 
 
-def test_serving_bringup_gives_feedback_cancels_and_stops_on_sigint(ros, tmp_path):
+#: bringup's log of a node it killed at its stop, and where that node's main thread was
+KILLED_NODE = re.compile(r"worm_bringup: (\S+) did not stop in time, killing it; its threads were "
+                         r"at:.*?Current thread [^\n]*\n\s*File \"([^\"]+)\"", re.S)
+
+
+def killed_inside_rclpy(killed: list[str], log: str) -> bool:
+    """Whether every node bringup killed at its stop (``killed``, at least one) was, by the
+    stacks in bringup's ``log``, inside rclpy's C extension: a Fast DDS call (a write, the
+    node's destruction) that blocked past the stage's grace, which no code of ours can end."""
+    where = dict(KILLED_NODE.findall(log))
+    return bool(killed) and all(f'{os.sep}rclpy{os.sep}' in where.get(name, '') for name in killed)
+
+
+def retry_for_rclpy(killed: list[str], log: str) -> bool:
+    """Whether to run a stop test once more: only for ``killed_inside_rclpy``, and said as a
+    warning in the test report. (The issue allows one logged retry for what we cannot control.)"""
+    if not killed_inside_rclpy(killed, log):
+        return False
+    warnings.warn(f'retrying once: bringup killed {", ".join(killed)} at its stop while inside '
+                  f'rclpy (Fast DDS blocked past the grace):\n{log[-3000:]}', stacklevel=2)
+    return True
+
+
+def test_only_a_node_killed_inside_rclpy_earns_a_retry():
+    def killed(name: str, frame: str) -> str:
+        return (f'worm_bringup: {name} did not stop in time, killing it; its threads were at:\n'
+                'Thread 0x1 (most recent call first):\n  File "/x/threading.py", line 1 in wait\n'
+                f'\nCurrent thread 0x2 (most recent call first):\n  File "{frame}", line 9 in f\n')
+    in_rclpy, in_ours = '/venv/site-packages/rclpy/node.py', '/repo/worm_ros/sim_node.py'
+    log = killed('worm_sim_node', in_rclpy) + killed('worm_gait_manager', in_ours)
+    assert killed_inside_rclpy(['worm_sim_node'], log)
+    assert not killed_inside_rclpy(['worm_sim_node', 'worm_gait_manager'], log)
+    assert not killed_inside_rclpy(['worm_recorder'], log)  # no stacks: not known to be rclpy
+    assert not killed_inside_rclpy([], log)
+
+
+def serve_cancel_and_stop(ros, tmp_path) -> tuple[dict, str]:
+    """A serving bringup takes a goal, gives feedback, is cancelled and stopped by SIGINT;
+    its summary and bringup's log from the stop on."""
+    tmp_path.mkdir()
     status = ros.record(PumpStatus, '/worm/pump_status')
     serving = subprocess.Popen(bringup(tmp_path, '--cycles', '0', '--real-time-factor', '2'),
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -172,7 +213,13 @@ def test_serving_bringup_gives_feedback_cancels_and_stops_on_sigint(ros, tmp_pat
         raise AssertionError(f'{failure}\nbringup said:\n{err[-4000:]}') from failure
     assert serving.returncode == 0, err[-3000:]
     summary = json.loads((tmp_path / 'run' / 'summary.json').read_text())
-    stop_log = err[err.rfind('\n', 0, err.find('stopping the nodes')) + 1:]  # all of the stop
+    return summary, err[err.rfind('\n', 0, err.find('stopping the nodes')) + 1:]
+
+
+def test_serving_bringup_gives_feedback_cancels_and_stops_on_sigint(ros, tmp_path):
+    summary, stop_log = serve_cancel_and_stop(ros, tmp_path / 'run-1')
+    if retry_for_rclpy(summary['nodes_killed'], stop_log):
+        summary, stop_log = serve_cancel_and_stop(ros, tmp_path / 'run-2')
     assert all(code == 0 for code in summary['node_exit_codes'].values()), \
         (summary['node_exit_codes'], stop_log)  # which node, and bringup's log of its stop
 
@@ -300,9 +347,16 @@ def test_every_stop_of_bringup_vents_and_leaves_no_node(ros, tmp_path, monkeypat
     and to the last node gone (``pytest -rP`` shows them)."""
     monkeypatch.delenv(DISCOVERY_RANGE_ENV)  # bringup must limit discovery by itself
     signals = STOPS[stop]
-    run = StoppedRun(ros, tmp_path, signals, second_after_vent=len(signals) > 1,
-                     wrap=['sh', '-c', 'trap "" INT; exec "$0" "$@"']  # a script's background
-                     if stop == 'SIGINT inherited as ignored' else [])
+
+    def stopped(folder: Path) -> StoppedRun:
+        folder.mkdir()
+        return StoppedRun(ros, folder, signals, second_after_vent=len(signals) > 1,
+                          wrap=['sh', '-c', 'trap "" INT; exec "$0" "$@"']  # a script's
+                          if stop == 'SIGINT inherited as ignored' else [])  # background
+    run = stopped(tmp_path / 'run-1')
+    if signals[0] != signal.SIGKILL and \
+            retry_for_rclpy(run.summary()['nodes_killed'], run.log.read_text()):
+        run = stopped(tmp_path / 'run-2')
     for env in run.environments.values():
         assert env[SUPERVISOR_PID_ENV] == str(run.process.pid)
         assert env[DISCOVERY_RANGE_ENV] == 'LOCALHOST'
