@@ -2,6 +2,10 @@
 from __future__ import annotations
 
 
+#: s without a call after which a periodic callback's process counts as stalled
+STALL_S = 0.1
+
+
 class StallGuard:
     """For a periodic callback that judges silence: whether its own process was not running
     since its last call (descheduled on a loaded machine for more than ``stall_s``). The
@@ -10,7 +14,7 @@ class StallGuard:
     after a call on time counts: a process that is late at every call (starved for good) gets no
     exemption, so its watchdogs still trip."""
 
-    def __init__(self, stall_s: float = 0.1) -> None:
+    def __init__(self, stall_s: float = STALL_S) -> None:
         self._stall_s = stall_s
         self._last_s: float | None = None
         self._late = False  # the last call followed a stall

@@ -11,6 +11,7 @@ from worm_msgs.msg import ActuatorCommand, WormState
 
 from worm_ros.qos import STATE_QOS
 from worm_ros.real_time import RealTimeFactorMeter
+from worm_ros.stall import STALL_S
 from worm_ros.sim_node import RTF_WARN_FRACTION, WormSimNode
 
 pytestmark = pytest.mark.ros
@@ -44,10 +45,17 @@ def test_twin_stops_the_pump_and_vents_when_the_actuator_commands_stop(ros):
     ros.wait_for(lambda: any(s.actuator_timeout for s in states[stopped_at:]),
                  what='the twin watchdog tripping')
     tripped_at = next(i for i in range(stopped_at, len(states)) if states[i].actuator_timeout)
-    silent_s = seconds(states[tripped_at].header.stamp) - last_sent_s
-    # It heard the last command after it was sent, so it cannot trip sooner than this; the
-    # upper bound allows for delivery and a tick on a loaded machine.
-    assert ACTUATOR_TIMEOUT_S < silent_s < ACTUATOR_TIMEOUT_S + 0.5, silent_s
+    trip_s = seconds(states[tripped_at].header.stamp)
+    # It heard the last command after it was sent, so it cannot trip sooner than this.
+    assert trip_s - last_sent_s > ACTUATOR_TIMEOUT_S, trip_s - last_sent_s
+    # Nor much later, counted as the twin counts: from its own resume when its process stalled
+    # meanwhile (a gap between two of its ticks, each of which publishes a state), since what
+    # was sent during the stall is still queued (worm_ros/stall.py). The allowance is for
+    # delivery and a tick on a loaded machine.
+    stamps = [seconds(s.header.stamp) for s in states[stopped_at - 1:tripped_at + 1]]
+    resumed_s = max((b for a, b in zip(stamps, stamps[1:]) if b - a > STALL_S), default=0.0)
+    assert trip_s - max(last_sent_s, resumed_s) < ACTUATOR_TIMEOUT_S + 0.5, \
+        (trip_s - last_sent_s, trip_s - resumed_s)
     peak_pa = states[tripped_at - 1].pressure
     ros.wait_for(lambda: states[-1].pressure < 0.5 * peak_pa,
                  what='the vent halving the pressure')
