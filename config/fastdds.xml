@@ -7,8 +7,8 @@
      so: a sample lost on its first send (a reader's shared-memory queue full on a busy
      machine) comes again within ~50 ms instead of ~3 s, and a publisher that waits for its
      readers' acknowledgment (the valve controller's last vent, before its process ends)
-     gets it within ~50 ms. Measured: publish and wait_for_all_acked, 56-70 ms with this
-     profile against 2.9-3.0 s without. Heartbeats go out only while a sample is unacknowledged. -->
+     gets it within ~50 ms (bench/dds_ack.py times it with this profile and without). Heartbeats
+     go out only while a sample is unacknowledged. -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <data_writer profile_name="worm_reliable_writer" is_default_profile="true">
     <times>
