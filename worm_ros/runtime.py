@@ -14,6 +14,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import NoReturn
 
 import rclpy
@@ -44,6 +45,12 @@ DISCOVERY_RANGE_ENV = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
 #: Where Fast DDS looks for a profiles file: the name of Fast DDS 2 (Jazzy's) and of 3.
 DDS_PROFILE_ENVS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+#: Fast DDS names its threads ``dds.<role>.<n>``; its shared-memory watchdog is one per process
+#: and lives until the process ends, whatever the participants do.
+DDS_THREAD_PREFIX = 'dds.'
+DDS_PROCESS_THREADS = ('dds.shm.wdog',)
+#: What a node prints when it ends with a DDS participant still running (see ``_spin_node``).
+PARTICIPANT_LEFT_RUNNING = 'ending with a Fast DDS participant still running'
 
 
 class TransitionFailed(RuntimeError):
@@ -91,6 +98,21 @@ def supervisor_pid() -> int | None:
                   f'({os.strerror(ctypes.get_errno())}); watching the parent pid only',
                   file=sys.stderr)
     return pid
+
+
+def participant_threads() -> list[str]:
+    """The names of this process's Fast DDS participant threads (events, receivers, flow
+    control), sorted; empty once every node of the process is destroyed (Linux: read from
+    ``/proc/self/task``; empty elsewhere)."""
+    names = []
+    for task in Path('/proc/self/task').glob('*/comm'):
+        try:
+            name = task.read_text().strip()
+        except OSError:  # a thread that ended while being listed
+            continue
+        if name.startswith(DDS_THREAD_PREFIX) and name not in DDS_PROCESS_THREADS:
+            names.append(name)
+    return sorted(names)
 
 
 def end_process(status: int) -> NoReturn:
@@ -171,4 +193,13 @@ def _spin_node(make_node: Callable[..., Node], args: Sequence[str] | None) -> in
             faulthandler.dump_traceback_later(TEARDOWN_BACKSTOP_S, exit=True)
             node.destroy_node()
         rclpy.try_shutdown()
+        # A participant still running here dies with the process, and a thread of it killed
+        # inside a shared-memory port's lock leaves that lock held: every other process's
+        # sends to that port then wait 1 s each (Fast DDS's timed lock), so they miss their
+        # own stop's grace. A node whose destroy_node leaves its rcl node alive (an rclpy
+        # object still holding it) shows here.
+        running = participant_threads()
+        if running:
+            print(f'{sys.argv[0]}: {PARTICIPANT_LEFT_RUNNING} ({" ".join(running)}): '
+                  'destroy_node left its rcl node alive', file=sys.stderr)
     return 0

@@ -405,9 +405,14 @@ class ValveControllerNode(LockstepEntities, LifecycleNode):
         self._entities = []
 
     def destroy_node(self) -> None:
-        """Vent and close whatever ends the node (``_close``)."""
+        """Vent and close whatever ends the node (``_close``), and end its DDS participant.
+
+        rclpy's ``LifecycleNode.destroy_node`` (Jazzy) leaves the lifecycle state machine,
+        which holds the rcl node: the node, and with it the process's Fast DDS participant,
+        would run on until the process ends (see ``worm_ros.runtime._spin_node``)."""
         self._close()
         super().destroy_node()
+        self._state_machine.destroy_when_not_in_use()
 
 
 def main(args=None) -> NoReturn:

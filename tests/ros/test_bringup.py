@@ -24,8 +24,8 @@ from worm_ros import topics
 from worm_ros.bag import WORM_TOPICS
 from worm_ros.bringup import STAGE_GRACE_S, NodeProcesses, apply_discovery_range
 from worm_ros.qos import RECORD_QOS, REPORT_QOS
-from worm_ros.runtime import (DDS_PROFILE_ENVS, DISCOVERY_RANGE_ENV, STACK_DUMP_SIGNAL,
-                              SUPERVISOR_PID_ENV, use_dds_profile)
+from worm_ros.runtime import (DDS_PROFILE_ENVS, DISCOVERY_RANGE_ENV, PARTICIPANT_LEFT_RUNNING,
+                              STACK_DUMP_SIGNAL, SUPERVISOR_PID_ENV, use_dds_profile)
 
 pytestmark = pytest.mark.ros
 CYCLES = 3
@@ -374,6 +374,9 @@ def test_every_stop_of_bringup_vents_and_leaves_no_node(ros, tmp_path, monkeypat
         assert summary['achieved_real_time_factor'] > 0.0
         assert summary['nodes_killed'] == [], run.log.read_text()  # with the killed one's stacks
         assert summary['bag_repair'] is None
+        # Every node ended its DDS participant before its process ended (the controller's
+        # ran on into its exit, and left a shared-memory lock held that stalled the twin).
+        assert PARTICIPANT_LEFT_RUNNING not in run.log.read_text(), run.log.read_text()
     bag = read_bag(run.run_dir / 'bag')
     if signals[0] != signal.SIGKILL:  # stopped in order: the bag closed after the vent
         assert is_vent(bag['/worm/actuator'][-1])

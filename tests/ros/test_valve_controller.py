@@ -11,6 +11,7 @@ from worm_msgs.msg import ActuatorCommand, PumpStatus, ValveCommand, WormState
 
 from worm_ros.params import ParameterError
 from worm_ros.qos import STATE_QOS
+from worm_ros.runtime import PARTICIPANT_LEFT_RUNNING
 from worm_ros.valve_controller import ValveControllerNode
 
 pytestmark = pytest.mark.ros
@@ -185,6 +186,7 @@ def test_a_signalled_controller_vents_before_it_exits(ros, signum):
     # Every reader acknowledged the vent before the process ended, so none can have lost it
     # (a sample lost on its first send is sent again only when a reader asks for it).
     assert 'not yet acknowledged' not in stderr, stderr
+    assert PARTICIPANT_LEFT_RUNNING not in stderr, stderr  # its DDS participant ended first
 
 
 def test_a_second_writer_is_refused_and_named(ros, controller):
