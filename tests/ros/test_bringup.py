@@ -158,7 +158,10 @@ def killed_inside_rclpy(killed: list[str], log: str) -> bool:
 
 def retry_for_rclpy(killed: list[str], log: str) -> bool:
     """Whether to run a stop test once more: only for ``killed_inside_rclpy``, and said as a
-    warning in the test report. (The issue allows one logged retry for what we cannot control.)"""
+    warning in the test report. (The issue allows one logged retry for what we cannot control.)
+    The known cause, the controller's participant left running into its exit, is fixed; a
+    process killed, or ended by its teardown backstop on a loaded machine, still dies with its
+    participant running and may leave a shared-memory lock held (README, test reliability)."""
     if not killed_inside_rclpy(killed, log):
         return False
     warnings.warn(f'retrying once: bringup killed {", ".join(killed)} at its stop while inside '
