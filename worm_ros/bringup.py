@@ -48,6 +48,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.time import Time
 from rclpy.validate_namespace import validate_namespace
 from rosbags.rosbag2.errors import ReaderError
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -408,6 +409,16 @@ class ClockMeter(RealTimeFactorMeter):
         if self._latest is not None:
             self.sample(*self._latest)
 
+    def start(self, sim_s: float | None = None) -> None:
+        """Begin the measurement now, at sim time ``sim_s`` (s; default: the newest
+        ``/clock``'s). Not at that ``/clock``'s arrival: in lockstep sim time stands still
+        until the goal's first answer, so a ``/clock`` that came with the twin's first state,
+        seconds before the goal, would count the start-up as crawl time."""
+        if sim_s is None and self._latest is not None:
+            sim_s = self._latest[1]
+        if sim_s is not None:
+            self.sample(time.monotonic(), sim_s)
+
 
 class CrawlClient:
     """Sends one Crawl goal and collects the cycle reports while it runs."""
@@ -446,21 +457,26 @@ class CrawlClient:
         # crawl is measured against /clock, so it starts once bringup receives it. A lockstep
         # twin sends its first state once and waits: bringup takes it as a late joiner.
         # On real hardware nothing runs on the twin's clock.
+        start_s = None  # sim time at the goal: in lockstep the first state's
         if lockstep:
             first = []
-            self.node.create_subscription(WormState, topics.STATE, first.append,
-                                          LOCKSTEP_CONTROL_QOS)
+            subscription = self.node.create_subscription(WormState, topics.STATE, first.append,
+                                                         LOCKSTEP_CONTROL_QOS)
             spin_until(lambda: bool(first), 'waiting for the first state of the twin', 30.0)
+            # one state is all bringup needs: every further one would be taken and
+            # deserialised here, a wake of this process per step of the loop
+            self.node.destroy_subscription(subscription)
+            start_s = Time.from_msg(first[0].header.stamp).nanoseconds * 1e-9
         elif not wall_time:
             spin_until(meter.receiving, 'waiting for /clock from the twin', 30.0)
         controller.transition(spin_until, Transition.TRANSITION_ACTIVATE)
+        meter.start(start_s)  # before the goal: a lockstep gait answers as it accepts it
         sent = self._client.send_goal_async(Crawl.Goal(cycles=cycles, pressure=pressure_pa))
         spin_until(sent.done, 'sending the goal', 30.0)
         goal = sent.result()
         if not goal.accepted:
             raise RuntimeError('the gait manager rejected the goal (see its log)')
         emit(TABLE_HEADER)
-        meter.sample_now()
         finished = goal.get_result_async()
         spin_until(finished.done, 'during the crawl', float('inf'), meter.sample_now)
         result = finished.result().result

@@ -8,8 +8,12 @@ import yaml
 from rclpy.event_handler import EventHandler
 from rclpy.parameter import Parameter
 
+from builtin_interfaces.msg import Time
+from rosgraph_msgs.msg import Clock
+
 from tests.ros.test_bringup import bringup, read_bag
-from worm_ros.bringup import node_overrides, parse_args
+from worm_ros import bringup as bringup_module
+from worm_ros.bringup import ClockMeter, node_overrides, parse_args
 from worm_ros.config import default_params_file
 from worm_ros.gait_manager import GaitManagerNode
 from worm_ros.recorder import RecorderNode
@@ -54,6 +58,30 @@ def test_two_lockstep_runs_are_identical_and_equal_the_offline_runner(ros_domain
         assert ros_cycle['displacement_mm'] == pytest.approx(offline_cycle['displacement_mm'],
                                                              rel=1e-3)
         assert ros_cycle['peak_pressure_kpa'] == pytest.approx(3.0, rel=0.01)
+
+
+class NoSubscriptions:
+    def create_subscription(self, *args, **kwargs):
+        return None
+
+
+@pytest.mark.parametrize('start_sim_s', [None, 0.0])
+def test_the_reached_factor_counts_from_the_goal_not_from_the_clock_before_it(monkeypatch,
+                                                                                start_sim_s):
+    """A lockstep twin's first /clock comes with its first state, seconds before the goal, and
+    sim time stands still until the goal's first answer: the crawl's factor counts from the
+    goal (at the newest /clock's sim time, or the one given: the first state's), not from
+    that /clock's arrival (which gave 1.2x for a loop that ran at 4x)."""
+    wall_s = [100.0]
+    monkeypatch.setattr(bringup_module.time, 'monotonic', lambda: wall_s[0])
+    meter = ClockMeter(NoSubscriptions())
+    meter._on_clock(Clock())  # sim time 0, at the twin's start
+    wall_s[0] = 103.0  # the goal, 3 s of start-up later
+    meter.start(start_sim_s)
+    wall_s[0] = 103.5
+    meter._on_clock(Clock(clock=Time(sec=5)))
+    meter.sample_now()
+    assert meter.achieved == pytest.approx(10.0)
 
 
 @pytest.mark.parametrize('argv, refused', [
