@@ -45,7 +45,6 @@ from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.exceptions import InvalidNamespaceException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
@@ -77,6 +76,7 @@ from worm_ros.runtime import (DISCOVERY_RANGE_ENV, STACK_DUMP_SIGNAL, STOP_SIGNA
 STOP_STAGES = (('worm_valve_controller',),
                ('worm_gait_manager', 'worm_sim_node', 'worm_shadow'),
                ('worm_recorder',))
+RECORDER_NODE = 'worm_recorder'
 #: s each stage may take to exit after SIGINT before it is killed; the three stages and
 #: bringup's own reaction (< 0.2 s) stay within the 5 s a stop may take.
 STAGE_GRACE_S = 1.5
@@ -87,6 +87,12 @@ OBSERVER_NICENESS = 5
 #: s a node that outlived its grace is given to print its stacks before it is killed.
 STACK_DUMP_WAIT_S = 0.1
 SPIN_PERIOD_S = 0.1
+#: s of sim time between the twin's /worm/markers and /tf in lockstep (free-running: the
+#: twin's marker_period_s, 0.04 s). A lockstep step costs its messages, not its physics, and
+#: markers were two of the step's seven at a 50 ms step; one set per 0.1 s still draws every
+#: phase in the bag: the shortest, ELONGATED and CONTRACTED, last the gait's settle time
+#: (0.1 s in flat) and more. /worm/state and /clock stay at every step: they are the loop.
+LOCKSTEP_MARKER_PERIOD_S = 0.1
 DISCOVERY_RANGES = ('localhost', 'subnet')
 TABLE_HEADER = (f'{"cycle":>5}  {"elongation mm":>13}  {"displacement mm":>15}  '
                 f'{"peak pressure kPa":>17}  {"duration s":>10}')
@@ -314,10 +320,13 @@ def node_overrides(args: argparse.Namespace, bag_path: Path) -> dict[str, list[s
     gait = [sim_time, f'wall_timeout_scale:={wall_timeout_scale!r}', lockstep]
     if on_hardware(args):
         gait.append(f'sensorless_settle_time_s:={learned_settle_time(args)!r}')
+    twin = [f'publish_clock:={str(not on_hardware(args)).lower()}',
+            f'real_time_factor:={args.real_time_factor}', f'scene:={args.scene}',
+            f'tier:={args.tier}', lockstep]
+    if args.lockstep:
+        twin.append(f'marker_period_s:={LOCKSTEP_MARKER_PERIOD_S!r}')
     overrides = {
-        'worm_sim_node': [f'publish_clock:={str(not on_hardware(args)).lower()}',
-                          f'real_time_factor:={args.real_time_factor}',
-                          f'scene:={args.scene}', f'tier:={args.tier}', lockstep],
+        'worm_sim_node': twin,
         'worm_valve_controller': [sim_time, f'backend:={args.backend}', 'autostart:=false',
                                   lockstep],
         'worm_gait_manager': gait,
@@ -433,7 +442,7 @@ class CrawlClient:
 
     def _recorder_subscribed(self) -> bool:
         """Whether the recorder's subscriptions are discovered, so the bag misses nothing."""
-        return all(any(info.node_name == 'worm_recorder'
+        return all(any(info.node_name == RECORDER_NODE
                        for info in self.node.get_subscriptions_info_by_topic(
                            self.node.resolve_topic_name(topic)))
                    for topic in WORM_TOPICS)
@@ -453,6 +462,12 @@ class CrawlClient:
         spin_until(PeerHandshake(self.node, self.SERVER_NODE),
                    'waiting for the gait manager to discover bringup', 30.0)
         spin_until(self._recorder_subscribed, 'waiting for the recorder to subscribe', 30.0)
+        # A recorder that answers a request spins: its start-up (imports, the bag's creation,
+        # a second of CPU), which ends after its subscriptions are made, no longer competes
+        # with the crawl for the two cores (a first run after a pause crawled at a third of
+        # the speed of the next ones).
+        spin_until(PeerHandshake(self.node, RECORDER_NODE), 'waiting for the recorder to spin',
+                   30.0)
         # Discovery between two participants can take a few seconds on a loaded machine; the
         # crawl is measured against /clock, so it starts once bringup receives it. A lockstep
         # twin sends its first state once and waits: bringup takes it as a late joiner.
@@ -560,9 +575,10 @@ def main(argv: list[str] | None = None) -> int:
     run_dir.mkdir(parents=True)
     apply_discovery_range(args.discovery_range)
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)  # argv is ours, not rcl's
+    # On wall time: bringup reads no ROS time (ClockMeter takes /clock itself), and on sim time
+    # its time source would take every /clock once more.
     node = Node('worm_bringup', namespace=args.namespace,
-                cli_args=['--ros-args', *namespace_remaps(args.namespace)],
-                parameter_overrides=[Parameter('use_sim_time', value=not on_hardware(args))])
+                cli_args=['--ros-args', *namespace_remaps(args.namespace)])
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     processes = NodeProcesses(params_file, overrides, args.namespace)

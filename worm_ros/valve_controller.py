@@ -162,11 +162,15 @@ class ValveControllerNode(LockstepEntities, LifecycleNode):
         self._status_pub = self.create_publisher(PumpStatus, topics.PUMP_STATUS, stream_qos)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        # A fresh reading (a snapshot from the serial link's process, or the twin's state)
-        # wakes the executor, and the control step runs there.
-        guard = self.create_guard_condition(self._on_reading)
+        # A fresh reading runs the control step on the executor: the twin's state is taken
+        # there already; a snapshot from the serial link's process wakes it (a guard condition).
+        if backend.readings_on_executor:
+            backend.on_reading, on_reading_entities = self._on_reading, []
+        else:
+            guard = self.create_guard_condition(self._on_reading)
+            backend.on_reading, on_reading_entities = guard.trigger, [guard]
         self._entities = [
-            self._actuator_pub, self._status_pub, self._diagnostics_pub, guard,
+            self._actuator_pub, self._status_pub, self._diagnostics_pub, *on_reading_entities,
             self.create_subscription(ValveCommand, topics.VALVE_COMMAND, self._on_command,
                                      LOCKSTEP_CONTROL_QOS if self._lockstep else STATE_QOS),
             self.create_service(Trigger, topics.ESTOP, self._on_estop),
@@ -174,7 +178,6 @@ class ValveControllerNode(LockstepEntities, LifecycleNode):
             self.create_timer(self._control_period_s, self._control_step, clock=steady),
             self.create_timer(1.0, self._publish_diagnostics, clock=steady),
             self.create_timer(WRITER_CHECK_PERIOD_S, self._check_writers, clock=steady)]
-        backend.on_reading = guard.trigger
         self._control_step()
         return TransitionCallbackReturn.SUCCESS
 

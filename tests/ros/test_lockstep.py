@@ -13,7 +13,7 @@ from rosgraph_msgs.msg import Clock
 
 from tests.ros.test_bringup import bringup, read_bag
 from worm_ros import bringup as bringup_module
-from worm_ros.bringup import ClockMeter, node_overrides, parse_args
+from worm_ros.bringup import LOCKSTEP_MARKER_PERIOD_S, ClockMeter, node_overrides, parse_args
 from worm_ros.config import default_params_file
 from worm_ros.gait_manager import GaitManagerNode
 from worm_ros.recorder import RecorderNode
@@ -49,6 +49,17 @@ def test_two_lockstep_runs_are_identical_and_equal_the_offline_runner(ros_domain
     states = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in first_bag['/worm/state']}
     answers = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in first_bag['/worm/valve_command']}
     assert answers <= states
+
+    # Markers and transforms once per LOCKSTEP_MARKER_PERIOD_S of sim time (not every 0.04 s
+    # as free-running), and still in every phase of the gait.
+    def stamps_s(topic, header=lambda m: m.header):
+        return [header(m).stamp.sec + 1e-9 * header(m).stamp.nanosec for m in first_bag[topic]]
+    marker_s = stamps_s('/worm/markers', lambda m: m.markers[0].header)
+    assert min(b - a for a, b in zip(marker_s, marker_s[1:])) >= LOCKSTEP_MARKER_PERIOD_S - 1e-9
+    assert stamps_s('/tf', lambda m: m.transforms[0].header) == marker_s
+    phase_starts_s = sorted(set(stamps_s('/worm/gait')))
+    for start_s, end_s in zip(phase_starts_s, phase_starts_s[1:]):
+        assert any(start_s <= t < end_s for t in marker_s), (start_s, end_s)
 
     # The offline runner with the twin's control step and the pump's own cut-off at the target.
     params = yaml.safe_load(default_params_file().read_text())

@@ -45,6 +45,15 @@ def controller(ros):
     return node, twin, status, actuator, commands
 
 
+def test_the_twins_state_runs_the_control_step_without_a_guard_condition(controller):
+    """The sim backend's readings come in on the executor's thread, so each state runs the
+    control step in its own callback: no guard condition, no second wake of the executor per
+    state (a guard is for a backend's I/O thread, the serial link's)."""
+    node = controller[0]
+    assert node._backend.readings_on_executor
+    assert not list(node.guards)
+
+
 def send(commands, action: int) -> None:
     commands.publish(ValveCommand(action=action))
 

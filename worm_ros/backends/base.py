@@ -68,6 +68,11 @@ class PumpBackend(ABC):
     #: at once (the node triggers a guard condition): a backend's I/O thread calls it.
     on_reading: Callable[[], None] | None = None
 
+    #: Whether readings arrive on the node's executor thread (a subscription's callback):
+    #: then ``on_reading`` is the node's control step itself, with no guard condition and no
+    #: wake of the executor in between.
+    readings_on_executor: bool = False
+
     def notify_reading(self) -> None:
         """Tell the node a fresh reading arrived (backends call this; optional)."""
         if self.on_reading is not None:

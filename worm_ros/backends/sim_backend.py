@@ -30,6 +30,7 @@ class SimBackend(PumpBackend):
     """Reads the twin's pressure; commands reach the twin through ``/worm/actuator``."""
 
     name = 'sim'
+    readings_on_executor = True  # the twin's state comes in on a subscription
 
     def __init__(self, node: Node, state_timeout_s: float, lockstep: bool = False) -> None:
         self._state_timeout_s = state_timeout_s
