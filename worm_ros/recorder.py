@@ -48,6 +48,10 @@ class RecorderNode(LockstepEntities, Node):
             'subscribe as a late joiner of the lockstep streams, so that every message sent '
             'before this recorder matched is recorded too (worm_bringup --lockstep)')
         self._lockstep_entities = lockstep
+        # In lockstep it takes the loop's seven messages of every step as they come, on the
+        # events executor (worm_ros.runtime.make_executor): raw subscriptions and its parameter
+        # services are all it has.
+        self.events_executor = lockstep
         names = declare_string_list(self, 'topics', list(WORM_TOPICS),
                                     'topics to record (relative to the namespace)')
         unknown = [t for t in names if t.lstrip('/') not in WORM_TOPICS]

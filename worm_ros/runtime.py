@@ -18,6 +18,7 @@ from typing import NoReturn
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -109,6 +110,21 @@ def end_process(status: int) -> NoReturn:
     os._exit(status)
 
 
+def make_executor(node: Node):
+    """The executor ``node`` spins on: rclpy's events executor if the node asks for it (a true
+    ``events_executor`` attribute), else the single-threaded one.
+
+    The single-threaded executor builds its wait set anew, entity by entity in Python, for
+    every wake; the events executor (``rclpy.experimental``, C++) runs each callback as its
+    event comes. In this rclpy it takes no guard conditions, no subscription callback with
+    message info, and it spins without pause while a coroutine awaits a future (an action's
+    goal): only a node with none of them may ask for it.
+    """
+    if getattr(node, 'events_executor', False):
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
 def run_node(make_node: Callable[..., Node], args: Sequence[str] | None = None) -> NoReturn:
     """Run one node as the whole program: create it, spin it until SIGINT, SIGTERM, SIGHUP,
     shutdown or (when started by ``worm_bringup``) the death of bringup, destroy it, and end
@@ -142,10 +158,10 @@ def _spin_node(make_node: Callable[..., Node], args: Sequence[str] | None) -> in
     limit_discovery()
     use_dds_profile()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
+    node = executor = None
     try:
         node = make_node()
-        executor = SingleThreadedExecutor()
+        executor = make_executor(node)
         executor.add_node(node)
         while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
@@ -169,6 +185,8 @@ def _spin_node(make_node: Callable[..., Node], args: Sequence[str] | None) -> in
             # GIL; TEARDOWN_BACKSTOP_S does not).
             threading.Timer(TEARDOWN_BUDGET_S, end_process, args=(0,)).start()
             faulthandler.dump_traceback_later(TEARDOWN_BACKSTOP_S, exit=True)
+            if executor is not None:  # an events executor lets go of the node's callbacks
+                executor.remove_node(node)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

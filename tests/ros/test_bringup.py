@@ -270,7 +270,8 @@ class StoppedRun:
     """A bringup that crawled one cycle and inflates again, then stopped by ``signals``
     (after a whole cycle, so every node, the recorder too, is matched with every other)."""
 
-    def __init__(self, ros, tmp_path, signals, *, wrap=(), second_after_vent=False) -> None:
+    def __init__(self, ros, tmp_path, signals, *, wrap=(), second_after_vent=False,
+                 mode=('--real-time-factor', '4')) -> None:
         self.actuator = []  # (probe's steady clock s, message)
         ros.probe.create_subscription(ActuatorCommand, '/worm/actuator',
                                       lambda msg: self.actuator.append((time.monotonic(), msg)),
@@ -280,7 +281,7 @@ class StoppedRun:
         self.log = tmp_path / 'bringup.log'
         with open(self.log, 'w') as log:
             self.process = subprocess.Popen(
-                [*wrap, *bringup(tmp_path, '--cycles', '1000', '--real-time-factor', '4')],
+                [*wrap, *bringup(tmp_path, '--cycles', '1000', *mode)],
                 stdout=log, stderr=subprocess.STDOUT)
         self.nodes = {}
         try:
@@ -375,6 +376,26 @@ def test_every_stop_of_bringup_vents_and_leaves_no_node(ros, tmp_path, monkeypat
         assert summary['nodes_killed'] == [], run.log.read_text()  # with the killed one's stacks
         assert summary['bag_repair'] is None
     bag = read_bag(run.run_dir / 'bag')
+    if signals[0] != signal.SIGKILL:  # stopped in order: the bag closed after the vent
+        assert is_vent(bag['/worm/actuator'][-1])
+
+
+@pytest.mark.parametrize('stop', ['SIGINT', 'SIGKILL'])
+def test_a_lockstep_bringup_stops_as_free_running_does(ros, tmp_path, stop):
+    """In lockstep the recorder spins on the events executor (worm_ros.runtime.make_executor):
+    stopped by bringup, or by bringup's death, it still drains and closes its bag after the
+    controller's vent, and every node is gone in time."""
+    signals = STOPS[stop]
+    run = StoppedRun(ros, tmp_path, signals, mode=('--lockstep', '--real-time-factor', '0'))
+    print(f'lockstep, {stop}: vent {run.vent_s():.3f} s, every node gone {run.gone_s:.3f} s')
+    if signals[0] != signal.SIGKILL:
+        assert run.process.returncode == 128 + signals[0], run.log_tail()
+        summary = run.summary()
+        assert summary['settings']['lockstep'] is True
+        assert summary['nodes_killed'] == [], run.log_tail()
+        assert summary['bag_repair'] is None
+    bag = read_bag(run.run_dir / 'bag')  # closed by the recorder itself: no repair needed
+    assert bag['/worm/state']
     if signals[0] != signal.SIGKILL:  # stopped in order: the bag closed after the vent
         assert is_vent(bag['/worm/actuator'][-1])
 
