@@ -9,7 +9,7 @@ For each mode it runs ``worm_bringup`` ``R`` times, each on a ROS domain of its 
   - free-running at each requested real-time factor, and lockstep as fast as the messages go
     (``--lockstep --real-time-factor 0``) at each twin step period;
   - the requested and the reached real-time factor (``achieved_real_time_factor``: /clock
-    against the wall clock while the crawl runs);
+    against the wall clock, from the goal to its result);
   - the overshoot: the highest peak of any cycle against the 3 kPa target, in %;
   - the run-to-run spread: the largest difference between two runs of the same cycle's
     displacement, in mm (lockstep: 0 to the last digit);
