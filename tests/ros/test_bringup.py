@@ -527,6 +527,18 @@ def test_every_process_loads_the_worms_dds_profile_unless_told_another(monkeypat
         assert use_dds_profile() == str(tmp_path / 'mine.xml')
 
 
+def test_the_worms_data_goes_over_udp_not_shared_memory(ros):
+    """No process of the worm opens a Fast DDS shared-memory port (``config/fastdds.xml``): a
+    port's lock left held by a process that died inside it costs every send to it 1 s."""
+    status = ros.record(PumpStatus, topics.PUMP_STATUS)
+    with started_controller() as (node, _lines):
+        ros.wait_for(lambda: len(status) >= 3, 30.0, 'the controller\'s pump status')
+        ports = {pid: [line.split()[-1] for line in Path(f'/proc/{pid}/maps').read_text()
+                       .splitlines() if '/dev/shm/fastrtps_port' in line]
+                 for pid in (node.pid, os.getpid())}
+    assert ports == {node.pid: [], os.getpid(): []}
+
+
 @pytest.mark.parametrize('extra', [
     ['--params-file', 'PARAMS'],
     ['--node-arg', 'worm_valve_controller:max_pressure:=10000.0'],
