@@ -40,6 +40,7 @@
     tier: L2
     command_delay_s: 0.0        # s from a command's stamp to its effect (calibrate fits it)
     reorder_s: 0.1              # s a reading waits for commands stamped before it
+    reading_lag_s: 0.003        # s the board's reading filter lags a ramp (worm_sim.sensor)
     window_s: 2.0               # s of readings in the RMS deviation
     warn_rms_pa: 150.0          # Pa: RMS deviation from which /diagnostics says WARN
     error_rms_pa: 300.0         # Pa: ... ERROR

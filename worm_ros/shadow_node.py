@@ -27,6 +27,7 @@ from worm_msgs.msg import ActuatorCommand, PumpStatus, ShadowDeviation
 import worm_sim
 import worm_sim.tiers
 from worm_sim.scene import parse_overrides
+from worm_sim.sensor import READING_LAG_S
 from worm_sim.shadow import ERROR_RMS_PA, WARN_RMS_PA, WINDOW_S, Level, Shadow
 from worm_ros import topics
 from worm_ros.config import scene_reference
@@ -57,6 +58,9 @@ class ShadowNode(Node):
             self, 'reorder_s', 0.1,
             's a reading waits for a command stamped before it (the two topics arrive in any '
             'order under load); each deviation comes this much later', 0.0, 5.0)
+        lag = declare_float(
+            self, 'reading_lag_s', READING_LAG_S,
+            's the pressure sensor reads late (the pump board filters its readings)', 0.0, 1.0)
         window = declare_float(self, 'window_s', WINDOW_S, 's of readings in the RMS', 0.01, 600.0)
         warn = declare_float(self, 'warn_rms_pa', WARN_RMS_PA,
                              'Pa: RMS deviation from which the status is WARN', 0.0, 1e6)
@@ -67,7 +71,7 @@ class ShadowNode(Node):
         try:
             scene = worm_sim.load_scene(scene_reference(scene_name),
                                         overrides=parse_overrides(override_items))
-            self._shadow = Shadow(scene, tier, window, warn, error, delay, reorder)
+            self._shadow = Shadow(scene, tier, window, warn, error, delay, reorder, lag)
         except ValueError as exc:
             raise ParameterError(f'scene: {exc}') from None
         self._reading = None

@@ -5,7 +5,10 @@ robot received (``command``, with the pump's cut-off at the INFLATE target when 
 carries one), each taking effect ``command_delay_s`` after its stamp (the delay
 ``calibrate`` fits), and at every measured pressure (``measure``) reports the measured minus
 the predicted pressure, its RMS over the last ``window_s`` seconds, and the prediction horizon
-(how long the shadow has run open loop: it is never corrected by a measurement). The RMS sets
+(how long the shadow has run open loop: it is never corrected by a measurement). The
+predicted pressure is read as the robot's sensor reads it: through a first-order lag of
+``reading_lag_s`` (the pump board's filter, :data:`worm_sim.sensor.READING_LAG_S`; 0, the
+default, compares the twin's own pressure). The RMS sets
 the level, as ``diagnostic_msgs/DiagnosticStatus`` counts them: OK below ``warn_rms_pa``,
 WARN from it, ERROR from ``error_rms_pa``. A leak, a blocked vent or a failing pump moves the
 pressure away from the model's and raises the level; a calibrated scene (an overlay from
@@ -26,8 +29,9 @@ import enum
 import math
 from dataclasses import dataclass
 
-from .cutoff import check_target
+from .cutoff import TargetCutoff, check_target
 from .scene import Scene
+from .sensor import lagged_step
 from .twin import Twin
 from .vocabulary import Valve
 
@@ -68,12 +72,13 @@ def _positive(name: str, value: float) -> float:
 
 
 class Shadow:
-    """``Shadow(scene, tier, window_s, warn_rms_pa, error_rms_pa, command_delay_s, reorder_s)``;
-    see the module doc."""
+    """``Shadow(scene, tier, window_s, warn_rms_pa, error_rms_pa, command_delay_s, reorder_s,
+    reading_lag_s)``; see the module doc."""
 
     def __init__(self, scene: Scene | str, tier: str = "L2", window_s: float = WINDOW_S,
                  warn_rms_pa: float = WARN_RMS_PA, error_rms_pa: float = ERROR_RMS_PA,
-                 command_delay_s: float = 0.0, reorder_s: float = 0.0) -> None:
+                 command_delay_s: float = 0.0, reorder_s: float = 0.0,
+                 reading_lag_s: float = 0.0) -> None:
         self.window_s = _positive("window_s", window_s)
         self.warn_rms_pa = _positive("warn_rms_pa", warn_rms_pa)
         self.error_rms_pa = _positive("error_rms_pa", error_rms_pa)
@@ -86,9 +91,14 @@ class Shadow:
         if not (isinstance(reorder_s, (int, float)) and 0.0 <= reorder_s < math.inf):
             raise ValueError(f"reorder_s: must be a number of seconds >= 0, got {reorder_s!r}")
         self.reorder_s = float(reorder_s)
+        if not (isinstance(reading_lag_s, (int, float)) and 0.0 <= reading_lag_s < math.inf):
+            raise ValueError(f"reading_lag_s: must be a number of seconds >= 0, got {reading_lag_s!r}")
+        self.reading_lag_s = float(reading_lag_s)
         self._held_back: collections.deque = collections.deque()   # (stamp, pressure) to compare
         self._newest_s = -math.inf              # the latest stamp of anything received
         self.twin = Twin(scene, tier=tier)
+        self._reading_pa = self.twin.state.pressure_pa   # the sensor's view of the twin
+        self._latch = TargetCutoff()            # the plant cuts its pump on its reading
         self._start_s: float | None = None      # stamp of the first command: the twin's t = 0
         self._held = (0.0, int(Valve.VENT), 0.0)    # before any command: pump off, venting
         self._pending: collections.deque = collections.deque()
@@ -128,7 +138,9 @@ class Shadow:
     def _step_to(self, time_s: float) -> None:
         dt = time_s - self.time_s
         if dt > 0.0:
-            self.twin.step(dt, *self._held)
+            duty, valve, cutoff = self._held
+            self._reading_pa = lagged_step(self.twin, dt, duty, valve, self._reading_pa,
+                                           self.reading_lag_s, cutoff, self._latch)
 
     def observe(self, time_s: float, pressure_pa: float) -> list[ShadowReading]:
         """Hold the pressure measured at ``time_s`` [s] back, and compare every held reading
@@ -150,7 +162,8 @@ class Shadow:
             return None
         self._advance_to(float(time_s))
         state = self.twin.state
-        deviation = float(pressure_pa) - state.pressure_pa
+        predicted = self._reading_pa
+        deviation = float(pressure_pa) - predicted
         self._squares.append((float(time_s), deviation * deviation))
         self._sum += deviation * deviation
         while self._squares[0][0] < time_s - self.window_s:
@@ -166,5 +179,5 @@ class Shadow:
             message = f"pressure deviation RMS {rms:.0f} Pa >= warn threshold {self.warn_rms_pa:g} Pa"
         else:
             level, message = Level.OK, f"pressure deviation RMS {rms:.0f} Pa"
-        return ShadowReading(float(time_s), float(pressure_pa), state.pressure_pa, deviation, rms,
+        return ShadowReading(float(time_s), float(pressure_pa), predicted, deviation, rms,
                              float(time_s) - self._start_s, level, message)
