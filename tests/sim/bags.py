@@ -14,9 +14,11 @@ from pathlib import Path
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from worm_sim import Twin
+from worm_sim.cutoff import TargetCutoff
 from worm_sim.gait import GaitSequencer
 from worm_sim.recording import ACTUATOR, CYCLE, PUMP_STATUS, STATE, TOPIC_TYPES, worm_typestore
 from worm_sim.runner import gait_config
+from worm_sim.sensor import READING_LAG_S, lagged_step
 from worm_sim.vocabulary import Action, actuation
 
 #: the sim time at which the bag starts [s] (a bringup's clock is not at 0 when it records)
@@ -37,8 +39,9 @@ def twin_bag(path: Path, scene, cycles: int = 2, control_dt_s: float = 0.01, bac
     inflate to the gait's target, hold the air that long, vent to the gait's vent pressure.
     ``gait`` False: only the venting tail (a bag with no INFLATE). ``plant_cutoff``: each INFLATE
     carries the target as the pump's own cut-off (a protocol 2 board, the twin node); else the
-    controller stops the pump at the first reading at the target (a protocol 1 board).
-    Returns ``path``."""
+    controller stops the pump at the first reading at the target (a protocol 1 board). The
+    ``serial`` backend's pressure is the board's reading: the twin's through the firmware
+    filter's lag (:data:`worm_sim.sensor.READING_LAG_S`). Returns ``path``."""
     store = worm_typestore()
     T = store.types
     twin = Twin(scene, "L2")
@@ -59,13 +62,17 @@ def twin_bag(path: Path, scene, cycles: int = 2, control_dt_s: float = 0.01, bac
         stamp, ns = _stamp(store, START_S + t_s)
         return T["std_msgs/msg/Header"](stamp=stamp, frame_id="world"), ns
 
+    lag_s = READING_LAG_S if backend == "serial" else 0.0
+    reading = [twin.state.pressure_pa]
+    latch = TargetCutoff() if backend == "serial" else twin.cutoff     # the board's, on its reading
+
     def tick(duty, valve, cutoff_pa=0.0):
         s = twin.state
         hdr, ns = header(s.time_s)
         write(PUMP_STATUS, T[TOPIC_TYPES[PUMP_STATUS]](
-            header=hdr, pressure=s.pressure_pa, pump_duty=duty, valve=valve, action=0,
+            header=hdr, pressure=reading[0], pump_duty=duty, valve=valve, action=0,
             backend=backend, link_ok=True, fault=0, fault_text="", max_pressure=15000.0,
-            active=True, target_pressure=cutoff_pa, target_reached=twin.cutoff.reached,
+            active=True, target_pressure=cutoff_pa, target_reached=latch.reached,
             plant_cuts_at_target=cutoff_pa > 0.0), ns)
         write(ACTUATOR, T[TOPIC_TYPES[ACTUATOR]](header=hdr, pump_duty=duty, valve=valve,
                                                  pump_cutoff_pressure=cutoff_pa), ns)
@@ -75,14 +82,16 @@ def twin_bag(path: Path, scene, cycles: int = 2, control_dt_s: float = 0.01, bac
             rear_position=s.rear_position_m, front_anchor=int(s.front_anchor),
             rear_anchor=int(s.rear_anchor), front_slipping=s.front_slipping,
             rear_slipping=s.rear_slipping, tier="L2", stable=s.stable, unstable_reason="",
-            actuator_timeout=False, warnings=[], pump_cut_at_target=twin.cutoff.reached,
-            pump_cut_pressure=twin.cutoff.reached_at_pa), ns)
-        return twin.step(control_dt_s, duty, valve, cutoff_pa)
+            actuator_timeout=False, warnings=[], pump_cut_at_target=latch.reached,
+            pump_cut_pressure=latch.reached_at_pa), ns)
+        reading[0] = lagged_step(twin, control_dt_s, duty, valve, reading[0], lag_s, cutoff_pa,
+                                 latch if backend == "serial" else None)
+        return twin.state
 
     try:
         if hold_s > 0:
             target = cfg.target_pressure_pa
-            while not (twin.cutoff.reached or twin.state.pressure_pa >= target):
+            while not (latch.reached or reading[0] >= target):
                 tick(cfg.inflate_duty, 0, target if plant_cutoff else 0.0)
             for _ in range(round(hold_s / control_dt_s)):
                 tick(0.0, 0)
@@ -94,7 +103,7 @@ def twin_bag(path: Path, scene, cycles: int = 2, control_dt_s: float = 0.01, bac
             cutoff = cfg.target_pressure_pa if plant_cutoff and step.action == Action.INFLATE else 0.0
             s = tick(*actuation(step.action, cfg.inflate_duty), cutoff)
             step = seq.update(s.time_s, s.pressure_pa, s.elongation_m, s.front_position_m,
-                              s.rear_position_m, twin.cutoff.reached)
+                              s.rear_position_m, latch.reached)
             rec = step.cycle_record
             if rec is not None:
                 hdr, ns = header(s.time_s)
