@@ -6,7 +6,9 @@ batch.replay`) and the predicted traces are compared with what the bag measured 
 :mod:`worm_sim.recording`). Residual groups, each divided by its noise level so the cost is a
 chi-square:
 
-* ``pressure``: the chamber pressure at every ``/worm/pump_status`` [Pa];
+* ``pressure``: the chamber pressure at every ``/worm/pump_status`` [Pa], the twin's read as the
+  bag's sensor reads it: a serial-backend bag's through the pump board's filter, 3 ms late on a
+  ramp (:mod:`worm_sim.sensor`; ``reading_lag_s``), whose counts are the noise;
 * ``elongation`` and ``front_displacement`` (the front's travel since the first state) at every
   ``/worm/state``, and ``cycle_displacement`` per ``/worm/cycle`` [m], when the bag's states
   are measurements.
@@ -27,13 +29,21 @@ the parameters' error, not noise). The parameter with the largest relative stand
 and the rest is tested again, so a null-space direction of ``J`` loses exactly one of its
 parameters; set-aside parameters keep their scene values and are not written to the overlay.
 After the fit: standard errors from ``(J^T J)^-1`` with each group's noise taken as the larger
-of its declared level and its residual RMS, and the correlations; a parameter whose relative
+of its declared level and its residual RMS, or, when larger, from the sandwich estimate that
+counts runs of correlated residuals as such (the ADC's counts in a slow leak-down are one error
+held for a second, not fifty independent ones), and the correlations; a parameter whose relative
 standard error there still exceeds ``max_relative_error``, or the worse-determined of a pair
 correlated at :data:`MAX_CORRELATION` or more (a valley the fit slides along, where both values
 are arbitrary but their combination), is set aside the same way and the rest refitted.
 
+The replay's internal step is the tier's unless ``max_step_s`` bounds it: the L2 tier's
+stick-slip of bellows held by friction (a leak-down hold, the overshoot after a cut) depends on
+it, and a plant integrated at a finer step (the emulated board's 0.1 ms) is matched only at its
+step (README, "From the emulated board").
+
 Assumptions: the bag starts with the robot at rest (gauge 0, rest length) at its first
-command; measurement errors are independent between samples; a command holds until the next.
+command; measurement errors are stationary (not independent: see the sandwich above); a command
+holds until the next.
 """
 
 from __future__ import annotations
@@ -47,6 +57,7 @@ import numpy as np
 from .params import SceneError
 from .recording import Recording
 from .scene import Scene, build_scene
+from .sensor import COUNT_NOISE_PA, READING_LAG_S
 from .vocabulary import Valve
 
 #: what a pressure-only bag identifies, and what positions add
@@ -54,9 +65,9 @@ PRESSURE_KEYS = ("pneumatics.pump_free_flow_m3_s", "pneumatics.orifice_diameter_
                  "pneumatics.chamber_volume_m3", "pneumatics.leak_m3_per_s_pa")
 POSITION_KEYS = ("bellows.compliance_m_per_pa", "friction.mu_static_casing",
                  "friction.mu_kinetic_casing")
-#: default pressure noise [Pa]: one count of a 10-bit ADC on a 50 kPa sensor (the board's
-#: MPX5050 class), as a uniform quantisation error, 50e3 / 1024 / sqrt(12)
-PRESSURE_NOISE_PA = 50e3 / 1024 / math.sqrt(12.0)
+#: default pressure noise [Pa]: one count of the board's 10-bit ADC (an MPX5050-class sensor),
+#: as a uniform quantisation error
+PRESSURE_NOISE_PA = COUNT_NOISE_PA
 #: default position noise [m]: a camera tracker's 0.1 mm (assumption)
 POSITION_NOISE_M = 1e-4
 #: relative standard error above which a parameter is not identifiable from the bag
@@ -124,6 +135,12 @@ def default_keys(recording: Recording) -> tuple[str, ...]:
     """The parameters a bag can identify by default: the pneumatics from pressure, and the
     compliance and the casing friction when it has positions."""
     return PRESSURE_KEYS + (POSITION_KEYS if recording.has_positions else ())
+
+
+def reading_lag_of(recording: Recording) -> float:
+    """How late the bag's pressure reads a ramp [s]: the pump board's filter
+    (:data:`worm_sim.sensor.READING_LAG_S`) on the serial backend, none from the twin."""
+    return READING_LAG_S if recording.backend == "serial" else 0.0
 
 
 # -- the replay timeline -----------------------------------------------------------------------
@@ -229,12 +246,14 @@ class _Model:
     """Residuals of parameter vectors, through the kernel or the Python twin."""
 
     def __init__(self, scene: Scene, recording: Recording, keys: list[str], tier: str,
-                 noise: dict, engine: str, delay_s: float) -> None:
+                 noise: dict, engine: str, delay_s: float, reading_lag_s: float,
+                 max_step_s: float | None) -> None:
         from .batch.replay import replay_rows, replay_twin
 
         self.scene, self.recording, self.keys, self.tier = scene, recording, keys, tier
         self.scene_keys = [k for k in keys if k != DELAY_KEY]
         self.fixed_delay_s = delay_s
+        self.reading_lag_s, self.max_step_s = reading_lag_s, max_step_s
         self._lines: dict[float, Timeline] = {}
         self.start = np.array([delay_s if k == DELAY_KEY else _scene_value(scene, k) for k in keys])
         self.scale = np.array([DELAY_SCALE_S if k == DELAY_KEY else
@@ -290,9 +309,11 @@ class _Model:
             if self.engine == "kernel":
                 rows = np.repeat(self.base_row[None, :], len(members), axis=0)
                 rows[:, self.columns] = [[split[i][0][k] for k in self.scene_keys] for i in members]
-                samples, stable = self._replay_rows(rows, line.trace, self.tier)
+                samples, stable = self._replay_rows(rows, line.trace, self.tier, self.max_step_s,
+                                                    self.reading_lag_s)
             else:
-                runs = [self._replay_twin(with_values(self.scene, split[i][0]), line.trace, self.tier)
+                runs = [self._replay_twin(with_values(self.scene, split[i][0]), line.trace,
+                                          self.tier, self.max_step_s, self.reading_lag_s)
                         for i in members]
                 samples = [s for s, _ in runs]
                 stable = [ok for _, ok in runs]
@@ -321,6 +342,12 @@ class _Model:
         for name, (measured, sigma, _) in self.groups.items():
             parts.append((traces[name] - measured) / sigma)
         return np.concatenate(parts)
+
+    def blocks(self) -> list[slice]:
+        """Where each residual group lies in :meth:`residual`'s stack (its samples in time
+        order)."""
+        ends = np.cumsum([measured.size for measured, _, _ in self.groups.values()])
+        return [slice(int(a), int(b)) for a, b in zip(np.concatenate([[0], ends[:-1]]), ends)]
 
     def rms(self, traces: dict) -> dict:
         return {name: float(np.sqrt(np.mean((traces[name] - measured) ** 2)))
@@ -441,14 +468,54 @@ def _standard_errors(jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return se, np.nan_to_num(corr, nan=0.0)
 
 
+def _correlated_standard_errors(jac: np.ndarray, residual: np.ndarray, blocks: list[slice]
+                                ) -> np.ndarray:
+    """Relative standard errors in theta from the sandwich ``B^-1 M B^-1`` (``B = J^T J``)
+    whose middle ``M`` sums the scores ``J_i r_i`` with their neighbours' in each block of
+    consecutive samples (one residual group, in time order), Bartlett-weighted out to the
+    residuals' correlation length (:func:`_correlation_length`): errors that persist over many
+    samples (the reading's counts in a slow leak-down, a misfit of the twin) count for what they
+    are, not as independent noise. ``jac`` and ``residual`` weighted alike."""
+    _, sv, vt = np.linalg.svd(jac, full_matrices=False)
+    tiny = sv <= sv.max() * 1e-10 if sv.size and sv.max() > 0 else np.ones_like(sv, dtype=bool)
+    bread = (vt.T * np.where(tiny, 0.0, 1.0 / np.where(tiny, 1.0, sv) ** 2)) @ vt
+    middle = np.zeros((jac.shape[1], jac.shape[1]))
+    for block in blocks:
+        scores = jac[block] * residual[block, None]
+        middle += scores.T @ scores
+        lags = _correlation_length(residual[block])
+        for lag in range(1, lags + 1):
+            cross = scores[:-lag].T @ scores[lag:]
+            middle += (1.0 - lag / (lags + 1.0)) * (cross + cross.T)
+    return np.sqrt(np.maximum(np.diag(bread @ middle @ bread), 0.0))
+
+
+def _correlation_length(residual: np.ndarray) -> int:
+    """Samples over which ``residual`` stays correlated: twice the first lag at which its
+    autocorrelation falls to zero (the Bartlett window's half-weight point at the crossing),
+    at most a quarter of the samples."""
+    r = residual - residual.mean()
+    n = r.size
+    if n < 8 or not np.any(r):
+        return 0
+    spectrum = np.fft.rfft(r, 2 * n)
+    auto = np.fft.irfft(spectrum * np.conj(spectrum))[:n]
+    below = np.flatnonzero(auto <= 0.0)
+    first = int(below[0]) if below.size else n
+    return min(2 * first, n // 4)
+
+
 def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
               command_delay_s: float | None = None,
               pressure_noise_pa: float = PRESSURE_NOISE_PA,
               position_noise_m: float = POSITION_NOISE_M,
               max_relative_error: float = MAX_RELATIVE_ERROR, engine: str = "auto",
-              max_evaluations: int = 60) -> CalibrationResult:
-    """Fit ``keys`` (default :func:`default_keys`) of ``scene`` to ``recording``; see the module doc."""
-    from scipy.optimize import least_squares
+              max_evaluations: int = 60, reading_lag_s: float | None = None,
+              max_step_s: float | None = None) -> CalibrationResult:
+    """Fit ``keys`` (default :func:`default_keys`) of ``scene`` to ``recording``; see the module
+    doc. ``reading_lag_s`` [s]: how late the bag's pressure reads (default
+    :func:`reading_lag_of`); ``max_step_s`` [s]: the replay's internal step bound (default the
+    tier's)."""
 
     for name, value in (("pressure_noise_pa", pressure_noise_pa), ("position_noise_m", position_noise_m),
                         ("max_relative_error", max_relative_error)):
@@ -457,6 +524,12 @@ def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
     if command_delay_s is not None and not (isinstance(command_delay_s, (int, float))
                                             and 0.0 <= command_delay_s <= MAX_DELAY_S):
         raise SceneError(f"command_delay_s: must be in [0, {MAX_DELAY_S:g}] s, got {command_delay_s!r}")
+    if reading_lag_s is None:
+        reading_lag_s = reading_lag_of(recording)
+    for name, value in (("reading_lag_s", reading_lag_s), ("max_step_s", max_step_s)):
+        if value is not None and not (isinstance(value, (int, float)) and 0.0 <= value < 1.0
+                                      and (name != "max_step_s" or value > 0)):
+            raise SceneError(f"{name}: must be a number of seconds in [0, 1), got {value!r}")
     keys = check_keys(scene, list(keys) if keys else list(default_keys(recording)))
     if command_delay_s is None:
         keys.append(DELAY_KEY)
@@ -464,7 +537,7 @@ def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
     ask_positions = [k for k in keys if k in POSITION_KEYS]
     model = _Model(scene, recording, keys, tier,
                    {"pressure": pressure_noise_pa, "position": position_noise_m}, engine,
-                   command_delay_s or 0.0)
+                   command_delay_s or 0.0, reading_lag_s, max_step_s)
     param = {k: _param(k) for k in model.scene_keys}
     bounds = [(0.0, MAX_DELAY_S) if k == DELAY_KEY else
               (param[k].lo if param[k].lo is not None else -np.inf,
@@ -513,21 +586,17 @@ def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
     while active:
         fitted_theta = theta0.copy()
         sub = _SubModel(model, theta0, active, lo, hi)
-        x, cost = theta0[active], math.inf
-        for _ in range(RESTARTS):         # a fresh trust region past the kinks of stick-slip
-            sol = least_squares(sub.fun, x, jac=sub.jac, bounds=(lo[active], hi[active]),
-                                method="trf", x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12,
-                                max_nfev=max_evaluations)
-            if not sol.cost < cost * (1.0 - 1e-3):
-                break
-            x, cost = sol.x, sol.cost
-            x, cost = _valley_search(sub, x, cost, lo[active], hi[active])
+        x, sol = _fit_from(sub, theta0[active], lo[active], hi[active], max_evaluations)
         fitted_theta[active] = x
         success, result_msg = bool(sol.success), str(sol.message)
         jac_full, traces_after = _jacobian(model, fitted_theta, lo, hi)
         noise1 = _noise(model, traces_after)
-        jac_final = jac_full[:, active] * _reweight(model, noise1)[:, None]
+        weights = _reweight(model, noise1)
+        jac_final = jac_full[:, active] * weights[:, None]
         se, corr = _standard_errors(jac_final)
+        se = np.maximum(se, _correlated_standard_errors(
+            jac_final, model.residual(traces_after) * weights, model.blocks()))
+        se_theta = se.copy()
         # relative to the fitted value (the delay: in units of DELAY_SCALE_S, it may be 0)
         se = se / np.array([1.0 if keys[j] == DELAY_KEY else max(abs(fitted_theta[j]), 1e-12)
                             for j in active])
@@ -535,26 +604,27 @@ def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
         tied = np.abs(corr - np.eye(len(active))) >= MAX_CORRELATION
         if se[worst] <= max_relative_error and not tied.any():
             break
-        if se[worst] > max_relative_error:
-            # at the fit, a parameter is no better determined than this: set aside, refit the rest
-            others = [j for j in range(len(active)) if j != worst]
-            mate = max(others, key=lambda j: abs(corr[worst, j])) if others else None
-            why = (f"relative standard error {se[worst]:.3g} > {max_relative_error:g} at the fit "
-                   f"(noise {_noise_text(noise1, units)})")
-            if mate is not None:
-                why += f"; correlation {corr[worst, mate]:+.3f} with {keys[active[mate]]}"
-        else:
+        if tied.any():
             first, mate = np.unravel_index(np.argmax(np.abs(corr - np.eye(len(active)))),
                                            corr.shape)
             worst, mate = (first, mate) if se[first] >= se[mate] else (mate, first)
             why = (f"determined only in combination with {keys[active[mate]]}: correlation "
                    f"{corr[worst, mate]:+.4f} at the fit (>= {MAX_CORRELATION:g})")
+        else:
+            # at the fit, a parameter is no better determined than this: set aside, refit the rest
+            others = [j for j in range(len(active)) if j != worst]
+            mate = max(others, key=lambda j: abs(corr[worst, j])) if others else None
+            why = (f"relative standard error {se[worst]:.3g} > {max_relative_error:g} at the fit "
+                   f"(noise {_noise_text(noise1, units)}, its runs of correlated residuals "
+                   f"counted as such)")
+            if mate is not None:
+                why += f"; correlation {corr[worst, mate]:+.3f} with {keys[active[mate]]}"
         unidentifiable[keys[active[worst]]] = why
         active.pop(worst)
         fitted_theta, traces_after = theta0.copy(), traces0
         jac_final = np.zeros((jac0.shape[0], 0))
     rms_after = model.rms(traces_after)
-    se, corr = _standard_errors(jac_final) if active else (np.zeros(0), np.zeros((0, 0)))
+    se, corr = (se_theta, corr) if active else (np.zeros(0), np.zeros((0, 0)))
     values = model.values(fitted_theta)
     fitted = {keys[j]: float(values[j]) for j in active}
     for surface in ("pad", "casing"):            # mu_kinetic <= mu_static: the other follows
@@ -594,6 +664,24 @@ def _reweight(model: _Model, noise: dict) -> np.ndarray:
 
 def _noise_text(noise: dict, units: dict) -> str:
     return ", ".join(f"{name} {value:.3g} {units[name]}" for name, value in noise.items())
+
+
+def _fit_from(sub: "_SubModel", x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+              max_evaluations: int):
+    """(x, last least-squares result): trust-region runs from ``x``, each followed by a
+    :func:`_valley_search`, while they lower the cost by 0.1 % (at most :data:`RESTARTS`)."""
+    from scipy.optimize import least_squares
+
+    cost = math.inf
+    for _ in range(RESTARTS):         # a fresh trust region past the kinks of stick-slip
+        sol = least_squares(sub.fun, x, jac=sub.jac, bounds=(lo, hi), method="trf",
+                            x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12,
+                            max_nfev=max_evaluations)
+        if not sol.cost < cost * (1.0 - 1e-3):
+            break
+        x, cost = sol.x, sol.cost
+        x, cost = _valley_search(sub, x, cost, lo, hi)
+    return x, sol
 
 
 def _valley_search(sub: "_SubModel", x: np.ndarray, cost: float, lo: np.ndarray,

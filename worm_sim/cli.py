@@ -107,9 +107,15 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--tier", default="L2", choices=("L0", "L1", "L2", "L3"))
     p.add_argument("--command-delay-s", type=_arg(float, "s", lo=0.0, hi=0.5), default=None,
                    help="delay from a command's stamp to its effect [s] (default: fitted)")
+    p.add_argument("--reading-lag-s", type=_arg(float, "s", lo=0.0, hi=0.5), default=None,
+                   help="how late the bag's pressure reads a ramp [s] (default: the pump "
+                        "board's filter, 3 ms, for a serial-backend bag; 0 for the twin's)")
+    p.add_argument("--max-step-s", type=_arg(float, "s", lo=0.0, lo_open=True), default=None,
+                   help="the replay's internal step bound [s] (default: the tier's)")
     p.add_argument("--pressure-noise-pa", type=_arg(float, "Pa", lo=0.0, lo_open=True),
                    default=None, help="pressure measurement noise [Pa] (default: one count of "
-                                      "the board's 10-bit ADC on 50 kPa, 14.1 Pa)")
+                                      "the board's 10-bit ADC, 54.3 Pa, as a uniform error: "
+                                      "15.7 Pa)")
     p.add_argument("--position-noise-m", type=_arg(float, "m", lo=0.0, lo_open=True),
                    default=None, help="position measurement noise [m] (default 1e-4)")
     p.add_argument("--max-relative-error", type=_arg(float, "1", lo=0.0, lo_open=True),
@@ -263,7 +269,8 @@ def _calibrate(args) -> tuple[dict, str]:
     recording = read_bag(args.bag)
     keys = [k.strip() for k in args.params.split(",") if k.strip()] if args.params else None
     options = {name: getattr(args, name) for name in ("command_delay_s", "pressure_noise_pa",
-                                                     "position_noise_m", "max_relative_error")
+                                                     "position_noise_m", "max_relative_error",
+                                                     "reading_lag_s", "max_step_s")
                if getattr(args, name) is not None}
     result = calibrate(scene, recording, keys, args.tier, **options)
     files = write_outputs(result, out, recording, scene)
