@@ -31,7 +31,9 @@ parameters; set-aside parameters keep their scene values and are not written to 
 After the fit: standard errors from ``(J^T J)^-1`` with each group's noise taken as the larger
 of its declared level and its residual RMS, or, when larger, from the sandwich estimate that
 counts runs of correlated residuals as such (the ADC's counts in a slow leak-down are one error
-held for a second, not fifty independent ones), and the correlations; a parameter whose relative
+held for a second, not fifty independent ones), and for a serial bag never below its ADC's resolution: the
+widest error of one measurement over the parameter's largest effect on it (:func:`_resolution`);
+and the correlations. A parameter whose relative
 standard error there still exceeds ``max_relative_error``, or the worse-determined of a pair
 correlated at :data:`MAX_CORRELATION` or more (a valley the fit slides along, where both values
 are arbitrary but their combination), is set aside the same way and the rest refitted.
@@ -490,6 +492,17 @@ def _correlated_standard_errors(jac: np.ndarray, residual: np.ndarray, blocks: l
     return np.sqrt(np.maximum(np.diag(bread @ middle @ bread), 0.0))
 
 
+def _resolution(jac: np.ndarray) -> np.ndarray:
+    """The standard error in theta no bag of a quantised pressure reading (the board's ADC
+    counts: a serial-backend bag) can beat: the widest error of one reading (the declared noise
+    as a uniform one, sqrt(3) of it: half a count) over the largest change of any one reading
+    per unit of theta. ``jac``: the pressure rows, weighted by the declared noise. A leak that
+    moves the readings of a short hold by two counts in all is determined to no better than a
+    quarter of itself, however many samples repeat those counts."""
+    with np.errstate(divide="ignore"):
+        return math.sqrt(3.0) / np.abs(jac).max(axis=0)
+
+
 def _correlation_length(residual: np.ndarray) -> int:
     """Samples over which ``residual`` stays correlated: twice the first lag at which its
     autocorrelation falls to zero (the Bartlett window's half-weight point at the crossing),
@@ -594,8 +607,13 @@ def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
         weights = _reweight(model, noise1)
         jac_final = jac_full[:, active] * weights[:, None]
         se, corr = _standard_errors(jac_final)
-        se = np.maximum(se, _correlated_standard_errors(
-            jac_final, model.residual(traces_after) * weights, model.blocks()))
+        # the noise's, the correlated residuals', the board's counts (a serial bag's pressure,
+        # the first group; not the delay's: it is no scene parameter, its bound absolute)
+        counted = [recording.backend == "serial" and keys[j] != DELAY_KEY for j in active]
+        bounds = np.array([se, _correlated_standard_errors(
+            jac_final, model.residual(traces_after) * weights, model.blocks()),
+            np.where(counted, _resolution(jac_full[model.blocks()[0], active]), 0.0)])
+        se, bound = bounds.max(axis=0), bounds.argmax(axis=0)
         se_theta = se.copy()
         # relative to the fitted value (the delay: in units of DELAY_SCALE_S, it may be 0)
         se = se / np.array([1.0 if keys[j] == DELAY_KEY else max(abs(fitted_theta[j]), 1e-12)
@@ -614,9 +632,12 @@ def calibrate(scene: Scene, recording: Recording, keys=None, tier: str = "L2",
             # at the fit, a parameter is no better determined than this: set aside, refit the rest
             others = [j for j in range(len(active)) if j != worst]
             mate = max(others, key=lambda j: abs(corr[worst, j])) if others else None
-            why = (f"relative standard error {se[worst]:.3g} > {max_relative_error:g} at the fit "
-                   f"(noise {_noise_text(noise1, units)}, its runs of correlated residuals "
-                   f"counted as such)")
+            reason = (f"with the noise of {_noise_text(noise1, units)}",
+                      f"from runs of correlated residuals (noise {_noise_text(noise1, units)})",
+                      "below the sensor's resolution: a change that large moves no measurement "
+                      "by more than half a count (sqrt(3) noise levels)")[bound[worst]]
+            why = (f"relative standard error {se[worst]:.3g} > {max_relative_error:g} at the fit, "
+                   + reason)
             if mate is not None:
                 why += f"; correlation {corr[worst, mate]:+.3f} with {keys[active[mate]]}"
         unidentifiable[keys[active[worst]]] = why

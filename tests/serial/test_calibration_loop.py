@@ -3,26 +3,19 @@
 The board's plant is the twin's pneumatics in the twin's L2 body (``wormpump-emu --plant
 chamber``, firmware/host/plant.c) with its flow, volume, orifice and leak 20-50 % off the twin's
 defaults. A bag of a crawl with long holds is calibrated with ``python -m worm_sim calibrate``;
-a new crawl's shadow twin, given the overlay, deviates at least ten times less than a shadow
-with the defaults would on the same run (the issue's 10x); and a leak opened in the board's
-chamber mid-crawl makes the shadow report WARN and then ERROR, which aborts the crawl of a
-gait manager told to.
+the four parameters come back within 5 % of the board's (or within three standard errors
+calibrate reports, where that is wider: what the bag cannot tell is said, not hidden); a new
+crawl's shadow twin, given the
+overlay, deviates at least ten times less than a shadow with the defaults would on the same run
+(the issue's 10x); and a leak opened in the board's chamber mid-crawl makes the shadow report
+WARN and then ERROR, which aborts the crawl of a gait manager told to.
 
-What the bag says is asserted, not more. The free bellows hold most of the chamber's air
-capacity: ``pa * A * c`` = 2.28e-4 m^3 against the rest volume's 8.4e-5, so the pressure
-follows the flows through ``capacity = V0 + pa A c`` while the bellows move (the fill: the
-pump's flow / capacity; the vent: the orifice's area / capacity), and the rest volume shows
-alone only where the bellows stick (a hold, the overshoot after the cut). Those two ratios are
-asserted within 5 % of the board's. The rest volume, and with it the flow, slides along a
-valley of the fit (correlation ~0.98) by what the twin does not model of the board's
-reading: its sensor's 4 ms filter and 54 Pa counts; the leak, 60-120 Pa over a 3 s hold, is
-biased by the same, and by the twin's own step in stick-slip (its default step decays a
-hold ~10 % faster than a fine one, which the board's plant is). Measured: flow, orifice,
-volume, leak +0.1, +0.0, -0.8, -26 % on one bag, -5.7, -2.5, -21, -26 % on another, +8.5,
-+4.8, +33, -9 % on a third (4.5 s holds, three cycles); the ratios within 1 % on all three. The
-shadow's deviation fell 14-34x in the runs of scripts/calibration_example.py --board, and 7.7x
-and 7.9x in two runs of this test before the shadow held its readings back for late commands
-(``reorder_s``); 24.5x in the example's run since.
+What the fit needs of the bag and of the twin (README, "From the emulated board"): holds of
+:data:`HOLD_S`, in which the leak lowers the stuck chamber's pressure by some eight of the
+board's 54 Pa counts (a 3 s hold: two, and the leak came out 25 % low); the board's reading
+filter modelled (calibrate does for a serial bag: 3 ms); and the replay at the plant's own step
+(:data:`PLANT_STEP_S`), since the L2 tier's stick-slip of a stuck hold depends on its step (at
+the default 2 ms the rest volume came out 10-13 % low).
 """
 from __future__ import annotations
 
@@ -39,7 +32,6 @@ from tests.ros.test_bringup import read_bag as read_messages
 from tests.serial.board import BUILD, ROOT, build
 from tests.sim.test_calibration import PNEUMATIC_FACTORS, _hidden
 from tests.sim.test_shadow import _replay
-from worm_sim import load_scene
 from worm_sim.recording import read_bag
 from worm_sim.shadow import Shadow
 
@@ -50,7 +42,11 @@ EMULATOR_OPTIONS = {'pneumatics.pump_free_flow_m3_s': '--flow',
                     'pneumatics.orifice_diameter_m': '--orifice',
                     'pneumatics.leak_m3_per_s_pa': '--leak'}
 #: s each ELONGATED and CONTRACTED phase lasts: long holds let the leak show in the bag
-HOLD_S = 3.0
+HOLD_S = 8.0
+#: s the emulator's chamber plant steps (firmware/host/plant.c: ten steps per 1 ms tick)
+PLANT_STEP_S = 1e-4
+#: s a settled phase may last beyond its settle time before the gait manager faults it
+PHASE_MARGIN_S = 5.0
 #: s of a settled phase in the crawls that are only watched
 SETTLE_S = 0.6
 #: s of a settled phase in the leak's crawl: the pump outruns a leak while it inflates, and the
@@ -66,7 +62,9 @@ def chamber_board(make_board, values: dict | None = None):
 
 def crawl(board, tmp_path, name: str, cycles: int, settle_s: float, *node_args: str):
     """``worm_bringup --backend serial`` on ``board``; returns (exit status, summary, bag)."""
-    args = [arg for node_arg in node_args for arg in ('--node-arg', node_arg)]
+    timeouts = [f'worm_gait_manager:{phase}_timeout_s:={settle_s + PHASE_MARGIN_S}'
+                for phase in ('elongated', 'contracted')]
+    args = [arg for node_arg in (*timeouts, *node_args) for arg in ('--node-arg', node_arg)]
     done = subprocess.run(
         [sys.executable, '-m', 'worm_ros.bringup', '--cycles', str(cycles), '--backend', 'serial',
          '--node-arg', f'worm_valve_controller:serial_port:={board.link}',
@@ -82,25 +80,6 @@ def rms(values) -> float:
     return float(np.sqrt(np.mean(np.square(values))))
 
 
-def capacity_m3(values: dict, scene_name: str = 'flat') -> float:
-    """The chamber's air capacity [m^3] while its bellows follow the pressure freely:
-    ``V0 + pa A c`` (the rest volume of ``values`` or the scene's, and the scene's bellows)."""
-    scene = load_scene(scene_name)
-    bellows, pneumatics = scene.effects['bellows'], scene.effects['pneumatics']
-    volume = values.get('pneumatics.chamber_volume_m3', pneumatics['chamber_volume_m3'])
-    return volume + (pneumatics['atmosphere_pa'] * bellows['effective_area_m2']
-                     * bellows['count'] * bellows['compliance_m_per_pa'])
-
-
-def what_the_pressure_says(values: dict) -> dict:
-    """The ratios a pressure trace of moving bellows identifies: {the fill's, the vent's}."""
-    scene = load_scene('flat').effects['pneumatics']
-    capacity = capacity_m3(values)
-    flow = values.get('pneumatics.pump_free_flow_m3_s', scene['pump_free_flow_m3_s'])
-    orifice = values.get('pneumatics.orifice_diameter_m', scene['orifice_diameter_m'])
-    return {'flow / capacity': flow / capacity, 'orifice area / capacity': orifice ** 2 / capacity}
-
-
 def test_a_bag_of_the_board_calibrates_the_shadow(ros_domain, make_board, tmp_path):
     _, truth = _hidden(PNEUMATIC_FACTORS)
     board = chamber_board(make_board, truth)
@@ -109,19 +88,18 @@ def test_a_bag_of_the_board_calibrates_the_shadow(ros_domain, make_board, tmp_pa
 
     out = tmp_path / 'calib' / 'plant.yaml'
     fit = subprocess.run([sys.executable, '-m', 'worm_sim', 'calibrate', '--bag', str(bag),
-                          '--out', str(out), '--json'],
+                          '--out', str(out), '--max-step-s', repr(PLANT_STEP_S), '--json'],
                          cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert fit.returncode == 0, fit.stderr[-3000:]
     report = json.loads(fit.stdout)
     # The fit's own residual: 8-32x lower in clean runs, where the fit ends along the flow-volume
     # valley varies; the shadow's 10x below is the issue's measure.
     assert report['rms_after']['pressure'] <= report['rms_before']['pressure'] / 5.0, report
-    fitted = {k: v for k, v in report['fitted'].items() if k in truth}
-    assert {'pneumatics.pump_free_flow_m3_s', 'pneumatics.orifice_diameter_m'} <= set(fitted), \
-        report['unidentifiable']
-    recovered, board_says = what_the_pressure_says(fitted), what_the_pressure_says(truth)
-    for name, value in recovered.items():
-        assert value == pytest.approx(board_says[name], rel=0.05), (name, fitted, truth)
+    assert set(truth) <= set(report['fitted']), report['unidentifiable']
+    for key, value in truth.items():       # within 5 %, or within 3 of calibrate's standard errors
+        error = report['fitted'][key] / value - 1.0
+        reported = report['standard_errors'][key] / value
+        assert abs(error) < max(0.05, 3.0 * reported), (key, error, reported, report['fitted'])
 
     delay_s = report['fitted'].get('command_delay_s', 0.0)
     done, summary, bag = crawl(board, tmp_path, 'shadowed', 3, SETTLE_S,

@@ -22,6 +22,9 @@ from worm_sim.scene import load_overlay
 PNEUMATIC_FACTORS = {"pneumatics.pump_free_flow_m3_s": 1.3, "pneumatics.orifice_diameter_m": 0.75,
                      "pneumatics.chamber_volume_m3": 1.4, "pneumatics.leak_m3_per_s_pa": 1.5}
 #: hidden friction and compliance of the bag with positions
+#: s of the leak-down hold a pressure bag starts with: the leak lowers the held pressure by
+#: some eight of the board's 54 Pa counts (in 3 s, two: below what calibrate resolves)
+LEAK_DOWN_S = 8.0
 POSITION_FACTORS = {"bellows.compliance_m_per_pa": 1.25, "friction.mu_kinetic_casing": 0.7,
                     "friction.mu_static_casing": 0.7}
 
@@ -34,11 +37,11 @@ def _hidden(factors: dict):
 
 @pytest.fixture(scope="module")
 def pressure_bag(tmp_path_factory):
-    """A serial-backend bag (its /worm/state is the shadow's, not data): a 3 s leak-down test,
+    """A serial-backend bag (its /worm/state is the shadow's, not data): a leak-down test,
     then two cycles, of a plant whose pneumatics are off the twin's defaults."""
     scene, truth = _hidden(PNEUMATIC_FACTORS)
     path = twin_bag(tmp_path_factory.mktemp("bags") / "pressure", scene, cycles=2,
-                    backend="serial", hold_s=3.0)
+                    backend="serial", hold_s=LEAK_DOWN_S)
     return path, truth
 
 
@@ -64,8 +67,9 @@ def test_pressure_bag_recovers_the_pneumatics(pressure_bag):
     assert not recording.has_positions and "shadow" in recording.positions_note
     result = calibrate(load_scene("flat"), recording)
     assert set(result.keys) >= set(PRESSURE_KEYS) and not result.unidentifiable
-    for key, value in truth.items():
-        assert result.fitted[key] == pytest.approx(value, rel=0.05), key
+    for key, value in truth.items():                 # within 5 %, or 3 of calibrate's errors
+        error, reported = result.fitted[key] / value - 1.0, result.standard_errors[key] / value
+        assert abs(error) < max(0.05, 3.0 * reported), (key, error, reported)
         assert result.start[key] != pytest.approx(value, rel=0.15)      # it had to move
     assert result.rms_after["pressure"] < 0.05 * result.rms_before["pressure"]
     assert result.fitted["command_delay_s"] < 2e-3                      # the twin has none

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tests.sim.bags import twin_bag
-from tests.sim.test_calibration import PNEUMATIC_FACTORS, _hidden
+from tests.sim.test_calibration import LEAK_DOWN_S, PNEUMATIC_FACTORS, _hidden
 from worm_sim import Twin, load_scene
 from worm_sim.calibration import calibrate
 from worm_sim.gait import GaitSequencer
@@ -129,7 +129,7 @@ def test_calibrated_overlay_cuts_the_shadow_deviation_tenfold(tmp_path):
     """The loop: a hidden plant's bag, calibrated; the shadow with the overlay deviates >= 10x
     less on a new run of that plant than the shadow with the defaults."""
     hidden, _ = _hidden(PNEUMATIC_FACTORS)
-    bag = twin_bag(tmp_path / "calibration", hidden, cycles=2, backend="serial", hold_s=3.0)
+    bag = twin_bag(tmp_path / "calibration", hidden, cycles=2, backend="serial", hold_s=LEAK_DOWN_S)
     result = calibrate(load_scene("flat"), read_bag(bag))
     run = read_bag(twin_bag(tmp_path / "run", hidden, cycles=3, backend="serial"))
     delay = result.fitted.get("command_delay_s", 0.0)
