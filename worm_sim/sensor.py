@@ -8,7 +8,8 @@ the limits and the telemetry use. Its impulse response ``g (1 - g)^k`` has its c
 ``(1 - g) / g`` ticks, so a ramp reads :data:`READING_LAG_S` (3 ms) late. The twin models the
 filter as the first-order lag of that time constant (same delay, same unit gain; they differ
 only in the response's spread, well under a millisecond), integrated exactly over each
-internal step with the pressure linear in it (:func:`lag_step`). The counts are not modelled
+internal step with the pressure linear in it (:func:`lag_step`), and cuts an INFLATE's pump
+where that reading comes within half a count of the target, as the firmware does. The counts are not modelled
 in a prediction (a staircase that does not depend smoothly on the parameters): they are the
 reading's noise, :data:`COUNT_NOISE_PA`. :func:`firmware_reading` is the firmware's own
 arithmetic, counts and all, on pressures sampled at its ticks.
@@ -19,12 +20,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 #: the firmware's tick, its ADC sample period [s]
 BOARD_TICK_S = 1e-3
 #: the firmware's low-pass gain per tick (control.c: pressure += (p - pressure) / 4)
 FILTER_GAIN = 0.25
+#: INFLATE's cut-off: the reading within half a count of the target (sensor.h, control.c) [Pa]
+CUT_MARGIN_PA = 27.0
 #: the reading's delay on a ramp [s]: the centre of the filter's impulse response
 READING_LAG_S = BOARD_TICK_S * (1.0 - FILTER_GAIN) / FILTER_GAIN
 #: sensor.h: Vout/Vs = 0.04 + 0.018 P[kPa] on a 10-bit ADC referenced to Vs
@@ -35,10 +37,11 @@ COUNT_PA = 1.0 / (SENSOR_RAW_FULL * SENSOR_RATIO_PER_PA)
 COUNT_NOISE_PA = COUNT_PA / math.sqrt(12.0)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
 def lag_step(y: float, p0: float, p1: float, h: float, lag_s: float) -> float:
     """The first-order lag ``dy/dt = (p - y) / lag_s`` [Pa] after ``h`` [s] from ``y``, with the
-    pressure going linearly from ``p0`` to ``p1`` over the step (exact); ``lag_s`` 0: ``p1``."""
+    pressure going linearly from ``p0`` to ``p1`` over the step (exact); ``lag_s`` 0: ``p1``.
+    Plain Python (the shadow node calls it live, where a JIT compile would stall it); the batch
+    kernel compiles it."""
     if lag_s <= 0.0:
         return p1
     if h <= 0.0:
@@ -76,8 +79,8 @@ def lagged_step(twin, dt_s: float, pump_duty: float, valve: int, reading_pa: flo
     internal step at a time (the same steps as one ``twin.step(dt_s, ...)``), and return the
     reading [Pa] lagged by ``lag_s`` [s] from ``reading_pa`` (:func:`lag_step` on each step).
     With ``latch`` (a :class:`~worm_sim.cutoff.TargetCutoff`) the pump is cut where the
-    reading reaches ``pump_cutoff_pa``, as the board cuts on its filtered reading; without,
-    where the twin's own pressure does."""
+    reading comes within :data:`CUT_MARGIN_PA` of ``pump_cutoff_pa``, as the board cuts on its
+    filtered reading; without, where the twin's own pressure reaches it."""
     if dt_s <= 0.0:
         return reading_pa
     n = 1 if twin.tier.fixed_step else max(1, math.ceil(dt_s / twin.max_step_s - 1e-9))
@@ -91,6 +94,6 @@ def lagged_step(twin, dt_s: float, pump_duty: float, valve: int, reading_pa: flo
         if latch is None:
             twin.step(h, pump_duty, valve, pump_cutoff_pa)
         else:
-            twin.step(h, 0.0 if latch.observe(reading_pa) else pump_duty, valve)
+            twin.step(h, 0.0 if latch.observe(reading_pa + CUT_MARGIN_PA) else pump_duty, valve)
         reading_pa = lag_step(reading_pa, p0, twin.tier.p, h, lag_s)
     return reading_pa

@@ -7,8 +7,9 @@ carries one), each taking effect ``command_delay_s`` after its stamp (the delay
 the predicted pressure, its RMS over the last ``window_s`` seconds, and the prediction horizon
 (how long the shadow has run open loop: it is never corrected by a measurement). The
 predicted pressure is read as the robot's sensor reads it: through a first-order lag of
-``reading_lag_s`` (the pump board's filter, :data:`worm_sim.sensor.READING_LAG_S`; 0, the
-default, compares the twin's own pressure). The RMS sets
+``reading_lag_s`` (the pump board's filter, :data:`worm_sim.sensor.READING_LAG_S`), the pump
+cut where that reading comes within half a count of the target, as the board cuts (0, the
+default: the twin's own pressure, cut at the target, as a twin plant does). The RMS sets
 the level, as ``diagnostic_msgs/DiagnosticStatus`` counts them: OK below ``warn_rms_pa``,
 WARN from it, ERROR from ``error_rms_pa``. A leak, a blocked vent or a failing pump moves the
 pressure away from the model's and raises the level; a calibrated scene (an overlay from
@@ -98,7 +99,8 @@ class Shadow:
         self._newest_s = -math.inf              # the latest stamp of anything received
         self.twin = Twin(scene, tier=tier)
         self._reading_pa = self.twin.state.pressure_pa   # the sensor's view of the twin
-        self._latch = TargetCutoff()            # the plant cuts its pump on its reading
+        # the board cuts its pump on that reading; the twin's own plant on its own pressure
+        self._latch = TargetCutoff() if self.reading_lag_s > 0.0 else None
         self._start_s: float | None = None      # stamp of the first command: the twin's t = 0
         self._held = (0.0, int(Valve.VENT), 0.0)    # before any command: pump off, venting
         self._pending: collections.deque = collections.deque()

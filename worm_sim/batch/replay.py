@@ -18,9 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from ..sensor import lag_step, lagged_step
+from ..sensor import lag_step as python_lag_step, lagged_step
 from .kernel import (D_IDEAL_FR, P, STABLE, XF, XR, _advance, _advance_quasi_static, _jit,
                      _new_state, derive)
+
+lag_step = _jit(python_lag_step)
 
 #: what is stored per sample: gauge pressure [Pa], front and rear positions [m]
 SAMPLED = ("pressure_pa", "front_position_m", "rear_position_m")
