@@ -2,7 +2,7 @@
 pneumatics, recorded as from the serial backend (pressure only), calibrated.
 
     PYTHONPATH=. python scripts/calibration_example.py OUT_DIR            # the twin as the plant
-    PYTHONPATH=. python scripts/calibration_example.py OUT_DIR --board    # the emulated board
+    PYTHONPATH=. python scripts/calibration_example.py OUT_DIR --board [--hold-s S]
 
 The first writes OUT_DIR/bag (the twin's bag of a hidden plant: an 8 s leak-down hold, two
 cycles) and OUT_DIR/plant.yaml (+ .json, .png), and prints the recovered-parameter table. The
@@ -11,7 +11,9 @@ same hidden pneumatics (two cycles with the holds of tests/serial/test_calibrati
 calibrates that bag into OUT_DIR/board.yaml (+ .json, .png) at the plant's step, then crawls
 three cycles with the shadow loading the overlay, and prints the recovered parameters against
 the board's with their standard errors, and the shadow's RMS deviation on the new cycles with
-the defaults (replayed) and with the overlay (live).
+the defaults (replayed) and with the overlay (live). ``--hold-s`` sets the holds of the
+calibration crawl (to see what a shorter leak-down leaves of the leak); its bag stays in
+OUT_DIR/runs/calibration/bag for ``python -m worm_sim calibrate`` with other options.
 """
 import sys
 from pathlib import Path
@@ -41,7 +43,8 @@ out.mkdir(parents=True, exist_ok=True)
 board = Board('emu', out / 'tty', '--plant', 'chamber',
               *[arg for key, value in truth.items() for arg in (EMULATOR_OPTIONS[key], repr(value))])
 try:
-    done, _, bag = crawl(board, out, 'calibration', 2, HOLD_S)
+    hold_s = float(sys.argv[sys.argv.index('--hold-s') + 1]) if '--hold-s' in sys.argv else HOLD_S
+    done, _, bag = crawl(board, out, 'calibration', 2, hold_s)
     if done.returncode:
         sys.exit(f'the calibration crawl failed:\n{done.stderr[-2000:]}')
     overlay = out / 'board.yaml'
