@@ -33,7 +33,7 @@ from worm_ros import topics
 from worm_ros.config import scene_reference
 from worm_ros.params import (ParameterError, declare_choice, declare_float, declare_string,
                              declare_string_list)
-from worm_ros.qos import STATE_QOS
+from worm_ros.qos import RECORD_QOS, STATE_QOS
 from worm_ros.runtime import run_node
 
 
@@ -79,8 +79,12 @@ class ShadowNode(Node):
         self._deviation_pub = self.create_publisher(ShadowDeviation, topics.SHADOW_DEVIATION,
                                                     STATE_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
-        self.create_subscription(ActuatorCommand, topics.ACTUATOR, self._on_actuator, STATE_QOS)
-        self.create_subscription(PumpStatus, topics.PUMP_STATUS, self._on_status, STATE_QOS)
+        # every command and reading, as a recorder takes them: on a loaded machine the node
+        # stalls for longer than STATE_QOS's ten samples (0.1 s of commands), and a command it
+        # never saw leaves its twin an inflation behind (beside a busy test suite a run compared
+        # 810 of 890 readings and missed an inflation that a replay of its bag predicts)
+        self.create_subscription(ActuatorCommand, topics.ACTUATOR, self._on_actuator, RECORD_QOS)
+        self.create_subscription(PumpStatus, topics.PUMP_STATUS, self._on_status, RECORD_QOS)
         self.create_timer(period, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'shadow of scene {scene_name} ({tier}), thresholds WARN {warn:g} '
