@@ -11,7 +11,7 @@ overlay, deviates at least ten times less than a shadow with the defaults would 
 WARN and then ERROR, which aborts the crawl of a gait manager told to.
 
 What the fit needs of the bag and of the twin (README, "From the emulated board"): holds of
-:data:`HOLD_S`, in which the leak lowers the stuck chamber's pressure by some eight of the
+:data:`HOLD_S`, in which the leak lowers the stuck chamber's pressure by several of the
 board's 54 Pa counts (a 3 s hold: two, and the leak came out 25 % low); the board's reading
 filter modelled (calibrate does for a serial bag: 3 ms); and the replay at the plant's own step
 (:data:`PLANT_STEP_S`), since the L2 tier's stick-slip of a stuck hold depends on its step (at

@@ -23,7 +23,7 @@ PNEUMATIC_FACTORS = {"pneumatics.pump_free_flow_m3_s": 1.3, "pneumatics.orifice_
                      "pneumatics.chamber_volume_m3": 1.4, "pneumatics.leak_m3_per_s_pa": 1.5}
 #: hidden friction and compliance of the bag with positions
 #: s of the leak-down hold a pressure bag starts with: the leak lowers the held pressure by
-#: some eight of the board's 54 Pa counts (in 3 s, two: below what calibrate resolves)
+#: several of the board's 54 Pa counts (in 3 s, two: at what calibrate resolves)
 LEAK_DOWN_S = 8.0
 POSITION_FACTORS = {"bellows.compliance_m_per_pa": 1.25, "friction.mu_kinetic_casing": 0.7,
                     "friction.mu_static_casing": 0.7}
