@@ -15,7 +15,7 @@ What the fit needs of the bag and of the twin (README, "From the emulated board"
 board's 54 Pa counts (a 3 s hold: two, and the leak came out 25 % low); the board's reading
 filter modelled (calibrate does for a serial bag: 3 ms); and the replay at the plant's own step
 (:data:`PLANT_STEP_S`), since the L2 tier's stick-slip of a stuck hold depends on its step (at
-the default 2 ms the rest volume came out 10-13 % low).
+the default 2 ms the rest volume came out 15-17 % off).
 """
 from __future__ import annotations
 
