@@ -59,8 +59,9 @@ class ShadowNode(Node):
             's a reading waits for a command stamped before it (the two topics arrive in any '
             'order under load); each deviation comes this much later', 0.0, 5.0)
         lag = declare_float(
-            self, 'reading_lag_s', READING_LAG_S,
-            's the pressure sensor reads late (the pump board filters its readings)', 0.0, 1.0)
+            self, 'reading_lag_s', 0.0,
+            f's the pressure sensor reads late: the pump board\'s filter {READING_LAG_S:g} s '
+            '(config/worm.yaml); 0: the twin\'s own pressure', 0.0, 1.0)
         window = declare_float(self, 'window_s', WINDOW_S, 's of readings in the RMS', 0.01, 600.0)
         warn = declare_float(self, 'warn_rms_pa', WARN_RMS_PA,
                              'Pa: RMS deviation from which the status is WARN', 0.0, 1e6)
