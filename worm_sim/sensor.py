@@ -54,8 +54,9 @@ def lag_step(y: float, p0: float, p1: float, h: float, lag_s: float) -> float:
 
 def firmware_reading(pressure_pa: np.ndarray) -> np.ndarray:
     """The firmware's reading [Pa] at each tick of gauge pressures ``pressure_pa`` [Pa] sampled
-    at its ticks: the ADC's count (rounded, clipped to 10 bits), sensor.h's integer conversion,
-    and control.c's integer filter (started at the first sample)."""
+    at its ticks: the ADC's count (rounded, as the host emulator's converter does; the
+    ATmega328P's truncates), sensor.h's integer conversion, and control.c's integer filter
+    (started at the first sample)."""
     ratio = np.clip(SENSOR_OFFSET_RATIO + SENSOR_RATIO_PER_PA * np.asarray(pressure_pa, float), 0, 1)
     raw = np.floor(ratio * SENSOR_RAW_FULL + 0.5).astype(np.int64)
     sample = _c_div(_c_div(raw * 1000000, SENSOR_RAW_FULL) - 40000, 18)
