@@ -9,9 +9,9 @@ the limits and the telemetry use. Its impulse response ``g (1 - g)^k`` has its c
 filter as the first-order lag of that time constant (same delay, same unit gain; they differ
 only in the response's spread, well under a millisecond), integrated exactly over each
 internal step with the pressure linear in it (:func:`lag_step`), and cuts an INFLATE's pump
-where that reading comes within half a count of the target, as the firmware does. The counts are not modelled
-in a prediction (a staircase that does not depend smoothly on the parameters): they are the
-reading's noise, :data:`COUNT_NOISE_PA`. :func:`firmware_reading` is the firmware's own
+where that reading comes within half a count of the target, as the firmware does. The counts
+are not modelled in a prediction (a staircase that does not depend smoothly on the
+parameters): they are the reading's noise, :data:`COUNT_NOISE_PA`. :func:`firmware_reading` is the firmware's own
 arithmetic, counts and all, on pressures sampled at its ticks.
 """
 
@@ -20,6 +20,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from .vocabulary import Valve
 
 #: the firmware's tick, its ADC sample period [s]
 BOARD_TICK_S = 1e-3
@@ -88,7 +90,7 @@ def lagged_step(twin, dt_s: float, pump_duty: float, valve: int, reading_pa: flo
     h = dt_s / n
     if latch is not None:
         latch.command(pump_cutoff_pa if pump_duty > 0.0 else 0.0)
-        if valve == 1:                  # Valve.VENT
+        if valve == Valve.VENT:
             latch.vented()
     for _ in range(n):
         p0 = twin.tier.p

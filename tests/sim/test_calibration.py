@@ -17,6 +17,7 @@ from worm_sim.batch.replay import replay_rows, replay_twin
 from worm_sim.calibration import PRESSURE_KEYS, calibrate, timeline
 from worm_sim.recording import ACTUATOR, CYCLE, PUMP_STATUS, BagError, read_bag
 from worm_sim.scene import load_overlay
+from worm_sim.sensor import READING_LAG_S
 
 #: hidden plant of the pressure-only bag: 20-50 % off the defaults
 PNEUMATIC_FACTORS = {"pneumatics.pump_free_flow_m3_s": 1.3, "pneumatics.orifice_diameter_m": 0.75,
@@ -54,8 +55,9 @@ def position_bag(tmp_path_factory):
 def test_kernel_replay_matches_the_python_twin(pressure_bag):
     scene = load_scene("flat", {"friction.mu_kinetic_casing": 0.1})
     trace = timeline(read_bag(pressure_bag[0]), 0.003).trace
-    reference, stable = replay_twin(scene, trace)
-    kernel, kernel_stable = replay_rows(design_batch(scene).rows, trace)
+    reference, stable = replay_twin(scene, trace, reading_lag_s=READING_LAG_S)
+    kernel, kernel_stable = replay_rows(design_batch(scene).rows, trace,
+                                        reading_lag_s=READING_LAG_S)
     assert stable and kernel_stable[0] and trace.samples == reference.shape[0]
     np.testing.assert_allclose(kernel[0], reference, rtol=1e-9, atol=1e-12)
     assert reference[:, 0].max() > 2000.0            # the replay inflated the chamber
