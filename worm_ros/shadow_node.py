@@ -27,12 +27,13 @@ from worm_msgs.msg import ActuatorCommand, PumpStatus, ShadowDeviation
 import worm_sim
 import worm_sim.tiers
 from worm_sim.scene import parse_overrides
+from worm_sim.sensor import READING_LAG_S
 from worm_sim.shadow import ERROR_RMS_PA, WARN_RMS_PA, WINDOW_S, Level, Shadow
 from worm_ros import topics
 from worm_ros.config import scene_reference
 from worm_ros.params import (ParameterError, declare_choice, declare_float, declare_string,
                              declare_string_list)
-from worm_ros.qos import STATE_QOS
+from worm_ros.qos import RECORD_QOS, STATE_QOS
 from worm_ros.runtime import run_node
 
 
@@ -57,6 +58,10 @@ class ShadowNode(Node):
             self, 'reorder_s', 0.1,
             's a reading waits for a command stamped before it (the two topics arrive in any '
             'order under load); each deviation comes this much later', 0.0, 5.0)
+        lag = declare_float(
+            self, 'reading_lag_s', 0.0,
+            f's the pressure sensor reads late: the pump board\'s filter {READING_LAG_S:g} s '
+            '(config/worm.yaml); 0: the twin\'s own pressure', 0.0, 1.0)
         window = declare_float(self, 'window_s', WINDOW_S, 's of readings in the RMS', 0.01, 600.0)
         warn = declare_float(self, 'warn_rms_pa', WARN_RMS_PA,
                              'Pa: RMS deviation from which the status is WARN', 0.0, 1e6)
@@ -67,7 +72,7 @@ class ShadowNode(Node):
         try:
             scene = worm_sim.load_scene(scene_reference(scene_name),
                                         overrides=parse_overrides(override_items))
-            self._shadow = Shadow(scene, tier, window, warn, error, delay, reorder)
+            self._shadow = Shadow(scene, tier, window, warn, error, delay, reorder, lag)
         except ValueError as exc:
             raise ParameterError(f'scene: {exc}') from None
         self._reading = None
@@ -75,8 +80,12 @@ class ShadowNode(Node):
         self._deviation_pub = self.create_publisher(ShadowDeviation, topics.SHADOW_DEVIATION,
                                                     STATE_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
-        self.create_subscription(ActuatorCommand, topics.ACTUATOR, self._on_actuator, STATE_QOS)
-        self.create_subscription(PumpStatus, topics.PUMP_STATUS, self._on_status, STATE_QOS)
+        # every command and reading, as a recorder takes them: on a loaded machine the node
+        # stalls for longer than STATE_QOS's ten samples (0.1 s of commands), and a command it
+        # never saw leaves its twin an inflation behind (beside a busy test suite a run compared
+        # 810 of 890 readings and missed an inflation that a replay of its bag predicts)
+        self.create_subscription(ActuatorCommand, topics.ACTUATOR, self._on_actuator, RECORD_QOS)
+        self.create_subscription(PumpStatus, topics.PUMP_STATUS, self._on_status, RECORD_QOS)
         self.create_timer(period, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'shadow of scene {scene_name} ({tier}), thresholds WARN {warn:g} '
