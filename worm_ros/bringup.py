@@ -77,6 +77,9 @@ STOP_STAGES = (('worm_valve_controller',),
                ('worm_gait_manager', 'worm_sim_node', 'worm_shadow'),
                ('worm_recorder',))
 RECORDER_NODE = 'worm_recorder'
+SHADOW_NODE = 'worm_shadow'
+#: what the shadow twin must hear from the first command on
+SHADOW_TOPICS = (topics.ACTUATOR, topics.PUMP_STATUS)
 #: s each stage may take to exit after SIGINT before it is killed; the three stages and
 #: bringup's own reaction (< 0.2 s) stay within the 5 s a stop may take.
 STAGE_GRACE_S = 1.5
@@ -440,12 +443,12 @@ class CrawlClient:
         self._client = ActionClient(node, Crawl, topics.CRAWL)
         node.create_subscription(CycleReport, topics.CYCLE, self._on_cycle, REPORT_QOS)
 
-    def _recorder_subscribed(self) -> bool:
-        """Whether the recorder's subscriptions are discovered, so the bag misses nothing."""
-        return all(any(info.node_name == RECORDER_NODE
+    def _subscribed(self, node_name: str, topic_names) -> bool:
+        """Whether ``node_name``'s subscriptions to every one of ``topic_names`` are discovered."""
+        return all(any(info.node_name == node_name
                        for info in self.node.get_subscriptions_info_by_topic(
                            self.node.resolve_topic_name(topic)))
-                   for topic in WORM_TOPICS)
+                   for topic in topic_names)
 
     def _on_cycle(self, msg: CycleReport) -> None:
         row = cycle_in_display_units(cycle_record(msg))
@@ -461,13 +464,22 @@ class CrawlClient:
                    f'waiting for the {self.node.resolve_topic_name(topics.CRAWL)} server', 30.0)
         spin_until(PeerHandshake(self.node, self.SERVER_NODE),
                    'waiting for the gait manager to discover bringup', 30.0)
-        spin_until(self._recorder_subscribed, 'waiting for the recorder to subscribe', 30.0)
+        spin_until(functools.partial(self._subscribed, RECORDER_NODE, WORM_TOPICS),
+                   'waiting for the recorder to subscribe', 30.0)
         # A recorder that answers a request spins: its start-up (imports, the bag's creation,
         # a second of CPU), which ends after its subscriptions are made, no longer competes
         # with the crawl for the two cores (a first run after a pause crawled at a third of
         # the speed of the next ones).
         spin_until(PeerHandshake(self.node, RECORDER_NODE), 'waiting for the recorder to spin',
                    30.0)
+        if wall_time:
+            # The shadow twin replays the commands it receives: one that subscribed after the
+            # first INFLATE (it starts niced, beside the others) predicted 0 Pa against the
+            # board's 2.8 kPa and raised ERROR, aborting a crawl told to abort on it.
+            spin_until(functools.partial(self._subscribed, SHADOW_NODE, SHADOW_TOPICS),
+                       'waiting for the shadow twin to subscribe', 30.0)
+            spin_until(PeerHandshake(self.node, SHADOW_NODE), 'waiting for the shadow twin to spin',
+                       30.0)
         # Discovery between two participants can take a few seconds on a loaded machine; the
         # crawl is measured against /clock, so it starts once bringup receives it. A lockstep
         # twin sends its first state once and waits: bringup takes it as a late joiner.
