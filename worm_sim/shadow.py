@@ -72,6 +72,12 @@ def _positive(name: str, value: float) -> float:
     return float(value)
 
 
+#: Pa gauge: at most this measured, the chamber is taken as vented, the state the shadow's twin
+#: starts in. A shadow whose first command comes while the robot's chamber holds more (it joined
+#: a running robot, or subscribed after the first INFLATE) waits for a vented chamber to start.
+VENTED_PA = 100.0
+
+
 class Shadow:
     """``Shadow(scene, tier, window_s, warn_rms_pa, error_rms_pa, command_delay_s, reorder_s,
     reading_lag_s)``; see the module doc."""
@@ -102,6 +108,7 @@ class Shadow:
         # the board cuts its pump on that reading; the twin's own plant on its own pressure
         self._latch = TargetCutoff() if self.reading_lag_s > 0.0 else None
         self._start_s: float | None = None      # stamp of the first command: the twin's t = 0
+        self._last_measured_pa: float | None = None   # the newest reading received (observe)
         self._held = (0.0, int(Valve.VENT), 0.0)    # before any command: pump off, venting
         self._pending: collections.deque = collections.deque()
         self._squares: collections.deque = collections.deque()
@@ -116,6 +123,8 @@ class Shadow:
                              f"{valve!r} 0 or 1")
         cutoff = check_target(pump_cutoff_pa)
         if self._start_s is None:
+            if self._last_measured_pa is not None and self._last_measured_pa > VENTED_PA:
+                return      # joined a running robot: wait for a vented chamber, the twin's start
             self._start_s = float(time_s)
         self._newest_s = max(self._newest_s, float(time_s))
         entry = (float(time_s) + self.delay_s, (float(pump_duty), int(valve), cutoff))
@@ -149,6 +158,7 @@ class Shadow:
         stamped ``reorder_s`` or more before the latest stamp received (this one or a
         command's), in stamp order: the readings compared now (see :meth:`measure`)."""
         self._newest_s = max(self._newest_s, float(time_s))
+        self._last_measured_pa = float(pressure_pa)
         bisect.insort(self._held_back, (float(time_s), float(pressure_pa)))
         readings = []
         while self._held_back and self._held_back[0][0] <= self._newest_s - self.reorder_s:

@@ -13,8 +13,8 @@ from worm_sim.calibration import calibrate
 from worm_sim.gait import GaitSequencer
 from worm_sim.recording import read_bag
 from worm_sim.runner import gait_config
-from worm_sim.shadow import Level, Shadow
-from worm_sim.vocabulary import Action, actuation
+from worm_sim.shadow import VENTED_PA, Level, Shadow
+from worm_sim.vocabulary import Action, Valve, actuation
 
 
 def _replay(shadow: Shadow, recording) -> list:
@@ -139,3 +139,18 @@ def test_calibrated_overlay_cuts_the_shadow_deviation_tenfold(tmp_path):
     assert rms[0] > 100.0 and rms[1] < rms[0] / 10.0
     assert {r.level for r in calibrated} == {Level.OK}
     assert Level.ERROR in {r.level for r in default}
+
+
+def test_a_shadow_that_joins_an_inflated_robot_starts_at_the_next_vented_chamber():
+    """Its twin starts vented and at rest: a first command heard while the chamber holds
+    2.8 kPa (the shadow subscribed after the INFLATE) would make it predict 0 Pa against it."""
+    shadow = Shadow("flat")
+    shadow.observe(0.0, 2800.0)
+    shadow.command(0.01, 0.0, int(Valve.CLOSED))          # a hold of an inflation it missed
+    assert shadow.time_s is None and shadow.measure(0.02, 2800.0) is None
+    shadow.command(0.5, 0.0, int(Valve.VENT))             # venting, still above VENTED_PA
+    assert shadow.time_s is None
+    shadow.observe(1.0, 40.0)
+    shadow.command(1.01, 0.0, int(Valve.VENT))            # vented: the twin's start state
+    assert shadow.time_s == pytest.approx(1.01)
+    assert abs(shadow.measure(1.2, 0.0).deviation_pa) < VENTED_PA
